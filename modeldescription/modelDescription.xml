@@ -48,6 +48,7 @@
     <!-- index 25 --><ScalarVariable name="contact_method" valueReference="112" description="Pinball contact: &quot;lagrange&quot; (Lagrange multipliers) or &quot;penalty&quot; [scene key contact.method]" causality="parameter" variability="fixed" initial="exact"><String start="lagrange"/></ScalarVariable>
     <!-- index 26 --><ScalarVariable name="end_time" valueReference="113" description="Longest simulated time of one impact, s (an impact ends earlier once decided) [scene key numerics.end_time]" causality="parameter" variability="fixed" initial="exact"><Real unit="s" start="3e-7"/></ScalarVariable>
     <!-- index 27 --><ScalarVariable name="scene" valueReference="114" description="Scene TOML text overriding every key it sets (empty: the parameters on the default scene resources/default.toml); the inputs still drive each impact&apos;s particle" causality="parameter" variability="fixed" initial="exact"><String start=""/></ScalarVariable>
+    <!-- index 28 --><ScalarVariable name="accuracy" valueReference="115" description="Accuracy preset: &quot;draft&quot;, &quot;standard&quot; or &quot;fine&quot; (sets resolution and the Courant number; empty: resolution as given); set after resolution, it wins [scene key numerics.accuracy]" causality="parameter" variability="fixed" initial="exact"><String start=""/></ScalarVariable>
   </ModelVariables>
   <ModelStructure>
     <Outputs>

@@ -20,6 +20,7 @@
 use crate::outcome::Outcome;
 use crate::scene::Scene;
 use crate::solver::Solver;
+use crate::sph::V3;
 use crate::Error;
 use serde::{Deserialize, Serialize};
 
@@ -65,6 +66,22 @@ pub struct Outputs {
     pub neighbors_per_particle: f64,
     /// Wall-clock time spent stepping, s.
     pub wall_time: f64,
+    /// Fragments of the projectile: connected components of ≥ 2 particles of its intact bond
+    /// graph (pairs not detached by erosion). 1 while the particle is whole; 0 once nothing
+    /// bonded is left. With damage, failed (D = 1) particles are eroded.
+    #[serde(default)]
+    pub fragments: usize,
+    /// Free projectile particles: eroded (failed by damage or over-distorted) or left with no
+    /// intact bond. They move on as point masses and no longer touch anything.
+    #[serde(default)]
+    pub eroded_particles: usize,
+    /// Mass of the largest fragment, kg (the whole particle's mass while it is intact; the
+    /// fragment masses plus the free particles' masses add up to the particle's mass). Once the
+    /// particle has fragmented, the outcome is decided on this fragment (its centre-of-mass
+    /// velocity and its contact): **stuck** if it stays in contact or linked, **rebounded** if
+    /// it leaves the substrate.
+    #[serde(default)]
+    pub largest_fragment_mass: f64,
 }
 
 /// Progress of the sticking decision.
@@ -77,6 +94,13 @@ struct Decision {
     /// Start of the current interval with |v_z| below the hold tolerance, s.
     calm_since: Option<f64>,
     rebound_velocity: f64,
+    /// Particles of the projectile's largest fragment once it has fragmented (empty: the
+    /// whole projectile, as long as nothing was eroded).
+    #[serde(default)]
+    main_body: Vec<u32>,
+    /// Erosion count at which `main_body` was computed.
+    #[serde(default)]
+    eroded_seen: usize,
 }
 
 /// One impact simulation, steppable by physical time.
@@ -180,6 +204,16 @@ impl Impact {
 
     /// Applies the outcome criteria after a step (see the module docs).
     fn decide(&mut self) {
+        if self.solver.eroded_count != self.decision.eroded_seen {
+            // bonds broke: the outcome follows the largest fragment from now on
+            let s = &self.solver;
+            let p = &s.particles;
+            let fr = s.neighbors.fragments(s.n_projectile, &p.eroded);
+            self.decision.main_body = fr
+                .largest(&p.mass)
+                .map_or_else(Vec::new, |k| fr.members[k].clone());
+            self.decision.eroded_seen = s.eroded_count;
+        }
         let s = &self.solver;
         let v_impact = self.scene.particle.velocity;
         let vz = self.com_velocity_z();
@@ -211,14 +245,23 @@ impl Impact {
         }
     }
 
-    /// Projectile centre-of-mass velocity normal to the substrate (positive away), m/s.
+    /// Projectile centre-of-mass velocity normal to the substrate (positive away), m/s; once the
+    /// projectile has fragmented, that of its largest fragment (of all its particles if no
+    /// fragment is left).
     pub fn com_velocity_z(&self) -> f64 {
         let p = &self.solver.particles;
-        let n = self.solver.n_projectile;
         let (mut m, mut mv) = (0.0, 0.0);
-        for i in 0..n {
-            m += p.mass[i];
-            mv += p.mass[i] * p.v[i].z;
+        if self.decision.main_body.is_empty() {
+            for i in 0..self.solver.n_projectile {
+                m += p.mass[i];
+                mv += p.mass[i] * p.v[i].z;
+            }
+        } else {
+            for &i in &self.decision.main_body {
+                let i = i as usize;
+                m += p.mass[i];
+                mv += p.mass[i] * p.v[i].z;
+            }
         }
         mv / m
     }
@@ -258,25 +301,42 @@ impl Impact {
             .plastic_strain
             .as_ref()
             .map_or(0.0, |e| e.iter().cloned().fold(0.0, f64::max));
+        // Extents of the deformed projectile: particle centres plus half a lattice spacing
+        // mapped by each particle's own deformation gradient (a flattened particle at the rim
+        // of a mushroomed face reaches further than half the reference spacing).
+        let half = 0.5 * dx;
+        let ez = V3::z();
         let (zmin, zmax) = (0..np).fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), i| {
-            (lo.min(p.x[i].z), hi.max(p.x[i].z))
+            let ext = half * (p.def_grad[i] * ez).z.abs();
+            (lo.min(p.x[i].z - ext), hi.max(p.x[i].z + ext))
         });
         // Impact face: the particles of the lowest reference layer.
         let z0min = (0..np).map(|i| p.x0[i].z).fold(f64::INFINITY, f64::min);
-        let mut rmax: f64 = 0.0;
         let (mut cx, mut cy, mut m) = (0.0, 0.0, 0.0);
+        let (mut cx0, mut cy0) = (0.0, 0.0);
         for i in 0..np {
             cx += p.mass[i] * p.x[i].x;
             cy += p.mass[i] * p.x[i].y;
+            cx0 += p.mass[i] * p.x0[i].x;
+            cy0 += p.mass[i] * p.x0[i].y;
             m += p.mass[i];
         }
-        let (cx, cy) = (cx / m, cy / m);
+        let (cx, cy, cx0, cy0) = (cx / m, cy / m, cx0 / m, cy0 / m);
+        let mut rmax: f64 = 0.0;
         for i in 0..np {
             if p.x0[i].z < z0min + 0.5 * dx {
-                let r = ((p.x[i].x - cx).powi(2) + (p.x[i].y - cy).powi(2)).sqrt();
-                rmax = rmax.max(r);
+                let d = V3::new(p.x[i].x - cx, p.x[i].y - cy, 0.0);
+                let d0 = V3::new(p.x0[i].x - cx0, p.x0[i].y - cy0, 0.0);
+                let r = d.norm();
+                let ext = if r > 0.0 && d0.norm() > 0.0 {
+                    half * (p.def_grad[i] * d0.normalize()).dot(&(d / r)).abs()
+                } else {
+                    half
+                };
+                rmax = rmax.max(r + ext);
             }
         }
+        let fr = s.neighbors.fragments(np, &p.eroded);
         let contact_time = match (s.contact.first, s.contact.last) {
             (Some(a), Some(b)) => b - a,
             _ => 0.0,
@@ -294,13 +354,18 @@ impl Impact {
             contact_time,
             max_contact_force: s.contact.max_force,
             max_penetration: s.contact.max_penetration,
-            final_length: zmax - zmin + dx,
-            face_diameter: 2.0 * rmax + dx,
+            final_length: zmax - zmin,
+            face_diameter: 2.0 * rmax,
             time: s.time,
             steps: s.steps,
             particles: p.len(),
             neighbors_per_particle: s.neighbors.mean_count(),
             wall_time: self.wall_time,
+            fragments: fr.members.len(),
+            eroded_particles: fr.free.len(),
+            largest_fragment_mass: fr.largest(&p.mass).map_or(0.0, |k| {
+                fr.members[k].iter().map(|&i| p.mass[i as usize]).sum()
+            }),
         }
     }
 }

@@ -16,8 +16,10 @@
 //! Units: SI everywhere (m, s, kg, K, Pa, J, N).
 
 pub mod adhesion;
+pub mod bench;
 pub mod capi;
 pub mod contact;
+pub mod deposition;
 pub mod error;
 pub mod impact;
 pub mod master;
@@ -26,6 +28,7 @@ pub mod outcome;
 pub mod scene;
 pub mod solver;
 pub mod sph;
+pub mod study;
 pub mod sweep;
 pub mod vtk;
 

@@ -63,6 +63,24 @@ enum Command {
         #[arg(long, default_value = "sweep.png")]
         png: PathBuf,
     },
+    /// Critical diameter at the scene's velocity and temperature: bisection in log d between
+    /// a diameter that sticks and one that rebounds.
+    Critical {
+        #[command(flatten)]
+        scene: SceneArgs,
+        /// Diameter that sticks, m.
+        #[arg(long, default_value_t = 5e-6)]
+        lo: f64,
+        /// Diameter that rebounds, m.
+        #[arg(long, default_value_t = 50e-6)]
+        hi: f64,
+        /// Stop when the bracket's ratio is below 1 + TOL (dimensionless).
+        #[arg(long, default_value_t = 0.02)]
+        tol: f64,
+        /// Print one JSON object (stuck, rebounded, estimate in m; runs) on stdout.
+        #[arg(long)]
+        json: bool,
+    },
     /// Compare Lagrange-multiplier and penalty contact on a scene: a markdown table of max
     /// penetration, energy error, rebound velocity and time per step.
     CompareContact {
@@ -84,7 +102,13 @@ enum Command {
     },
     /// Run an FMI 2.0 co-simulation FMU with the built-in master (libloading).
     Cosim(coldspray::master::CosimArgs),
-    /// Time a fixed number of steps: µs per particle-step (threads from RAYON_NUM_THREADS).
+    /// Deposition efficiency of a powder: a size distribution (log-normal d50 m and σ_g, or a
+    /// CSV), impact velocity and temperature vs diameter (power law or a CSV), one impact per
+    /// size class; prints the DE, writes a CSV and a PNG.
+    Deposition(coldspray::deposition::DepositionArgs),
+    /// Time a fixed number of steps: µs per particle-step and the share of each stage (threads
+    /// from RAYON_NUM_THREADS, or one run per count of --threads with the speed-up), and with
+    /// --scaling the wall time of one full impact per resolution and its exponent in N.
     Bench {
         #[command(flatten)]
         scene: SceneArgs,
@@ -94,6 +118,48 @@ enum Command {
         /// Print one JSON object on stdout.
         #[arg(long)]
         json: bool,
+        /// Thread counts, e.g. `1,2`: the bench runs once per count in its own thread pool.
+        #[arg(long, value_name = "N1,N2,...")]
+        threads: Option<String>,
+        /// `default` (the scene as given) or `lammps` (Cu sphere on a Cu plate, both TLSPH,
+        /// penalty contact, no heating/damage/adhesion; ≈ 28 neighbours per particle).
+        #[arg(long, default_value = "default")]
+        case: String,
+        /// Resolutions (particles per diameter), e.g. `8,12,16`: time one full impact at each
+        /// and fit wall time ∝ N^k.
+        #[arg(long, value_name = "R1,R2,...")]
+        scaling: Option<String>,
+    },
+    /// What accuracy costs: a ladder of resolutions × both contact methods × CFL numbers, the
+    /// error of each run against Hertz, the Taylor bar or a Richardson extrapolation; writes
+    /// study.csv, study.md and study_<case>.png (error vs wall time) into --output-dir.
+    Study {
+        #[command(flatten)]
+        scene: SceneArgs,
+        /// Short ladders (a few minutes for --case all).
+        #[arg(long)]
+        quick: bool,
+        /// default (SCENE, adhesion off), hertz, taylor or all.
+        #[arg(long, default_value = "default")]
+        case: String,
+        /// Output directory (created if missing).
+        #[arg(long, default_value = "study", value_name = "DIR")]
+        output_dir: PathBuf,
+        /// Replace every case's ladder (particles per diameter), e.g. `8,12,16`.
+        #[arg(long, value_name = "R1,R2,...")]
+        resolutions: Option<String>,
+    },
+    /// What switching effects off saves: µs per particle-step with each effect flipped
+    /// (substrate rigid/sph, thermal, damage, adhesion, plasticity, strain rate), as markdown.
+    Effects {
+        #[command(flatten)]
+        scene: SceneArgs,
+        /// Steps to time per row (after 10 warm-up steps).
+        #[arg(long, default_value_t = 200)]
+        steps: u64,
+        /// Also write the markdown table to this file.
+        #[arg(long, value_name = "FILE")]
+        output: Option<PathBuf>,
     },
 }
 
@@ -134,12 +200,57 @@ fn main() -> ExitCode {
             Err(u) => return usage(u),
         },
         Command::Cosim(args) => coldspray::master::cli::run(&args),
+        Command::Deposition(args) => {
+            let scene = SceneArgs {
+                scene: args.scene.clone(),
+                set: args.set.clone(),
+            };
+            match load_scene(&scene) {
+                Ok(s) => coldspray::deposition::run_cli(&s, &args),
+                Err(u) => return usage(u),
+            }
+        }
         Command::BenchFmu { fmu, scene, step } => match load_scene(&scene) {
             Ok(s) => bench_fmu(&fmu, &s, step),
             Err(u) => return usage(u),
         },
         Command::CompareContact { scene } => match load_scene(&scene) {
             Ok(s) => compare_contact(&s),
+            Err(u) => return usage(u),
+        },
+        Command::Critical {
+            scene,
+            lo,
+            hi,
+            tol,
+            json,
+        } => match load_scene(&scene) {
+            Ok(s) => {
+                let r = coldspray::sweep::critical_diameter(&s, lo, hi, tol, &mut |d, o| {
+                    eprintln!("  d = {:.4} µm: {}", d * 1e6, o.as_str());
+                });
+                match r {
+                    Ok(c) if json => {
+                        println!("{}", serde_json::to_string(&c).unwrap_or_default());
+                        Ok(())
+                    }
+                    Ok(c) => {
+                        println!(
+                            "critical diameter at {} m/s: {:.4} µm (sticks at {:.4} µm, rebounds at {:.4} µm; {} impacts)",
+                            s.particle.velocity,
+                            c.estimate * 1e6,
+                            c.stuck * 1e6,
+                            c.rebounded * 1e6,
+                            c.runs.len()
+                        );
+                        Ok(())
+                    }
+                    Err(e @ coldspray::Error::InvalidArgument { .. }) => {
+                        return usage(Usage(e.to_string()))
+                    }
+                    Err(e) => Err(e.into()),
+                }
+            }
             Err(u) => return usage(u),
         },
         Command::Sweep {
@@ -153,10 +264,54 @@ fn main() -> ExitCode {
             (Ok(s), Ok(axes)) => run_sweep(&s, &axes, &output, &png),
             (Err(u), _) | (_, Err(u)) => return usage(u),
         },
-        Command::Bench { scene, steps, json } => match load_scene(&scene) {
-            Ok(s) => run_bench(&s, steps, json),
-            Err(u) => return usage(u),
-        },
+        Command::Bench {
+            scene,
+            steps,
+            json,
+            threads,
+            case,
+            scaling,
+        } => coldspray::bench::bench_command(&coldspray::bench::BenchOptions {
+            scene: scene.scene,
+            sets: scene.set,
+            steps,
+            json,
+            threads,
+            case,
+            scaling,
+        })
+        .map(|_| ())
+        .map_err(anyhow::Error::from),
+        Command::Study {
+            scene,
+            quick,
+            case,
+            output_dir,
+            resolutions,
+        } => coldspray::study::Case::parse_list(&case)
+            .and_then(|cases| {
+                let resolutions = resolutions
+                    .as_deref()
+                    .map(coldspray::study::parse_resolutions)
+                    .transpose()?;
+                coldspray::study::command(&coldspray::study::StudyOptions {
+                    scene: scene.scene,
+                    sets: scene.set,
+                    quick,
+                    cases,
+                    output_dir,
+                    resolutions,
+                })
+            })
+            .map(|_| ())
+            .map_err(anyhow::Error::from),
+        Command::Effects {
+            scene,
+            steps,
+            output,
+        } => coldspray::bench::effects_command(scene.scene, &scene.set, steps, output)
+            .map(|_| ())
+            .map_err(anyhow::Error::from),
     };
     match r {
         Ok(()) => ExitCode::SUCCESS,
@@ -242,67 +397,6 @@ fn run_impact(scene: &Scene, json: bool, vtk: Option<PathBuf>, frames: usize) ->
             out.final_length, out.face_diameter
         );
         println!("simulated             {:.3} ns in {} steps, {} particles, {:.1} neighbours each, {:.2} s wall", out.time * 1e9, out.steps, out.particles, out.neighbors_per_particle, out.wall_time);
-    }
-    Ok(())
-}
-
-fn run_bench(scene: &Scene, steps: u64, json: bool) -> Result<()> {
-    let mut scene = scene.clone();
-    // Benchmarks time steps, not outcomes: never stop early on a decision.
-    scene.numerics.end_time = f64::MAX / 4.0;
-    let mut solver = coldspray::solver::Solver::new(&scene)?;
-    for _ in 0..10 {
-        solver.advance()?;
-    }
-    solver.stage_times = Default::default();
-    let t0 = std::time::Instant::now();
-    for _ in 0..steps {
-        solver.advance()?;
-    }
-    let secs = t0.elapsed().as_secs_f64();
-    let n = solver.len();
-    let us = secs * 1e6 / (n as f64 * steps as f64);
-    let threads = rayon::current_num_threads();
-    let nb = solver.neighbors.mean_count();
-    let st = solver.stage_times;
-    let tot = st.total().max(1e-300);
-    let shares = serde_json::json!({
-        "stress": st.stress / tot,
-        "forces": st.forces / tot,
-        "external": st.external / tot,
-        "contact": st.contact / tot,
-        "integrate": st.integrate / tot,
-        "stats": st.stats / tot,
-    });
-    if json {
-        println!(
-            "{}",
-            serde_json::json!({
-                "particles": n,
-                "steps": steps,
-                "neighbors_per_particle": nb,
-                "threads": threads,
-                "us_per_particle_step": us,
-                "wall_time": secs,
-                "stage_share": shares,
-            })
-        );
-    } else {
-        println!("particles               {n}");
-        println!("steps                   {steps}");
-        println!("neighbours per particle {nb:.1}");
-        println!("threads                 {threads}");
-        println!("µs per particle-step    {us:.4}");
-        println!("particle-steps per s    {:.3e}", 1.0 / (us * 1e-6));
-        println!(
-            "stage shares            stress {:.1} %, forces {:.1} %, external {:.1} %, contact {:.1} %, integrate {:.1} %, stats {:.1} %",
-            100.0 * st.stress / tot,
-            100.0 * st.forces / tot,
-            100.0 * st.external / tot,
-            100.0 * st.contact / tot,
-            100.0 * st.integrate / tot,
-            100.0 * st.stats / tot
-        );
     }
     Ok(())
 }

@@ -222,10 +222,70 @@ impl Default for AdhesionSpec {
     }
 }
 
+/// Accuracy preset (`numerics.accuracy`): a named resolution and Courant number. The error
+/// and the time each buys are measured by `coldspray study` (README, "What accuracy costs").
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Accuracy {
+    /// Coarse and fast: parameter sweeps that only need the outcome.
+    Draft,
+    /// The default trade-off: design studies.
+    Standard,
+    /// Validation runs.
+    Fine,
+}
+
+impl Accuracy {
+    /// All presets, coarsest first.
+    pub const ALL: [Accuracy; 3] = [Accuracy::Draft, Accuracy::Standard, Accuracy::Fine];
+
+    /// (resolution in particles per diameter, Courant number) of the preset.
+    pub fn numerics(self) -> (u32, f64) {
+        match self {
+            Accuracy::Draft => (8, 0.5),
+            Accuracy::Standard => (12, 0.3),
+            Accuracy::Fine => (20, 0.3),
+        }
+    }
+
+    /// The preset's name as written in a scene.
+    pub fn name(self) -> &'static str {
+        match self {
+            Accuracy::Draft => "draft",
+            Accuracy::Standard => "standard",
+            Accuracy::Fine => "fine",
+        }
+    }
+
+    /// The preset called `name`.
+    pub fn from_name(name: &str) -> Option<Accuracy> {
+        Accuracy::ALL.into_iter().find(|a| a.name() == name)
+    }
+}
+
+/// Hourglass control of plastically deforming pairs (`numerics.hourglass_plastic`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum HourglassForm {
+    /// Ganzenmüller's stiffness form (scaled with Young's modulus) on every pair.
+    #[default]
+    Stiffness,
+    /// Viscous form on pairs with plastic strain above 1e-3 (as LAMMPS MACHDYN's smd/tlsph):
+    /// no elastic stiffness against plastic flow. For large-strain flow (the Taylor bar).
+    Viscous,
+}
+
 /// `[numerics]`: discretisation.
+///
+/// `accuracy` is a shorthand for `resolution` and `cfl` ([`Accuracy::numerics`]): in a scene
+/// file, `resolution` or `cfl` written beside it in `[numerics]` win over the preset; with
+/// `--set` (and the FMU parameter `accuracy`) the later setting wins.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Numerics {
+    /// Accuracy preset ("draft" | "standard" | "fine"); absent: resolution and cfl as given.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub accuracy: Option<Accuracy>,
     /// Particles across the projectile diameter (dimensionless), 4..=200.
     pub resolution: u32,
     /// Courant number (dimensionless), (0, 1].
@@ -234,6 +294,8 @@ pub struct Numerics {
     pub end_time: f64,
     /// Hourglass-control coefficient (dimensionless).
     pub hourglass: f64,
+    /// Hourglass form on plastic pairs: "stiffness" (default) or "viscous".
+    pub hourglass_plastic: HourglassForm,
     /// Linear artificial-viscosity coefficient Q1 (dimensionless).
     pub viscosity_linear: f64,
     /// Quadratic artificial-viscosity coefficient Q2 (dimensionless).
@@ -243,10 +305,12 @@ pub struct Numerics {
 impl Default for Numerics {
     fn default() -> Self {
         Numerics {
+            accuracy: None,
             resolution: 12,
             cfl: 0.3,
             end_time: 300e-9,
             hourglass: 3.0,
+            hourglass_plastic: HourglassForm::Stiffness,
             viscosity_linear: 0.2,
             viscosity_quadratic: 0.5,
         }
@@ -298,7 +362,36 @@ impl Scene {
     /// Parses a scene from TOML text without validating it. Unknown keys and wrong types are
     /// rejected ([`Error::Parse`], toml's message, which names the key and the line).
     pub fn parse_toml_str(text: &str) -> Result<Scene, Error> {
-        toml::from_str(text).map_err(|e| Error::Parse(e.to_string().trim_end().to_string()))
+        let mut scene: Scene =
+            toml::from_str(text).map_err(|e| Error::Parse(e.to_string().trim_end().to_string()))?;
+        if let Some(a) = scene.numerics.accuracy {
+            // The preset fills what the [numerics] table does not say explicitly.
+            let table: toml::Table = toml::from_str(text)
+                .map_err(|e| Error::Parse(e.to_string().trim_end().to_string()))?;
+            let given = |key: &str| {
+                table
+                    .get("numerics")
+                    .and_then(|n| n.as_table())
+                    .is_some_and(|n| n.contains_key(key))
+            };
+            let (res, cfl) = a.numerics();
+            if !given("resolution") {
+                scene.numerics.resolution = res;
+            }
+            if !given("cfl") {
+                scene.numerics.cfl = cfl;
+            }
+        }
+        Ok(scene)
+    }
+
+    /// Applies an accuracy preset: sets `numerics.accuracy`, `numerics.resolution` and
+    /// `numerics.cfl`.
+    pub fn apply_accuracy(&mut self, a: Accuracy) {
+        let (res, cfl) = a.numerics();
+        self.numerics.accuracy = Some(a);
+        self.numerics.resolution = res;
+        self.numerics.cfl = cfl;
     }
 
     /// Parses and validates a scene from TOML text.
@@ -378,6 +471,11 @@ impl Scene {
                 )
             })?;
         *self = scene;
+        if parts == ["numerics", "accuracy"] {
+            if let Some(a) = self.numerics.accuracy {
+                self.apply_accuracy(a);
+            }
+        }
         Ok(())
     }
 
@@ -624,6 +722,38 @@ fn check_temperature(field: &str, t: f64, mat: &Material) -> Result<(), Error> {
 
 #[cfg(test)]
 mod tests {
+    /// A preset sets resolution and cfl; keys written beside it win; a later --set wins; an
+    /// unknown preset is refused naming the key and the allowed names; a scene round-trips.
+    #[test]
+    fn accuracy_presets() {
+        let s = Scene::from_toml_str("[numerics]\naccuracy = \"draft\"\n").unwrap();
+        assert_eq!(s.numerics.accuracy, Some(Accuracy::Draft));
+        assert_eq!(
+            (s.numerics.resolution, s.numerics.cfl),
+            Accuracy::Draft.numerics()
+        );
+        let s = Scene::from_toml_str("[numerics]\naccuracy = \"fine\"\nresolution = 9\n").unwrap();
+        assert_eq!(s.numerics.resolution, 9);
+        assert_eq!(s.numerics.cfl, Accuracy::Fine.numerics().1);
+        let back = Scene::parse_toml_str(&s.to_toml_string().unwrap()).unwrap();
+        assert_eq!(back, s);
+        let mut s = Scene::default_scene();
+        s.set("numerics.accuracy", "fine").unwrap();
+        assert_eq!(s.numerics.resolution, Accuracy::Fine.numerics().0);
+        s.set("numerics.resolution", "10").unwrap();
+        assert_eq!(s.numerics.resolution, 10);
+        let before = s.clone();
+        let e = s.set("numerics.accuracy", "ultra").unwrap_err().to_string();
+        assert!(
+            e.contains("numerics.accuracy") && e.contains("standard"),
+            "{e}"
+        );
+        assert_eq!(s, before);
+        for a in Accuracy::ALL {
+            assert_eq!(Accuracy::from_name(a.name()), Some(a));
+        }
+    }
+
     use super::*;
 
     /// The field an [`Error::InvalidScene`] names (panics on any other error, in tests only).

@@ -192,6 +192,10 @@ pub const MIN_DT_FRACTION: f64 = 0.01;
 /// Particles that may be eroded in one step to restore the time step.
 pub const MAX_DT_EROSIONS: usize = 16;
 
+/// A particle left with fewer intact neighbour pairs than this by erosion is eroded too: its
+/// corrected gradient no longer spans 3D (a cubic lattice corner has 7 of 26 nearest sites).
+pub const MIN_INTACT_PAIRS: usize = 6;
+
 /// The run stops with a numerical failure when the energy ledger is off by more than this
 /// fraction of the initial energy (or is not finite): the solution is no longer physics.
 pub const MAX_ENERGY_ERROR: f64 = 0.5;
@@ -381,6 +385,8 @@ impl Solver {
             h: 0.5 * SUPPORT_FACTOR * dx,
             cfl: scene.numerics.cfl,
             damage_model: scene.damage.model,
+            hourglass_viscous_plastic: scene.numerics.hourglass_plastic
+                == crate::scene::HourglassForm::Viscous,
         };
         let vmax = scene.particle.velocity;
         let cmax = bodies.iter().map(|b| b.wave_speed).fold(0.0, f64::max);
@@ -510,7 +516,7 @@ impl Solver {
 
     fn force_pass(&mut self) -> tlsph::ForceSums {
         tlsph::force_pass(
-            self.kernel.damage,
+            self.kernel,
             &self.particles,
             &self.neighbors,
             &self.bodies,
@@ -635,31 +641,61 @@ impl Solver {
         }
     }
 
-    /// Detaches particle i (distortion out of range): no stress, no pair forces.
-    fn erode(&mut self, i: usize) {
-        let p = &mut self.particles;
-        p.eroded[i] = true;
-        p.dev_stress[i] = M3::zeros();
-        p.pressure[i] = 0.0;
-        p.pk1[i] = M3::zeros();
-        p.pk1_kinv_t[i] = M3::zeros();
-        let affected: Vec<usize> = self
-            .neighbors
-            .range(i)
-            .map(|q| self.neighbors.index[q] as usize)
-            .collect();
-        self.neighbors.detach(i, &p.x0);
-        // The neighbours' gradients changed: restart their F from the current positions with the
-        // new gradients, so that the next increment ΔF carries no jump (the stress history stays).
-        for j in affected {
-            let mut f = M3::zeros();
-            for q in self.neighbors.range(j) {
-                let k = self.neighbors.index[q] as usize;
-                f += (p.x[k] - p.x[j]) * self.neighbors.grad_corr[q].transpose();
+    /// Detaches particle i (distortion out of range, or failed by damage): no stress, no pair
+    /// forces; it goes on as a free point mass with its momentum and leaves the contact
+    /// surfaces. A neighbour left with fewer than [`MIN_INTACT_PAIRS`] intact pairs cannot
+    /// define a 3D deformation gradient any more and is eroded too (cascade). Idempotent.
+    fn erode(&mut self, first: usize) {
+        let mut stack = vec![first];
+        while let Some(i) = stack.pop() {
+            let p = &mut self.particles;
+            if p.eroded[i] {
+                continue;
             }
-            p.def_grad[j] = f;
+            p.eroded[i] = true;
+            p.dev_stress[i] = M3::zeros();
+            p.pressure[i] = 0.0;
+            p.pk1[i] = M3::zeros();
+            p.pk1_kinv_t[i] = M3::zeros();
+            let affected: Vec<usize> = self
+                .neighbors
+                .range(i)
+                .filter(|&q| self.neighbors.w[q] != 0.0)
+                .map(|q| self.neighbors.index[q] as usize)
+                .collect();
+            self.neighbors.detach(i, &p.x0);
+            // The neighbours' gradients changed: restart their F from the current positions
+            // with the new gradients, so that the next increment ΔF carries no jump (the stress
+            // history stays).
+            for j in affected {
+                if p.eroded[j] {
+                    continue;
+                }
+                let mut f = M3::zeros();
+                let mut intact = 0;
+                for q in self.neighbors.range(j) {
+                    if self.neighbors.w[q] != 0.0 {
+                        intact += 1;
+                    }
+                    let k = self.neighbors.index[q] as usize;
+                    f += (p.x[k] - p.x[j]) * self.neighbors.grad_corr[q].transpose();
+                }
+                p.def_grad[j] = f;
+                // P K⁻ᵀ with the re-corrected K (the force pass reads it before the next
+                // stress pass)
+                p.pk1_kinv_t[j] = p.pk1[j] * self.neighbors.kinv_t[j];
+                if intact < MIN_INTACT_PAIRS {
+                    stack.push(j);
+                }
+            }
+            // A free point mass does not touch the bodies any more (its pinball would only
+            // pile redundant contact rows on the exposed surface).
+            self.projectile_surface.retain(|&a| a as usize != i);
+            if let Substrate::Sph { surface } = &mut self.substrate {
+                surface.retain(|&b| b as usize != i);
+            }
+            self.eroded_count += 1;
         }
-        self.eroded_count += 1;
     }
 
     /// Unbroken adhesion links.

@@ -105,6 +105,90 @@ pub fn run(base: &Scene, axes: &[Axis], progress: &(dyn Fn() + Sync)) -> Result<
         .collect())
 }
 
+/// Bracket of the critical diameter found by [`critical_diameter`].
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct Critical {
+    /// Largest diameter seen to stick, m.
+    pub stuck: f64,
+    /// Smallest diameter seen to rebound, m.
+    pub rebounded: f64,
+    /// Geometric midpoint of the bracket, m.
+    pub estimate: f64,
+    /// Every impact run: (diameter m, outcome, wall time s).
+    pub runs: Vec<(f64, Outcome, f64)>,
+}
+
+/// Critical diameter of a scene (all its keys as given, `particle.diameter` varied) by
+/// bisection in log d between `lo` (must stick) and `hi` (must rebound, m), until the bracket's
+/// ratio is below 1 + `rel_tol`. `progress` is called after each impact. An undecided impact,
+/// or ends that do not bracket (lo rebounds or hi sticks), is an error saying so.
+pub fn critical_diameter(
+    base: &Scene,
+    lo: f64,
+    hi: f64,
+    rel_tol: f64,
+    progress: &mut dyn FnMut(f64, Outcome),
+) -> Result<Critical, Error> {
+    let bad = |name: &str, reason: String| Error::InvalidArgument {
+        name: name.to_string(),
+        reason,
+    };
+    if !(lo.is_finite() && hi.is_finite() && lo > 0.0 && hi > lo) {
+        return Err(bad(
+            "--lo/--hi",
+            format!("need 0 < lo < hi, got {lo:e} and {hi:e} m"),
+        ));
+    }
+    if !(rel_tol.is_finite() && rel_tol > 0.0) {
+        return Err(bad("--tol", format!("must be > 0, got {rel_tol}")));
+    }
+    let mut runs = Vec::new();
+    let mut outcome_at = |d: f64, runs: &mut Vec<(f64, Outcome, f64)>| -> Result<Outcome, Error> {
+        let mut s = base.clone();
+        s.set("particle.diameter", &format!("{d:e}"))?;
+        s.validate()?;
+        let o = Impact::new(&s)?.run()?;
+        runs.push((d, o.outcome, o.wall_time));
+        progress(d, o.outcome);
+        match o.outcome {
+            Outcome::Undecided => Err(bad(
+                "particle.diameter",
+                format!(
+                    "the impact at {d:e} m is undecided at numerics.end_time = {:e} s; raise it",
+                    s.numerics.end_time
+                ),
+            )),
+            o => Ok(o),
+        }
+    };
+    if outcome_at(lo, &mut runs)? != Outcome::Stuck {
+        return Err(bad(
+            "--lo",
+            format!("a {lo:e} m particle rebounds: lower --lo"),
+        ));
+    }
+    if outcome_at(hi, &mut runs)? != Outcome::Rebounded {
+        return Err(bad(
+            "--hi",
+            format!("a {hi:e} m particle sticks: raise --hi"),
+        ));
+    }
+    let (mut a, mut b) = (lo, hi);
+    while b / a > 1.0 + rel_tol {
+        let m = (a * b).sqrt();
+        match outcome_at(m, &mut runs)? {
+            Outcome::Stuck => a = m,
+            _ => b = m,
+        }
+    }
+    Ok(Critical {
+        stuck: a,
+        rebounded: b,
+        estimate: (a * b).sqrt(),
+        runs,
+    })
+}
+
 /// CSV of a sweep: the swept keys, then outcome and the main outputs (SI units).
 pub fn to_csv(axes: &[Axis], points: &[Point]) -> String {
     let mut s = String::new();

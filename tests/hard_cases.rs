@@ -132,8 +132,8 @@ fn bit_identical_across_thread_counts() {
 }
 
 /// A run that cannot be sound stops with a clear numerical failure naming the time and the
-/// particle, instead of returning NaN: ductile damage at 1000 m/s currently ends this way (the
-/// damaged rim is not yet stable; see the README's status).
+/// particle instead of returning NaN; a run that returns is sound (energy ≤ 5 %, finite). Lemaitre
+/// damage at 1000 m/s used to end with the failure; since failed particles are eroded it returns.
 #[test]
 fn unsound_run_stops_with_a_named_failure() {
     let mut s = Scene::default_scene();
@@ -156,4 +156,166 @@ fn unsound_run_stops_with_a_named_failure() {
         }
         Err(e) => panic!("unexpected error kind: {e}"),
     }
+}
+
+/// A damage scene at resolution 8: the run must return (no time-step collapse: the solver
+/// stops with a numerical failure below 1 % of the initial step, and on a lost energy
+/// balance), with no NaN or infinity in the outputs or the state, an energy error ≤ 5 %, and
+/// fragment bookkeeping that accounts for the whole particle: the masses of all fragments plus
+/// the free (eroded) particles sum to the projectile mass to 1e-12 relative.
+fn damaged(model: &str, velocity: &str) -> (coldspray::Outputs, Impact) {
+    let set = [
+        ("effects.damage", "true"),
+        ("damage.model", model),
+        ("particle.velocity", velocity),
+    ];
+    let mut s = Scene::default_scene();
+    s.numerics.resolution = 8;
+    // 150 ns: the impact and the fragmentation are over (≈ 15 transit times of the particle)
+    s.numerics.end_time = 1.5e-7;
+    for (k, v) in set {
+        s.set(k, v).unwrap();
+    }
+    s.validate().unwrap();
+    let mut imp = Impact::new(&s).unwrap();
+    let o = imp
+        .run()
+        .unwrap_or_else(|e| panic!("{set:?}: the run failed: {e}"));
+    let v = serde_json::to_value(&o).unwrap();
+    for (k, x) in v.as_object().unwrap() {
+        if let Some(f) = x.as_f64() {
+            assert!(f.is_finite(), "{set:?}: output {k} = {f}");
+        }
+    }
+    let sv = imp.solver();
+    let p = &sv.particles;
+    assert!(
+        p.x.iter()
+            .chain(&p.v)
+            .all(|x| x.iter().all(|c| c.is_finite()))
+            && p.pressure.iter().all(|x| x.is_finite())
+            && p.def_grad.iter().all(|f| f.iter().all(|c| c.is_finite())),
+        "{set:?}: non-finite state"
+    );
+    assert!(
+        sv.dt >= 0.01 * sv.dt0,
+        "{set:?}: time step {} of {}",
+        sv.dt,
+        sv.dt0
+    );
+    assert!(
+        o.energy_error <= 0.05,
+        "{set:?}: energy error {}",
+        o.energy_error
+    );
+    // Fragment bookkeeping.
+    let np = sv.n_projectile;
+    let fr = sv.neighbors.fragments(np, &p.eroded);
+    assert_eq!(fr.members.len(), o.fragments);
+    assert_eq!(fr.free.len(), o.eroded_particles);
+    let total: f64 = p.mass[..np].iter().sum();
+    let parts: f64 = fr
+        .members
+        .iter()
+        .flatten()
+        .chain(&fr.free)
+        .map(|&i| p.mass[i as usize])
+        .sum();
+    assert!(
+        ((parts - total) / total).abs() <= 1e-12,
+        "{set:?}: fragments {parts} kg vs particle {total} kg"
+    );
+    let largest = fr
+        .members
+        .iter()
+        .map(|m| m.iter().map(|&i| p.mass[i as usize]).sum::<f64>())
+        .fold(0.0, f64::max);
+    assert_eq!(largest, o.largest_fragment_mass);
+    // Every free particle is eroded or bondless; every eroded one is free.
+    for i in 0..np {
+        if p.eroded[i] {
+            assert!(fr.free.contains(&(i as u32)));
+        }
+    }
+    eprintln!(
+        "{model} {velocity} m/s: outcome {:?}, energy error {:.2e}, fragments {}, free {}, \
+         largest {:.3e} kg of {:.3e} kg, hourglass {:.3e} of E0, steps {}, wall {:.1} s",
+        o.outcome,
+        o.energy_error,
+        o.fragments,
+        o.eroded_particles,
+        o.largest_fragment_mass,
+        total,
+        sv.ledger.hourglass_dissipated / sv.ledger.initial,
+        o.steps,
+        o.wall_time
+    );
+    (o, imp)
+}
+
+/// A brittle particle (Rankine crack-band damage, spall on hydrostatic tension) at 600 m/s: it
+/// may fragment; fragments are tracked (failed particles are eroded, counted as free, and
+/// fragment masses + free masses = particle mass) and nothing explodes (no NaN, energy ≤ 5 %,
+/// no time-step collapse, particle speeds stay below 2 × the impact speed).
+/// NOT YET CHECKED: a decided outcome (the run ends undecided; see the report).
+#[test]
+fn brittle_particle_at_600_m_s() {
+    let (o, imp) = damaged("brittle", "600");
+    assert!(
+        o.eroded_particles > 0,
+        "a brittle particle at 600 m/s fails somewhere"
+    );
+    let p = &imp.solver().particles;
+    let vmax = p.v.iter().map(|v| v.norm()).fold(0.0, f64::max);
+    assert!(vmax < 2.0 * 600.0, "speed {vmax} m/s: something exploded");
+}
+
+/// Ductile damage (Johnson-Cook failure strain and Lemaitre) at 1000 m/s: damaged particles lose
+/// strength (damage reaches failure, D = 1, somewhere) without hourglass blow-up: the energy
+/// removed by hourglass control stays below 10 % of the impact energy (it is a correction of
+/// the zero-energy modes, which the plastic work — tens of % of E0 — must dominate; a blow-up
+/// shows as hourglass work of the order of E0 or more). Particle speeds stay below 2 × the
+/// impact speed. NOT YET CHECKED: a decided outcome (the run ends undecided; see the report).
+#[test]
+fn ductile_damage_at_1000_m_s() {
+    for model in ["johnson-cook", "lemaitre"] {
+        let (o, imp) = damaged(model, "1000");
+        let sv = imp.solver();
+        let d = sv.particles.effects.damage.as_ref().unwrap();
+        assert!(d.iter().any(|&x| x >= 1.0), "{model}: no particle failed");
+        let hg = sv.ledger.hourglass_dissipated / sv.ledger.initial;
+        assert!(hg.abs() <= 0.10, "{model}: hourglass share {hg}");
+        let vmax = sv.particles.v.iter().map(|v| v.norm()).fold(0.0, f64::max);
+        assert!(vmax < 2.0 * 1000.0, "{model}: speed {vmax} m/s");
+        assert!(o.plastic_work > 0.0);
+    }
+}
+
+/// Output files are written atomically (issue 6): a writer that fails midway leaves neither the
+/// final name nor the temporary file, and an existing file under the final name is unchanged;
+/// a writer that succeeds produces the complete content under the final name only.
+#[test]
+fn output_files_are_written_atomically() {
+    use std::io::Write;
+    let dir = std::env::temp_dir().join(format!("coldspray-atomic-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("out.csv");
+    let partial = dir.join("out.csv.partial");
+    let _ = std::fs::remove_file(&path);
+    let fail = |w: &mut dyn Write| -> std::io::Result<()> {
+        w.write_all(b"a,b\n1,2\n")?;
+        Err(std::io::Error::other("interrupted"))
+    };
+    assert!(coldspray::vtk::write_atomic_with(&path, fail).is_err());
+    assert!(!path.exists(), "a truncated file under the final name");
+    assert!(!partial.exists(), "the partial file was left behind");
+    coldspray::vtk::write_atomic_with(&path, |w| w.write_all(b"old\n")).unwrap();
+    assert!(coldspray::vtk::write_atomic_with(&path, fail).is_err());
+    assert_eq!(std::fs::read(&path).unwrap(), b"old\n");
+    assert!(!partial.exists());
+    let big: Vec<u8> = (0..200_000u32).flat_map(|i| i.to_le_bytes()).collect();
+    coldspray::vtk::write_atomic(&path, &big).unwrap();
+    assert_eq!(std::fs::read(&path).unwrap(), big);
+    assert!(!partial.exists());
+    std::fs::remove_dir_all(&dir).unwrap();
 }

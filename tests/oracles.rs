@@ -163,11 +163,10 @@ fn default_scene_without_adhesion_rebounds_with_thornton_restitution() {
 }
 
 /// Taylor bar (physics.md §5, DynELA vs Abaqus code-to-code reference): 42CrMo4, L0 = 32.4 mm,
-/// R0 = 3.2 mm, 287 m/s on a frictionless rigid wall: final length 26.52–26.56 mm; impact-face
-/// diameter 11.15–11.22 mm. At resolution 10 (≈ 15 s here) the final length is within 2 % (the
-/// issue's tolerance); the face diameter is 19 % small (the issue asks 5 %: not yet met, the
-/// mushroom edge is under-resolved at 10 particles across), asserted within 25 % as a
-/// regression bound.
+/// R0 = 3.2 mm, 287 m/s on a frictionless rigid wall: final length 26.52–26.56 mm (tolerance
+/// 2 %, the issue's); impact-face diameter 11.15–11.22 mm (tolerance 5 %, the issue's). Scene
+/// `examples/taylor_bar.toml`: resolution 14 (≈ 11 000 particles), no artificial viscosity,
+/// hourglass 1.0. Extents are particle centres plus half a spacing mapped by each particle's F.
 #[test]
 fn taylor_bar_42crmo4() {
     let s = Scene::from_path(std::path::Path::new("examples/taylor_bar.toml")).unwrap();
@@ -179,7 +178,7 @@ fn taylor_bar_42crmo4() {
         o.final_length
     );
     assert!(
-        (o.face_diameter / 11.18e-3 - 1.0).abs() < 0.25,
+        (o.face_diameter / 11.18e-3 - 1.0).abs() < 0.05,
         "face diameter {} m",
         o.face_diameter
     );

@@ -85,7 +85,7 @@ fn scene_edits_never_panic() {
         let mut s = Scene::default_scene();
         for _ in 0..3 {
             let key = *rng.pick(KEYS);
-            let value = if rng.next() % 2 == 0 {
+            let value = if rng.next().is_multiple_of(2) {
                 format!("{}", rng.float())
             } else {
                 rng.pick(&words).to_string()

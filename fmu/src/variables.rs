@@ -3,7 +3,7 @@
 //! types: inputs 1.., outputs 10.., parameters 100...
 
 use crate::model::{Data, ParticleInputs};
-use coldspray::scene::{ContactMethod, Scene, SubstrateKind};
+use coldspray::scene::{Accuracy, ContactMethod, Scene, SubstrateKind};
 use coldspray::Outcome;
 
 /// The GUID of this FMU's interface. Change it whenever the variable table changes.
@@ -353,6 +353,21 @@ pub static VARIABLES: &[Variable] = &[
         Access::Str {
             get: |d| d.scene_text.clone(),
             set: Some(|d, s| { d.scene_text = s.to_string(); Ok(()) }),
+        }),
+    var!(115, "accuracy", PARAM, None, Some(Start::Str("")), Some("numerics.accuracy"),
+        "Accuracy preset: \"draft\", \"standard\" or \"fine\" (sets resolution and the Courant number; empty: resolution as given); set after resolution, it wins",
+        Access::Str {
+            get: |d| d.scene.numerics.accuracy.map_or("", |a| a.name()).to_string(),
+            set: Some(|d, s| {
+                if s.is_empty() {
+                    scene_mut(d).numerics.accuracy = None;
+                    return Ok(());
+                }
+                let a = Accuracy::from_name(s)
+                    .ok_or_else(|| format!("must be \"draft\", \"standard\", \"fine\" or empty, got \"{s}\""))?;
+                scene_mut(d).apply_accuracy(a);
+                Ok(())
+            }),
         }),
 ];
 

@@ -56,6 +56,20 @@ pub struct BrittleDamage {
 /// Smallest Johnson-Cook failure strain returned (dimensionless): keeps D += Δε/ε_f finite when
 /// a parameter set extrapolates ε_f to ≤ 0 (e.g. negative D1 at high triaxiality).
 pub const MIN_FAILURE_STRAIN: f64 = 1.0e-4;
+/// Crack-closure parameter h of the Lemaitre model (dimensionless): under hydrostatic
+/// compression (σ_H < 0) micro-cracks close and the hydrostatic part of the energy release
+/// rate Y is multiplied by h (Lemaitre & Desmorat, "Engineering Damage Mechanics", Springer
+/// 2005, §1.4.3: h ≈ 0.2 for most metals). Without it the GPa impact pressures would damage
+/// compressed material faster than sheared material.
+pub const LEMAITRE_CRACK_CLOSURE: f64 = 0.2;
+/// Lowest stress triaxiality σ_H/σ_eq at which ductile damage grows: below −1/3 no void growth
+/// (Bao & Wierzbicki, "On the cut-off value of negative triaxiality for fracture", Eng. Fract.
+/// Mech. 72:1049, 2005). Applied to the Lemaitre model.
+pub const TRIAXIALITY_CUTOFF: f64 = -1.0 / 3.0;
+/// Residual stress fraction at which a brittle crack band counts as fully open: once the
+/// softened stress σ_t exp(−(ε1 − ε0)/ε_f) falls below this fraction of σ_t, D jumps to 1
+/// (the particle has failed; the last 1 % of G_f is released at once).
+pub const BRITTLE_RESIDUAL: f64 = 0.01;
 /// Triaxiality range used by [`JohnsonCookDamage::failure_strain`]: σ* is clamped to
 /// [−TRIAXIALITY_LIMIT, TRIAXIALITY_LIMIT] (pure hydrostatic states have σ* = ±∞).
 pub const TRIAXIALITY_LIMIT: f64 = 10.0;
@@ -128,6 +142,10 @@ impl LemaitreDamage {
     /// R_ν = (2/3)(1 + ν) + 3(1 − 2ν)(σ_H/σ_eq)² (ν Poisson's ratio), written without the
     /// division by σ_eq: Y = [(2/3)(1 + ν) σ_eq² + 3(1 − 2ν) σ_H²]/(2E(1 − D)²);
     /// ΔD = (Y/S)^s Δp_eff with Δp_eff the part of the increment beyond the threshold p_D.
+    /// Under compression (σ_H < 0) the hydrostatic term is multiplied by the crack-closure
+    /// parameter [`LEMAITRE_CRACK_CLOSURE`], and no damage grows below the triaxiality
+    /// [`TRIAXIALITY_CUTOFF`] (σ_H < −q_eff/3). The material fails at D ≥ D_c
+    /// ([`Self::has_failed`]).
     ///
     /// Arguments: `youngs` E (Pa), `poisson` ν, `q_eff` von Mises stress and `sigma_h`
     /// hydrostatic stress (Pa, tension positive) of the **effective (undamaged)** stress
@@ -161,8 +179,17 @@ impl LemaitreDamage {
         } else {
             (1.0 - d).clamp(0.0, 1.0)
         };
+        if sigma_h < TRIAXIALITY_CUTOFF * q_eff {
+            // below the cut-off triaxiality voids do not grow
+            return 0.0;
+        }
+        let closure = if sigma_h < 0.0 {
+            LEMAITRE_CRACK_CLOSURE
+        } else {
+            1.0
+        };
         let y = ((2.0 / 3.0) * (1.0 + poisson) * q_eff * q_eff
-            + 3.0 * (1.0 - 2.0 * poisson) * sigma_h * sigma_h)
+            + closure * 3.0 * (1.0 - 2.0 * poisson) * sigma_h * sigma_h)
             / (2.0 * youngs);
         let inc = (y / self.strength).powf(self.exponent) * dp_eff;
         if inc.is_nan() {
@@ -170,6 +197,15 @@ impl LemaitreDamage {
         } else {
             inc.clamp(0.0, room)
         }
+    }
+}
+
+impl LemaitreDamage {
+    /// True once the damage `d` reached the critical value D_c (crack initiation: the material
+    /// point carries no stress any more). A NaN damage counts as failed.
+    #[inline]
+    pub fn has_failed(&self, d: f64) -> bool {
+        !(d < self.critical)
     }
 }
 
@@ -200,7 +236,9 @@ impl BrittleDamage {
     /// usually the particle spacing). Rankine onset ε0 = σ_t/E; D = 0 for ε1 ≤ ε0, else
     /// D = 1 − (ε0/ε1) exp(−(ε1 − ε0)/ε_f) with ε_f from [`Self::softening_strain`], so the
     /// stress (1 − D) E ε1 = σ_t exp(−(ε1 − ε0)/ε_f) softens exponentially. Monotone in ε1;
-    /// the caller keeps the maximum over time (no healing). Invalid parameters give 0.
+    /// the caller keeps the maximum over time (no healing). Once the softened stress is below
+    /// [`BRITTLE_RESIDUAL`] σ_t, i.e. ε1 ≥ ε0 + ε_f ln(1/[`BRITTLE_RESIDUAL`]), D = 1 (failed).
+    /// Invalid parameters give 0.
     #[inline]
     pub fn damage(&self, max_principal_strain: f64, youngs: f64, char_length: f64) -> f64 {
         if !(youngs > 0.0) || !(self.tensile_strength > 0.0) || !(self.fracture_energy >= 0.0) {
@@ -217,6 +255,9 @@ impl BrittleDamage {
             f64::MIN_POSITIVE
         };
         let ef = self.softening_strain(youngs, h);
+        if (e1 - eps0) / ef >= -BRITTLE_RESIDUAL.ln() {
+            return 1.0;
+        }
         let d = 1.0 - (eps0 / e1) * (-(e1 - eps0) / ef).exp();
         if d.is_nan() {
             0.0
@@ -326,7 +367,9 @@ mod tests {
     fn brittle_damage_bounded_monotone_and_dissipates_g_f() {
         // Crack-band exponential softening (Bažant & Oh 1983): D = 0 up to ε0 = σ_t/E, then the
         // stress (1 − D) E ε = σ_t exp(−(ε − ε0)/ε_f) decays; D stays in [0, 1], increases with
-        // ε, and the energy per unit volume ∫σ dε equals G_f/h (tolerance 1e-4, trapezoid rule).
+        // ε, and the energy per unit volume ∫σ dε equals G_f/h less the tail cut off at failure
+        // (stress below R = 1 % of σ_t: D = 1), i.e. G_f/h − R σ_t ε_f (tolerance 1e-4,
+        // trapezoid rule).
         let bd = BrittleDamage {
             tensile_strength: 300e6,
             fracture_energy: 100.0,
@@ -351,11 +394,15 @@ mod tests {
             work += 0.5 * (s + s_prev) * (e_max / n as f64);
             s_prev = s;
         }
-        let expect = 100.0 / h;
+        let expect = 100.0 / h - BRITTLE_RESIDUAL * 300e6 * bd.softening_strain(e, h);
         assert!(
             ((work - expect) / expect).abs() < 1e-4,
             "{work} vs {expect}"
         );
+        // Failed (D = 1) exactly from ε0 + ε_f ln(1/R) on.
+        let ec = eps0 + bd.softening_strain(e, h) * (1.0 / BRITTLE_RESIDUAL).ln();
+        assert_eq!(bd.damage(ec * (1.0 + 1e-9), e, h), 1.0);
+        assert!(bd.damage(ec * (1.0 - 1e-6), e, h) < 1.0);
         // Degenerate inputs stay in range.
         for &x in &[f64::NAN, f64::INFINITY, -f64::INFINITY, 0.0, 1e300] {
             for d in [
@@ -366,5 +413,33 @@ mod tests {
                 assert!((0.0..=1.0).contains(&d), "{x} -> {d}");
             }
         }
+    }
+
+    #[test]
+    fn lemaitre_crack_closure_cutoff_and_failure() {
+        // Lemaitre quasi-unilateral damage (Lemaitre & Desmorat 2005 §1.4.3): under compression
+        // the hydrostatic part of Y is multiplied by h = 0.2; below the triaxiality −1/3 (Bao &
+        // Wierzbicki 2005) nothing grows; failure at D ≥ D_c. Tolerance 1e-12 relative.
+        let lm = LemaitreDamage {
+            strength: 1.0e6,
+            exponent: 1.0,
+            threshold: 0.0,
+            critical: 0.3,
+        };
+        let (e, nu) = (124e9, 0.34);
+        let q = 300e6;
+        let sh = -90e6; // triaxiality −0.3 > −1/3
+        let y =
+            ((2.0 / 3.0) * (1.0 + nu) * q * q + 0.2 * 3.0 * (1.0 - 2.0 * nu) * sh * sh) / (2.0 * e);
+        let inc = lm.increment(e, nu, q, sh, 0.5, 0.01, 0.0);
+        assert!((inc - y / 1e6 * 0.01).abs() <= 1e-12 * inc, "{inc}");
+        // The same magnitude in tension damages more.
+        assert!(lm.increment(e, nu, q, -sh, 0.5, 0.01, 0.0) > inc);
+        // Below the cut-off: none.
+        assert_eq!(lm.increment(e, nu, q, -101e6, 0.5, 0.01, 0.0), 0.0);
+        assert_eq!(lm.increment(e, nu, q, -1e10, 0.5, 0.01, 0.0), 0.0);
+        assert!(!lm.has_failed(0.29));
+        assert!(lm.has_failed(0.3));
+        assert!(lm.has_failed(f64::NAN));
     }
 }

@@ -193,6 +193,66 @@ impl Neighbors {
         }
     }
 
+    /// Connected components of the intact bond graph of particles `0..n` (e.g. the
+    /// projectile): a bond is a pair with a non-zero kernel weight (not detached) whose two
+    /// particles are both below `n` and not `eroded`. Union-find in index order, so the
+    /// labels are deterministic. Particles with no intact bond (eroded ones included) are
+    /// free; every other particle belongs to exactly one fragment (≥ 2 particles).
+    pub fn fragments(&self, n: usize, eroded: &[bool]) -> Fragments {
+        let n = n.min(self.start.len().saturating_sub(1)).min(eroded.len());
+        let mut parent: Vec<u32> = (0..n as u32).collect();
+        fn root(parent: &mut [u32], mut a: u32) -> u32 {
+            while parent[a as usize] != a {
+                let up = parent[parent[a as usize] as usize];
+                parent[a as usize] = up; // path halving
+                a = up;
+            }
+            a
+        }
+        let mut bonded = vec![false; n];
+        for i in 0..n {
+            if eroded[i] {
+                continue;
+            }
+            for q in self.range(i) {
+                let j = self.index[q] as usize;
+                if j >= n || eroded[j] || self.w[q] == 0.0 {
+                    continue;
+                }
+                bonded[i] = true;
+                bonded[j] = true;
+                let (a, b) = (root(&mut parent, i as u32), root(&mut parent, j as u32));
+                if a != b {
+                    // the smaller index becomes the root: labels independent of pair order
+                    let (lo, hi) = if a < b { (a, b) } else { (b, a) };
+                    parent[hi as usize] = lo;
+                }
+            }
+        }
+        let mut label = vec![u32::MAX; n];
+        let mut members: Vec<Vec<u32>> = Vec::new();
+        let mut of_root: Vec<u32> = vec![u32::MAX; n];
+        let mut free = Vec::new();
+        for i in 0..n {
+            if !bonded[i] {
+                free.push(i as u32);
+                continue;
+            }
+            let r = root(&mut parent, i as u32) as usize;
+            if of_root[r] == u32::MAX {
+                of_root[r] = members.len() as u32;
+                members.push(Vec::new());
+            }
+            label[i] = of_root[r];
+            members[of_root[r] as usize].push(i as u32);
+        }
+        Fragments {
+            label,
+            members,
+            free,
+        }
+    }
+
     fn zero_pair(&mut self, q: usize) {
         self.grad_corr[q] = V3::zeros();
         self.grad_vol[q] = V3::zeros();
@@ -214,6 +274,33 @@ impl Neighbors {
     #[inline]
     pub fn range(&self, i: usize) -> std::ops::Range<usize> {
         self.start[i] as usize..self.start[i + 1] as usize
+    }
+}
+
+/// Fragments of a body: connected components of its intact bond graph
+/// ([`Neighbors::fragments`]).
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct Fragments {
+    /// Fragment index of each particle (`u32::MAX` for a free particle).
+    pub label: Vec<u32>,
+    /// Particle indices of each fragment (each has ≥ 2), in order of their smallest index.
+    pub members: Vec<Vec<u32>>,
+    /// Free particles: eroded, or with no intact bond left.
+    pub free: Vec<u32>,
+}
+
+impl Fragments {
+    /// Index of the fragment with the largest mass (`mass` per particle, kg), the lowest index
+    /// on a tie; `None` when no fragment is left.
+    pub fn largest(&self, mass: &[f64]) -> Option<usize> {
+        let mut best: Option<(usize, f64)> = None;
+        for (k, m) in self.members.iter().enumerate() {
+            let mk: f64 = m.iter().map(|&i| mass[i as usize]).sum();
+            if best.is_none_or(|(_, b)| mk > b) {
+                best = Some((k, mk));
+            }
+        }
+        best.map(|(k, _)| k)
     }
 }
 
@@ -244,4 +331,81 @@ fn robust_inverse(k: &M3) -> M3 {
     }
     svd.pseudo_inverse(1e-6 * smax)
         .unwrap_or_else(|_| M3::zeros())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A neighbour structure with only the graph (start, index, w) filled in.
+    fn graph(n: usize, edges: &[(u32, u32)], detached: &[(u32, u32)]) -> Neighbors {
+        let mut adj: Vec<Vec<(u32, f64)>> = vec![Vec::new(); n];
+        for &(a, b) in edges {
+            let w = if detached.contains(&(a, b)) { 0.0 } else { 1.0 };
+            adj[a as usize].push((b, w));
+            adj[b as usize].push((a, w));
+        }
+        let mut start = vec![0u32];
+        let (mut index, mut w) = (Vec::new(), Vec::new());
+        for l in &mut adj {
+            l.sort_by_key(|e| e.0);
+            index.extend(l.iter().map(|e| e.0));
+            w.extend(l.iter().map(|e| e.1));
+            start.push(index.len() as u32);
+        }
+        let m = index.len();
+        Neighbors {
+            start,
+            index,
+            grad_corr: vec![V3::zeros(); m],
+            grad_vol: vec![V3::zeros(); m],
+            w,
+            dw: vec![0.0; m],
+            sum_grad_corr: vec![V3::zeros(); n],
+            kinv_t: vec![M3::zeros(); n],
+            surface: vec![false; n],
+            normal: vec![V3::zeros(); n],
+        }
+    }
+
+    #[test]
+    fn fragment_counter_on_a_synthetic_graph() {
+        // Connected components by union-find (Tarjan 1975) on a graph whose answer is known by
+        // construction: a triangle 0-1-2, a chain 3-4-5-6 cut by a detached pair (5, 6), an
+        // eroded particle 7 bonded to 8 and 9 (which stay bonded to each other), an isolated 10,
+        // and 11 bonded to 12 ≥ n (another body: ignored). Expected: fragments {0,1,2}, {3,4,5},
+        // {8,9}; free 6, 7, 10, 11. Exact.
+        let edges = [
+            (0, 1),
+            (1, 2),
+            (0, 2),
+            (3, 4),
+            (4, 5),
+            (5, 6),
+            (7, 8),
+            (7, 9),
+            (8, 9),
+            (11, 12),
+        ];
+        let nb = graph(13, &edges, &[(5, 6)]);
+        let mut eroded = vec![false; 13];
+        eroded[7] = true;
+        let f = nb.fragments(12, &eroded);
+        assert_eq!(f.members, vec![vec![0, 1, 2], vec![3, 4, 5], vec![8, 9]]);
+        assert_eq!(f.free, vec![6, 7, 10, 11]);
+        assert_eq!(f.label[4], 1);
+        assert_eq!(f.label[6], u32::MAX);
+        // Every particle is counted once.
+        let total: usize = f.members.iter().map(Vec::len).sum::<usize>() + f.free.len();
+        assert_eq!(total, 12);
+        // Largest by mass: a tie goes to the lowest index; {8, 9} when they are heavy enough.
+        let mut mass = vec![1.0; 13];
+        assert_eq!(f.largest(&mass), Some(0));
+        mass[8] = 5.0;
+        assert_eq!(f.largest(&mass), Some(2));
+        // Everything eroded: no fragment.
+        let none = nb.fragments(12, &[true; 13]);
+        assert!(none.members.is_empty() && none.free.len() == 12);
+        assert_eq!(none.largest(&mass), None);
+    }
 }

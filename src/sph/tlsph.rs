@@ -67,6 +67,8 @@ pub struct PassParams {
     pub cfl: f64,
     /// Damage model (used only when damage is compiled in).
     pub damage_model: DamageModel,
+    /// Viscous hourglass form on plastic pairs (`numerics.hourglass_plastic = "viscous"`).
+    pub hourglass_viscous_plastic: bool,
 }
 
 /// Sums of a stress pass.
@@ -251,8 +253,11 @@ fn stress_pass_impl<const PLAST: bool, const RATE: bool, const THERM: bool, cons
                 let l_dt = df * f_mid_inv;
                 let d_dt = 0.5 * (l_dt + l_dt.transpose());
                 let w_dt = 0.5 * (l_dt - l_dt.transpose());
-                // Hughes-Winget: Q = (I − ½WΔt)⁻¹ (I + ½WΔt), orthogonal for skew W.
-                let q_rot = (eye - 0.5 * w_dt).try_inverse().unwrap_or(eye) * (eye + 0.5 * w_dt);
+                // Hughes-Winget: Q = (I − A)⁻¹ (I + A), A = ½WΔt skew, orthogonal; in closed
+                // form (Cayley) Q = I + 2 (A + A²) / (1 + |a|²), a the axial vector of A.
+                let a_skew = 0.5 * w_dt;
+                let a_sq = a_skew[(2, 1)].powi(2) + a_skew[(0, 2)].powi(2) + a_skew[(1, 0)].powi(2);
+                let q_rot = eye + (2.0 / (1.0 + a_sq)) * (a_skew + a_skew * a_skew);
                 let tr = d_dt.trace();
                 let dev_d = d_dt - eye * (tr / 3.0);
                 let mut s = q_rot * *s_ref * q_rot.transpose() + 2.0 * bp.shear * dev_d;
@@ -316,6 +321,25 @@ fn stress_pass_impl<const PLAST: bool, const RATE: bool, const THERM: bool, cons
                             dx,
                         },
                     );
+                    if *d > 0.0 && j_det < 1.0 - mat.eos.compression_cap() {
+                        // a damaged particle crushed beyond the range of its equation of state
+                        // (the Hugoniot is only extrapolated there) has failed
+                        *d = 1.0;
+                    }
+                    if -pres > mat.brittle.tensile_strength {
+                        // spall: hydrostatic tension beyond the tensile strength fails the
+                        // particle whatever the damage model (plastic-strain driven models
+                        // would never fail a purely dilated particle)
+                        *d = 1.0;
+                    }
+                    if *d >= 1.0 {
+                        // Failed (D = 1): the particle's bonds break. Work of this step with
+                        // P_n+1 = 0 (trapezoid, as the kick uses), then erosion detaches it.
+                        out.stress_work += vol0[i] * 0.5 * ddot(pk_ref, &df);
+                        *f_old_ref = f_new;
+                        out.erode.push(i);
+                        continue;
+                    }
                     let keep = 1.0 - *d;
                     s_eff = s * keep;
                     if pres < 0.0 {
@@ -368,7 +392,7 @@ struct DamageInput<'a> {
     dx: f64,
 }
 
-/// Damage after this step (it never decreases; 1 = fully damaged).
+/// Damage after this step (it never decreases; 1 = failed: the particle is then eroded).
 #[inline]
 fn update_damage(d: f64, model: DamageModel, mat: &Material, s: DamageInput) -> f64 {
     let next = match model {
@@ -384,7 +408,7 @@ fn update_damage(d: f64, model: DamageModel, mat: &Material, s: DamageInput) -> 
             }
         }
         DamageModel::Lemaitre => {
-            if s.delta_eps_p > 0.0 {
+            let next = if s.delta_eps_p > 0.0 {
                 d + mat.lemaitre.increment(
                     mat.youngs_modulus,
                     mat.poisson_ratio,
@@ -396,6 +420,12 @@ fn update_damage(d: f64, model: DamageModel, mat: &Material, s: DamageInput) -> 
                 )
             } else {
                 d
+            };
+            // crack initiation at D_c: the material point has failed
+            if mat.lemaitre.has_failed(next) {
+                1.0
+            } else {
+                next
             }
         }
         DamageModel::Brittle => {
@@ -415,7 +445,7 @@ fn update_damage(d: f64, model: DamageModel, mat: &Material, s: DamageInput) -> 
 /// Runs the force pass: writes internal (stress) forces into `f_int` and hourglass + viscous
 /// forces into `f_other` (N).
 pub fn force_pass(
-    damage: bool,
+    k: Kernel,
     p: &Particles,
     nb: &Neighbors,
     bodies: &[BodyParams],
@@ -423,14 +453,23 @@ pub fn force_pass(
     f_int: &mut [V3],
     f_other: &mut [V3],
 ) -> ForceSums {
-    if damage {
-        force_pass_impl::<true>(p, nb, bodies, pp, f_int, f_other)
-    } else {
-        force_pass_impl::<false>(p, nb, bodies, pp, f_int, f_other)
+    match (k.plasticity, k.damage) {
+        (false, false) => force_pass_impl::<false, false>(p, nb, bodies, pp, f_int, f_other),
+        (false, true) => force_pass_impl::<false, true>(p, nb, bodies, pp, f_int, f_other),
+        (true, false) => force_pass_impl::<true, false>(p, nb, bodies, pp, f_int, f_other),
+        (true, true) => force_pass_impl::<true, true>(p, nb, bodies, pp, f_int, f_other),
     }
 }
 
-fn force_pass_impl<const DMG: bool>(
+/// Plastic strain above which a pair's hourglass control switches from the elastic stiffness
+/// form to the viscous form when the scene asks for it (`numerics.hourglass_plastic =
+/// "viscous"`, as LAMMPS MACHDYN's smd/tlsph always does): a stiffness scaled with Young's
+/// modulus resists plastic flow with an elastic stiffness the material no longer has, and
+/// stiffens large-strain results (Taylor bar face diameter 10.0 mm instead of 10.7 mm at
+/// resolution 14, reference 11.18 mm).
+pub const HG_PLASTIC_STRAIN: f64 = 1e-3;
+
+fn force_pass_impl<const PLAST: bool, const DMG: bool>(
     p: &Particles,
     nb: &Neighbors,
     bodies: &[BodyParams],
@@ -442,6 +481,7 @@ fn force_pass_impl<const DMG: bool>(
     let fi_s = Slots::new(f_int);
     let fo_s = Slots::new(f_other);
     let dmg = p.effects.damage.as_deref();
+    let eps_p = p.effects.plastic_strain.as_deref();
     let h = pp.h;
     let parts: Vec<ForceSums> = chunks(n)
         .map(|range| {
@@ -464,6 +504,9 @@ fn force_pass_impl<const DMG: bool>(
                 let mut f_hg = V3::zeros();
                 let mut f_v = V3::zeros();
                 let hg_i = pp.hourglass * e_mod * p.vol0[i];
+                let inv_rho0 = 1.0 / rho0;
+                let q1c0 = pp.q1 * c0;
+                let h2 = 0.01 * h * h;
                 let mut stretch_sq = f64::INFINITY;
                 for q in nb.range(i) {
                     if nb.w[q] == 0.0 {
@@ -479,29 +522,55 @@ fn force_pass_impl<const DMG: bool>(
                         // coincident particles: no pair direction (only after failure)
                         continue;
                     }
-                    let r0sq = dx0.norm_squared();
+                    // One division each for 1/r and 1/r0² serves every term of the pair.
+                    let r_sq = r * r;
+                    let inv_r = 1.0 / r;
+                    let inv_r0sq = 1.0 / dx0.norm_squared();
                     let broken = DMG && (di >= 1.0 || dmg.map_or(0.0, |d| d[j]) >= 1.0);
                     if !broken {
                         // a fully damaged pair has no stiffness and does not limit the step
-                        stretch_sq = stretch_sq.min(r * r / r0sq);
+                        stretch_sq = stretch_sq.min(r_sq * inv_r0sq);
                     }
                     // Hourglass (Ganzenmüller, CMAME 2015): error of the pair vector against the
                     // mean of the two particles' affine maps, penalised along the pair.
                     let gamma = 0.5 * (fi_mat + p.def_grad[j]) * dx0 - dxc;
-                    let delta = gamma.dot(&dxc) / r;
-                    let mut khg = hg_i * p.vol0[j] * nb.w[q] / r0sq;
-                    if DMG {
-                        let dj = dmg.map_or(0.0, |d| d[j]);
-                        khg *= (1.0 - di) * (1.0 - dj);
-                    }
-                    f_hg -= (khg * delta / r) * dxc;
-                    // Monaghan artificial viscosity on approaching pairs.
                     let dv = p.v[j] - vi;
                     let vr = dv.dot(&dxc);
+                    let plastic_pair = PLAST
+                        && pp.hourglass_viscous_plastic
+                        && eps_p.is_some_and(|e| e[i].max(e[j]) > HG_PLASTIC_STRAIN);
+                    let scale_dmg = if DMG {
+                        let dj = dmg.map_or(0.0, |d| d[j]);
+                        (1.0 - di) * (1.0 - dj)
+                    } else {
+                        1.0
+                    };
+                    if plastic_pair {
+                        // Viscous form: damps the relative pair motion that grows the
+                        // hourglass error, in proportion to that error (≥ 5 %).
+                        let delta = gamma.dot(&dxc);
+                        if vr * delta < 0.0 {
+                            let err = (gamma.norm_squared() * inv_r0sq).sqrt().max(0.05);
+                            let mu = h * vr / (r_sq + h2);
+                            let mag = pp.hourglass * err * c0 * mu * inv_rho0;
+                            // damage degrades it on separating pairs only (as the stress:
+                            // compression kept, tension and shear degraded)
+                            let sd = if vr < 0.0 { 1.0 } else { scale_dmg };
+                            f_hg += (sd * mi * p.mass[j] * mag * (-nb.dw[q]) * inv_r) * dxc;
+                        }
+                    } else {
+                        // delta · r: the error projected on the pair
+                        let delta_r = gamma.dot(&dxc);
+                        // damage degrades it on pairs longer than the affine map only
+                        let sd = if delta_r > 0.0 { 1.0 } else { scale_dmg };
+                        let khg = sd * hg_i * p.vol0[j] * nb.w[q] * inv_r0sq;
+                        f_hg -= (khg * delta_r * inv_r * inv_r) * dxc;
+                    }
+                    // Monaghan artificial viscosity on approaching pairs.
                     if vr < 0.0 {
-                        let mu = h * vr / (r * r + 0.01 * h * h);
-                        let pi = (-pp.q1 * c0 * mu + pp.q2 * mu * mu) / rho0;
-                        f_v -= (mi * p.mass[j] * pi * (-nb.dw[q]) / r) * dxc;
+                        let mu = h * vr / (r_sq + h2);
+                        let pi = (-q1c0 * mu + pp.q2 * mu * mu) * inv_rho0;
+                        f_v -= (mi * p.mass[j] * pi * (-nb.dw[q]) * inv_r) * dxc;
                     }
                 }
                 let fint = p.vol0[i] * acc;

@@ -91,6 +91,7 @@ def test_interface_is_as_specified(md):
         "contact_method": ("String", "parameter", "fixed", None, "lagrange"),
         "end_time": ("Real", "parameter", "fixed", "s", "3e-7"),
         "scene": ("String", "parameter", "fixed", None, ""),
+        "accuracy": ("String", "parameter", "fixed", None, ""),
     }
     got = {
         v.name: (v.type, v.causality, v.variability, v.unit, v.start) for v in md.modelVariables
@@ -211,6 +212,31 @@ def test_simulate_matches_cli(fmu_path, cli, tiny_scene_file, interval):
     out = row_outputs(result, -1)
     assert out["impact_count"] == 1
     assert_matches_cli(out, ref)
+
+
+def test_accuracy_preset_parameter_matches_cli(fmu_path, cli, tmp_path):
+    """The `accuracy` parameter sets the same resolution and Courant number as the CLI's
+    `--set numerics.accuracy=draft`: identical outputs to 1e-9 relative."""
+    scene = '[substrate]\nkind = "rigid"\n\n[numerics]\nend_time = 150e-9\n'
+    path = tmp_path / "preset.toml"
+    path.write_text(scene)
+    ref = cli(path, "numerics.accuracy=draft")
+    result = simulate_fmu(
+        fmu_path,
+        start_values={"scene": scene, "accuracy": "draft"},
+        stop_time=TINY_END,
+        output_interval=H,
+        output=OUTPUTS,
+    )
+    out = row_outputs(result, -1)
+    assert ref["particles"] > 0
+    assert_matches_cli(out, ref)
+
+
+def test_unknown_accuracy_preset_is_an_error(fmu_path):
+    """An unknown preset name is refused (fmi2Error, reported by fmpy as an exception)."""
+    with pytest.raises(Exception):
+        simulate_fmu(fmu_path, start_values={"accuracy": "ultra"}, stop_time=TINY_END)
 
 
 def test_input_table_feeds_three_particles(fmu_path, cli, tiny_scene_file):

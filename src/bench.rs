@@ -1,0 +1,615 @@
+//! Benchmarks: `coldspray bench` (µs per particle-step per thread count, stage shares, the
+//! growth of a full impact's time with resolution) and `coldspray effects` (what switching an
+//! effect off saves).
+//!
+//! Timing method: 10 warm-up steps, then `steps` timed calls of [`Solver::advance`] on a scene
+//! whose end time is pushed out of reach (a benchmark never stops on an outcome decision).
+//! µs per particle-step = wall time / (particles × steps). With `threads`, each count runs in its
+//! own rayon pool (`ThreadPoolBuilder::new().num_threads(n)`), so the global pool is untouched.
+
+use crate::scene::{Scene, SubstrateKind};
+use crate::solver::{Solver, StageTimes};
+use crate::{Error, Impact};
+use serde::Serialize;
+use std::path::PathBuf;
+
+/// Which scene `coldspray bench` times.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BenchCase {
+    /// The given scene (the default scene when none is given), as is.
+    Default,
+    /// LAMMPS-comparable: see [`LAMMPS_PRESET`].
+    Lammps,
+}
+
+impl BenchCase {
+    /// Parses `default` or `lammps`.
+    pub fn parse(text: &str) -> Result<BenchCase, Error> {
+        match text.trim() {
+            "default" => Ok(BenchCase::Default),
+            "lammps" => Ok(BenchCase::Lammps),
+            other => Err(Error::InvalidArgument {
+                name: "--case".into(),
+                reason: format!("`{other}`: expected default or lammps"),
+            }),
+        }
+    }
+
+    /// Name.
+    pub fn name(self) -> &'static str {
+        match self {
+            BenchCase::Default => "default",
+            BenchCase::Lammps => "lammps",
+        }
+    }
+}
+
+/// The LAMMPS-comparable case (as LAMMPS' MACHDYN TLSPH examples: an elastic-plastic copper
+/// sphere on a copper plate, both bodies TLSPH, Johnson-Cook strength without heating or
+/// damage, penalty (Hertz-like) contact between the bodies, no absorbing boundary), applied on
+/// top of the given scene before the user's `--set`. At the default kernel radius the bodies
+/// have ≈ 28 reference neighbours per particle (the bench prints the measured mean).
+pub const LAMMPS_PRESET: &[(&str, &str)] = &[
+    ("particle.material", "Cu-OFHC"),
+    ("particle.shape", "sphere"),
+    ("substrate.kind", "sph"),
+    ("substrate.material", "Cu-OFHC"),
+    ("substrate.absorbing", "false"),
+    ("effects.plasticity", "true"),
+    ("effects.strain_rate", "true"),
+    ("effects.thermal", "false"),
+    ("effects.damage", "false"),
+    ("effects.adhesion", "false"),
+    ("contact.method", "penalty"),
+];
+
+/// Share of each stage of the step in the timed steps (fractions summing to 1).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct StageShare {
+    /// Stress pass (deformation gradient, constitutive update).
+    pub stress: f64,
+    /// Force pass (internal, hourglass, viscosity).
+    pub forces: f64,
+    /// Dashpots, penalty contact and adhesion.
+    pub external: f64,
+    /// Contact search and the multiplier solve.
+    pub contact: f64,
+    /// Kicks, drift, energy sums.
+    pub integrate: f64,
+    /// Contact statistics for the outcome decision.
+    pub stats: f64,
+}
+
+impl StageShare {
+    fn of(st: &StageTimes) -> StageShare {
+        let tot = st.total().max(1e-300);
+        StageShare {
+            stress: st.stress / tot,
+            forces: st.forces / tot,
+            external: st.external / tot,
+            contact: st.contact / tot,
+            integrate: st.integrate / tot,
+            stats: st.stats / tot,
+        }
+    }
+
+    /// One line: "stress 40.1 %, forces ...".
+    pub fn line(&self) -> String {
+        format!(
+            "stress {:.1} %, forces {:.1} %, external {:.1} %, contact {:.1} %, integrate {:.1} %, stats {:.1} %",
+            100.0 * self.stress,
+            100.0 * self.forces,
+            100.0 * self.external,
+            100.0 * self.contact,
+            100.0 * self.integrate,
+            100.0 * self.stats
+        )
+    }
+}
+
+/// One timed run of steps.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct StepBench {
+    /// Threads of the pool that ran it.
+    pub threads: usize,
+    /// SPH particles (both bodies).
+    pub particles: usize,
+    /// Timed steps.
+    pub steps: u64,
+    /// Mean reference neighbours per particle.
+    pub neighbors_per_particle: f64,
+    /// Wall time per particle per step, µs.
+    pub us_per_particle_step: f64,
+    /// Wall time of the timed steps, s.
+    pub wall_time: f64,
+    /// Share of each stage.
+    pub stage_share: StageShare,
+}
+
+/// Times `steps` steps of `scene` (after 10 warm-up steps) in the current rayon pool.
+pub fn time_steps(scene: &Scene, steps: u64) -> Result<StepBench, Error> {
+    time_steps_with(scene, steps, false)
+}
+
+/// As [`time_steps`]; with `from_contact` the warm-up runs until the bodies first touch (or the
+/// scene's `numerics.end_time` is reached), then 10 more steps, so the timed steps are in the contact phase
+/// where contact, adhesion and plasticity do their work.
+pub fn time_steps_with(scene: &Scene, steps: u64, from_contact: bool) -> Result<StepBench, Error> {
+    if steps == 0 {
+        return Err(Error::InvalidArgument {
+            name: "--steps".into(),
+            reason: "must be ≥ 1".into(),
+        });
+    }
+    let end = scene.numerics.end_time;
+    let mut scene = scene.clone();
+    scene.numerics.end_time = f64::MAX / 4.0;
+    let mut solver = Solver::new(&scene)?;
+    if from_contact {
+        while solver.contact.first.is_none() && solver.time < end {
+            solver.advance()?;
+        }
+    }
+    for _ in 0..10 {
+        solver.advance()?;
+    }
+    solver.stage_times = Default::default();
+    let t0 = std::time::Instant::now();
+    for _ in 0..steps {
+        solver.advance()?;
+    }
+    let secs = t0.elapsed().as_secs_f64();
+    let n = solver.len();
+    Ok(StepBench {
+        threads: rayon::current_num_threads(),
+        particles: n,
+        steps,
+        neighbors_per_particle: solver.neighbors.mean_count(),
+        us_per_particle_step: secs * 1e6 / (n as f64 * steps as f64),
+        wall_time: secs,
+        stage_share: StageShare::of(&solver.stage_times),
+    })
+}
+
+/// Runs `f` in a fresh rayon pool of `threads` threads.
+pub fn in_pool<T: Send>(
+    threads: usize,
+    f: impl FnOnce() -> Result<T, Error> + Send,
+) -> Result<T, Error> {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| Error::InvalidArgument {
+            name: "--threads".into(),
+            reason: format!("cannot build a pool of {threads} threads: {e}"),
+        })?;
+    pool.install(f)
+}
+
+/// One point of the resolution scaling: a full impact.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ScalingPoint {
+    /// Particles per diameter.
+    pub resolution: u32,
+    /// SPH particles.
+    pub particles: usize,
+    /// Steps of the full impact.
+    pub steps: u64,
+    /// Wall time of the full impact, s.
+    pub wall_time: f64,
+    /// Outcome.
+    pub outcome: String,
+}
+
+/// Full impacts of `scene` at each resolution (fixed physical settings), in the current pool.
+pub fn scaling(scene: &Scene, resolutions: &[u32]) -> Result<Vec<ScalingPoint>, Error> {
+    resolutions
+        .iter()
+        .map(|&r| {
+            let mut s = scene.clone();
+            s.numerics.resolution = r;
+            let o = Impact::new(&s)?.run()?;
+            Ok(ScalingPoint {
+                resolution: r,
+                particles: o.particles,
+                steps: o.steps,
+                wall_time: o.wall_time,
+                outcome: o.outcome.as_str().to_string(),
+            })
+        })
+        .collect()
+}
+
+/// Least-squares exponent k of y ∝ x^k (slope of ln y on ln x); `None` with fewer than two
+/// distinct positive x or a non-positive value.
+pub fn fit_exponent(x: &[f64], y: &[f64]) -> Option<f64> {
+    if x.len() != y.len() || x.len() < 2 || x.iter().chain(y).any(|v| !(v.is_finite() && *v > 0.0))
+    {
+        return None;
+    }
+    let lx: Vec<f64> = x.iter().map(|v| v.ln()).collect();
+    let ly: Vec<f64> = y.iter().map(|v| v.ln()).collect();
+    let n = lx.len() as f64;
+    let (mx, my) = (lx.iter().sum::<f64>() / n, ly.iter().sum::<f64>() / n);
+    let sxx: f64 = lx.iter().map(|a| (a - mx).powi(2)).sum();
+    let sxy: f64 = lx.iter().zip(&ly).map(|(a, b)| (a - mx) * (b - my)).sum();
+    (sxx > 0.0).then(|| sxy / sxx)
+}
+
+/// Parses `1,2` (thread counts ≥ 1) for `name`.
+pub fn parse_counts(name: &str, text: &str) -> Result<Vec<usize>, Error> {
+    let v: Vec<usize> = text
+        .split(',')
+        .map(|t| {
+            t.trim()
+                .parse::<usize>()
+                .ok()
+                .filter(|n| *n >= 1)
+                .ok_or_else(|| Error::InvalidArgument {
+                    name: name.into(),
+                    reason: format!("`{}` is not a count ≥ 1", t.trim()),
+                })
+        })
+        .collect::<Result<_, _>>()?;
+    if v.is_empty() {
+        return Err(Error::InvalidArgument {
+            name: name.into(),
+            reason: "no values".into(),
+        });
+    }
+    Ok(v)
+}
+
+/// Options of `coldspray bench`.
+#[derive(Clone, Debug, Default)]
+pub struct BenchOptions {
+    /// Scene file (the default scene when `None`).
+    pub scene: Option<PathBuf>,
+    /// `KEY=VALUE` overrides (after the case preset).
+    pub sets: Vec<String>,
+    /// Timed steps.
+    pub steps: u64,
+    /// One JSON object on stdout.
+    pub json: bool,
+    /// Thread counts, e.g. "1,2" (`None`: the current pool, from RAYON_NUM_THREADS).
+    pub threads: Option<String>,
+    /// "default" or "lammps".
+    pub case: String,
+    /// Resolutions of the full-impact scaling, e.g. "8,12,16".
+    pub scaling: Option<String>,
+}
+
+/// Everything `coldspray bench` measured.
+#[derive(Clone, Debug, Serialize)]
+pub struct BenchReport {
+    /// "default" or "lammps".
+    pub case: String,
+    /// Timed runs, one per thread count.
+    pub runs: Vec<StepBench>,
+    /// µs per particle-step of the first thread count over that of each run (1 for the first).
+    pub speedup: Vec<f64>,
+    /// Full impacts per resolution (empty without `--scaling`).
+    pub scaling: Vec<ScalingPoint>,
+    /// Exponent k of wall time ∝ N^k (least squares on log-log), when `--scaling` has ≥ 2 points.
+    pub scaling_exponent: Option<f64>,
+}
+
+/// The scene of a bench case.
+pub fn bench_scene(opts: &BenchOptions, case: BenchCase) -> Result<Scene, Error> {
+    let preset: &[(&str, &str)] = match case {
+        BenchCase::Default => &[],
+        BenchCase::Lammps => LAMMPS_PRESET,
+    };
+    crate::study::load_scene(opts.scene.as_deref(), None, preset, &opts.sets)
+}
+
+/// Runs the bench of `opts` (no printing).
+pub fn bench(opts: &BenchOptions) -> Result<BenchReport, Error> {
+    let case = BenchCase::parse(&opts.case)?;
+    let scene = bench_scene(opts, case)?;
+    let counts = match &opts.threads {
+        Some(t) => Some(parse_counts("--threads", t)?),
+        None => None,
+    };
+    let resolutions: Vec<u32> = match &opts.scaling {
+        Some(t) => parse_counts("--scaling", t)?
+            .into_iter()
+            .map(|r| r as u32)
+            .collect(),
+        None => vec![],
+    };
+    let runs = match &counts {
+        Some(c) => c
+            .iter()
+            .map(|&n| in_pool(n, || time_steps(&scene, opts.steps)))
+            .collect::<Result<Vec<_>, _>>()?,
+        None => vec![time_steps(&scene, opts.steps)?],
+    };
+    let speedup = runs
+        .iter()
+        .map(|r| runs[0].us_per_particle_step / r.us_per_particle_step)
+        .collect();
+    let scaling = if resolutions.is_empty() {
+        vec![]
+    } else {
+        match counts.as_ref().and_then(|c| c.iter().max().copied()) {
+            Some(n) => in_pool(n, || scaling(&scene, &resolutions))?,
+            None => scaling(&scene, &resolutions)?,
+        }
+    };
+    let scaling_exponent = fit_exponent(
+        &scaling
+            .iter()
+            .map(|p| p.particles as f64)
+            .collect::<Vec<_>>(),
+        &scaling.iter().map(|p| p.wall_time).collect::<Vec<_>>(),
+    );
+    Ok(BenchReport {
+        case: case.name().into(),
+        runs,
+        speedup,
+        scaling,
+        scaling_exponent,
+    })
+}
+
+impl BenchReport {
+    /// One JSON object: the last timed run's fields at the top level (`particles`, `steps`,
+    /// `neighbors_per_particle`, `threads`, `us_per_particle_step`, `wall_time`, `stage_share`),
+    /// then `case`, `runs` (every thread count), `speedup` (per run, and `parallel_speedup` of
+    /// the last over the first), `scaling` and `scaling_exponent`.
+    pub fn to_json(&self) -> serde_json::Value {
+        let last = self.runs.last();
+        serde_json::json!({
+            "case": self.case,
+            "particles": last.map(|r| r.particles),
+            "steps": last.map(|r| r.steps),
+            "neighbors_per_particle": last.map(|r| r.neighbors_per_particle),
+            "threads": last.map(|r| r.threads),
+            "us_per_particle_step": last.map(|r| r.us_per_particle_step),
+            "wall_time": last.map(|r| r.wall_time),
+            "stage_share": last.map(|r| r.stage_share),
+            "runs": self.runs,
+            "speedup": self.speedup,
+            "parallel_speedup": self.speedup.last(),
+            "scaling": self.scaling,
+            "scaling_exponent": self.scaling_exponent,
+        })
+    }
+
+    /// Human-readable text.
+    pub fn to_text(&self) -> String {
+        let mut s = String::new();
+        if let Some(r) = self.runs.first() {
+            s.push_str(&format!("case                    {}\n", self.case));
+            s.push_str(&format!("particles               {}\n", r.particles));
+            s.push_str(&format!("steps                   {}\n", r.steps));
+            s.push_str(&format!(
+                "neighbours per particle {:.1}\n",
+                r.neighbors_per_particle
+            ));
+        }
+        for (r, sp) in self.runs.iter().zip(&self.speedup) {
+            s.push_str(&format!("threads                 {}\n", r.threads));
+            s.push_str(&format!(
+                "µs per particle-step    {:.4}\n",
+                r.us_per_particle_step
+            ));
+            s.push_str(&format!(
+                "particle-steps per s    {:.3e}\n",
+                1.0 / (r.us_per_particle_step * 1e-6)
+            ));
+            if self.runs.len() > 1 {
+                s.push_str(&format!(
+                    "speed-up                {sp:.2}× over {} thread(s)\n",
+                    self.runs[0].threads
+                ));
+            }
+            s.push_str(&format!(
+                "stage shares            {}\n",
+                r.stage_share.line()
+            ));
+        }
+        if !self.scaling.is_empty() {
+            s.push_str("full impact per resolution:\n");
+            s.push_str("  resolution  particles   steps  wall time (s)  outcome\n");
+            for p in &self.scaling {
+                s.push_str(&format!(
+                    "  {:>10}  {:>9}  {:>6}  {:>13.3}  {}\n",
+                    p.resolution, p.particles, p.steps, p.wall_time, p.outcome
+                ));
+            }
+            match self.scaling_exponent {
+                Some(k) => s.push_str(&format!(
+                    "wall time ∝ N^k, k = {k:.3} (least squares on log-log)\n"
+                )),
+                None => s.push_str("wall time ∝ N^k: needs two or more distinct sizes\n"),
+            }
+        }
+        s
+    }
+}
+
+/// `coldspray bench`: prints the report (text, or one JSON object with `json`).
+pub fn bench_command(opts: &BenchOptions) -> Result<BenchReport, Error> {
+    let r = bench(opts)?;
+    if opts.json {
+        println!("{}", r.to_json());
+    } else {
+        print!("{}", r.to_text());
+    }
+    Ok(r)
+}
+
+/// One row of the effects table.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct EffectRow {
+    /// What differs from the baseline, e.g. "thermal off".
+    pub label: String,
+    /// SPH particles.
+    pub particles: usize,
+    /// µs per particle-step.
+    pub us_per_particle_step: f64,
+    /// Wall time per step, µs.
+    pub us_per_step: f64,
+    /// Saving of wall time per step against the baseline, % (negative: a cost).
+    pub saving_percent: f64,
+}
+
+/// The variants of the effects table: (label, scene). The baseline is the scene as given; each
+/// other row flips one switch relative to it (rigid ↔ sph substrate, thermal, damage, adhesion,
+/// plasticity, strain_rate), the label saying which way.
+pub fn effect_variants(base: &Scene) -> Vec<(String, Scene)> {
+    let onoff = |b: bool| if b { "off" } else { "on" };
+    let mut v = vec![("all as given (baseline)".to_string(), base.clone())];
+    let mut s = base.clone();
+    let label = match base.substrate.kind {
+        SubstrateKind::Sph => {
+            s.substrate.kind = SubstrateKind::Rigid;
+            "rigid substrate (instead of sph)"
+        }
+        SubstrateKind::Rigid => {
+            s.substrate.kind = SubstrateKind::Sph;
+            "sph substrate (instead of rigid)"
+        }
+    };
+    v.push((label.to_string(), s));
+    let e = base.effects;
+    let mut s = base.clone();
+    s.effects.thermal = !e.thermal;
+    v.push((format!("thermal {}", onoff(e.thermal)), s));
+    let mut s = base.clone();
+    s.effects.damage = !e.damage;
+    v.push((format!("damage {}", onoff(e.damage)), s));
+    let mut s = base.clone();
+    s.effects.adhesion = !e.adhesion;
+    v.push((format!("adhesion {}", onoff(e.adhesion)), s));
+    let mut s = base.clone();
+    s.effects.plasticity = !e.plasticity;
+    v.push((format!("plasticity {}", onoff(e.plasticity)), s));
+    let mut s = base.clone();
+    s.effects.strain_rate = !e.strain_rate;
+    v.push((format!("strain_rate {}", onoff(e.strain_rate)), s));
+    v
+}
+
+/// Timing passes of [`effects`] (the faster per variant is kept).
+pub const EFFECT_PASSES: usize = 2;
+
+/// Times every variant of [`effect_variants`] for `steps` steps from 10 steps after first
+/// contact ([`time_steps_with`]), in [`EFFECT_PASSES`] interleaved passes keeping the faster;
+/// `progress(label)` after each timing.
+pub fn effects(
+    base: &Scene,
+    steps: u64,
+    progress: &mut dyn FnMut(&str),
+) -> Result<Vec<EffectRow>, Error> {
+    let variants = effect_variants(base);
+    // Two interleaved passes, the faster of the two per variant: halves the noise of a
+    // background load that comes and goes.
+    let mut best: Vec<Option<StepBench>> = vec![None; variants.len()];
+    for pass in 0..EFFECT_PASSES {
+        for ((label, s), b) in variants.iter().zip(best.iter_mut()) {
+            let t = time_steps_with(s, steps, true)?;
+            if b.as_ref().is_none_or(|b| t.wall_time < b.wall_time) {
+                *b = Some(t);
+            }
+            progress(&format!("{label} (pass {}/{EFFECT_PASSES})", pass + 1));
+        }
+    }
+    let mut rows: Vec<EffectRow> = Vec::new();
+    for ((label, _), b) in variants.into_iter().zip(best.into_iter().flatten()) {
+        let us_per_step = b.wall_time * 1e6 / b.steps as f64;
+        let base_step = rows.first().map_or(us_per_step, |r| r.us_per_step);
+        rows.push(EffectRow {
+            label,
+            particles: b.particles,
+            us_per_particle_step: b.us_per_particle_step,
+            us_per_step,
+            saving_percent: 100.0 * (1.0 - us_per_step / base_step),
+        });
+    }
+    Ok(rows)
+}
+
+/// Markdown table of the effects rows.
+pub fn effects_markdown(rows: &[EffectRow], steps: u64, threads: usize) -> String {
+    let mut s = format!(
+        "What switching an effect saves ({steps} timed steps from 10 steps after first contact, faster of {EFFECT_PASSES} passes, {threads} threads; saving = 1 − wall time per step / the baseline's):\n\n"
+    );
+    s.push_str(
+        "| variant | particles | µs per particle-step | µs per step | saving vs baseline |\n",
+    );
+    s.push_str("|---|---|---|---|---|\n");
+    for r in rows {
+        s.push_str(&format!(
+            "| {} | {} | {:.4} | {:.0} | {:+.1} % |\n",
+            r.label, r.particles, r.us_per_particle_step, r.us_per_step, r.saving_percent
+        ));
+    }
+    s
+}
+
+/// `coldspray effects`: the table on stdout and, with `output`, into that file (atomically).
+pub fn effects_command(
+    scene: Option<PathBuf>,
+    sets: &[String],
+    steps: u64,
+    output: Option<PathBuf>,
+) -> Result<Vec<EffectRow>, Error> {
+    let base = crate::study::load_scene(scene.as_deref(), None, &[], sets)?;
+    let rows = effects(&base, steps, &mut |l| eprintln!("effects: timed {l}"))?;
+    let md = effects_markdown(&rows, steps, rayon::current_num_threads());
+    print!("{md}");
+    if let Some(p) = output {
+        crate::vtk::write_atomic(&p, md.as_bytes())
+            .map_err(|e| Error::Io(format!("{}: {e}", p.display())))?;
+    }
+    Ok(rows)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The least-squares exponent of an exact power law y = 3 x^1.3 is 1.3 (to rounding).
+    #[test]
+    fn exponent_of_power_law() {
+        let x = [1000.0, 3000.0, 8000.0, 27000.0];
+        let y = x.map(|x: f64| 3.0 * x.powf(1.3));
+        assert!((fit_exponent(&x, &y).unwrap() - 1.3).abs() < 1e-12);
+        assert!(fit_exponent(&[1.0], &[1.0]).is_none());
+        assert!(fit_exponent(&[1.0, 2.0], &[1.0, 0.0]).is_none());
+    }
+
+    /// Every switch named in the issue has a row, flipped relative to the baseline.
+    #[test]
+    fn effect_rows_flip_one_switch() {
+        let base = Scene::default_scene();
+        let v = effect_variants(&base);
+        let labels: Vec<&str> = v.iter().map(|(l, _)| l.as_str()).collect();
+        assert_eq!(
+            labels,
+            vec![
+                "all as given (baseline)",
+                "rigid substrate (instead of sph)",
+                "thermal off",
+                "damage on",
+                "adhesion off",
+                "plasticity off",
+                "strain_rate off"
+            ]
+        );
+        assert!(v[3].1.effects.damage && !base.effects.damage);
+        assert_eq!(v[1].1.substrate.kind, SubstrateKind::Rigid);
+    }
+
+    /// Thread lists parse; zero and junk are errors naming the flag.
+    #[test]
+    fn counts() {
+        assert_eq!(parse_counts("--threads", "1, 2").unwrap(), vec![1, 2]);
+        let e = parse_counts("--threads", "0").unwrap_err().to_string();
+        assert!(e.contains("--threads"), "{e}");
+        assert!(parse_counts("--scaling", "8,x").is_err());
+    }
+}

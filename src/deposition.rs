@@ -1,0 +1,954 @@
+//! Deposition efficiency of a powder: the sticking outcome integrated over a particle-size
+//! distribution, mass-weighted.
+//!
+//! 1. The size distribution (by mass) is discretised into size classes: a log-normal
+//!    distribution ([`lognormal_classes`], mass-median diameter d50 and geometric standard
+//!    deviation σ_g) or a table of diameters and mass fractions ([`table_classes`]).
+//! 2. Each class gets its impact velocity and temperature from [`Conditions`]: a power law
+//!    v = v_ref (d / d_ref)^(−α) at one temperature, or a table (diameter, velocity, temperature)
+//!    interpolated linearly in the diameter.
+//! 3. One impact per class (the scene with the class's particle, in parallel with rayon).
+//! 4. DE = Σ_classes (mass fraction) × [outcome = stuck]; undecided or failed classes count as
+//!    not deposited (and are reported).
+//!
+//! The binning is also implemented, operation for operation, in `examples/sweep_dask.py`
+//! (same floating-point results on the same machine), so the Dask sweep's DE can be compared
+//! with `coldspray deposition` exactly.
+
+use crate::scene::Scene;
+use crate::{Error, Impact, Outcome, Outputs};
+use rayon::prelude::*;
+use std::path::{Path, PathBuf};
+
+/// Half-width of the discretised log-normal range in standard deviations of ln d: the classes
+/// cover d50·σ_g^(±3), 99.73 % of the mass (renormalised to 1).
+pub const LOGNORMAL_HALF_WIDTH: f64 = 3.0;
+/// Simpson sub-intervals per class for the mass of a log-normal class (quadrature error of
+/// the Gaussian mass below 1e-13 for any class width ≤ 6 standard deviations).
+const SIMPSON_INTERVALS: usize = 512;
+
+/// One size class of a powder.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct SizeClass {
+    /// Representative particle diameter of the class, m.
+    pub diameter: f64,
+    /// Lower edge of the class, m.
+    pub lower: f64,
+    /// Upper edge of the class, m.
+    pub upper: f64,
+    /// Fraction of the powder mass in this class (dimensionless, the classes sum to 1).
+    pub mass_fraction: f64,
+}
+
+fn arg_err(name: &str, reason: impl Into<String>) -> Error {
+    Error::InvalidArgument {
+        name: name.to_string(),
+        reason: reason.into(),
+    }
+}
+
+/// Unnormalised standard normal density exp(−z²/2) (the normalisation cancels).
+fn gauss(z: f64) -> f64 {
+    (-0.5 * z * z).exp()
+}
+
+/// ∫_a^b exp(−z²/2) dz by composite Simpson with [`SIMPSON_INTERVALS`] sub-intervals.
+fn gauss_mass(a: f64, b: f64) -> f64 {
+    let m = SIMPSON_INTERVALS;
+    let h = (b - a) / m as f64;
+    let mut s = gauss(a) + gauss(b);
+    for k in 1..m {
+        let w = if k % 2 == 1 { 4.0 } else { 2.0 };
+        s += w * gauss(a + h * k as f64);
+    }
+    s * h / 3.0
+}
+
+/// Discretises a log-normal mass distribution (mass-median diameter `d50` m, geometric standard
+/// deviation `sigma_g` ≥ 1) into `bins` classes of equal width in ln d over
+/// d50·σ_g^(±3). Each class's mass fraction is the Gaussian mass of its ln d interval
+/// (renormalised over the covered range), its diameter the geometric centre of its edges.
+/// `sigma_g` = 1 (a monodisperse powder) gives one class at d50.
+pub fn lognormal_classes(d50: f64, sigma_g: f64, bins: usize) -> Result<Vec<SizeClass>, Error> {
+    if !(d50.is_finite() && d50 > 0.0) {
+        return Err(arg_err(
+            "d50",
+            format!("must be finite and > 0 m, got {d50}"),
+        ));
+    }
+    if !(sigma_g.is_finite() && sigma_g >= 1.0) {
+        return Err(arg_err(
+            "sigma-g",
+            format!("the geometric standard deviation must be finite and ≥ 1, got {sigma_g}"),
+        ));
+    }
+    if bins == 0 {
+        return Err(arg_err("bins", "must be ≥ 1"));
+    }
+    if sigma_g == 1.0 {
+        return Ok(vec![SizeClass {
+            diameter: d50,
+            lower: d50,
+            upper: d50,
+            mass_fraction: 1.0,
+        }]);
+    }
+    let ln_s = sigma_g.ln();
+    let z = LOGNORMAL_HALF_WIDTH;
+    let n = bins;
+    let edge = |k: usize| -z + 2.0 * z * k as f64 / n as f64;
+    let masses: Vec<f64> = (0..n).map(|k| gauss_mass(edge(k), edge(k + 1))).collect();
+    let mut total = 0.0;
+    for m in &masses {
+        total += m;
+    }
+    Ok((0..n)
+        .map(|k| {
+            let (a, b) = (edge(k), edge(k + 1));
+            let c = 0.5 * (a + b);
+            SizeClass {
+                diameter: d50 * (ln_s * c).exp(),
+                lower: d50 * (ln_s * a).exp(),
+                upper: d50 * (ln_s * b).exp(),
+                mass_fraction: masses[k] / total,
+            }
+        })
+        .collect())
+}
+
+/// Size classes from a table of (diameter m, mass fraction) rows, normalised to a total of 1.
+/// With at most `bins` rows each row is a class (edges at the geometric midpoints between
+/// neighbours); with more, the rows are merged into `bins` classes of equal width in ln d
+/// between the smallest and the largest diameter (class diameter: the mass-weighted geometric
+/// mean of its rows; empty classes are dropped).
+pub fn table_classes(rows: &[(f64, f64)], bins: usize) -> Result<Vec<SizeClass>, Error> {
+    if bins == 0 {
+        return Err(arg_err("bins", "must be ≥ 1"));
+    }
+    if rows.is_empty() {
+        return Err(arg_err("psd", "the table has no rows"));
+    }
+    for (i, &(d, w)) in rows.iter().enumerate() {
+        if !(d.is_finite() && d > 0.0) {
+            return Err(arg_err(
+                "psd",
+                format!("row {}: diameter must be finite and > 0 m, got {d}", i + 1),
+            ));
+        }
+        if !(w.is_finite() && w >= 0.0) {
+            return Err(arg_err(
+                "psd",
+                format!(
+                    "row {}: mass fraction must be finite and ≥ 0, got {w}",
+                    i + 1
+                ),
+            ));
+        }
+    }
+    let mut rows = rows.to_vec();
+    rows.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let total: f64 = rows.iter().map(|r| r.1).sum();
+    if total <= 0.0 {
+        return Err(arg_err("psd", "the mass fractions sum to 0"));
+    }
+    if rows.len() <= bins {
+        let n = rows.len();
+        return Ok((0..n)
+            .map(|i| {
+                let d = rows[i].0;
+                let lower = if i > 0 {
+                    (rows[i - 1].0 * d).sqrt()
+                } else if n > 1 {
+                    d * d / (rows[1].0 * d).sqrt()
+                } else {
+                    d
+                };
+                let upper = if i + 1 < n {
+                    (rows[i + 1].0 * d).sqrt()
+                } else if n > 1 {
+                    d * d / (rows[n - 2].0 * d).sqrt()
+                } else {
+                    d
+                };
+                SizeClass {
+                    diameter: d,
+                    lower,
+                    upper,
+                    mass_fraction: rows[i].1 / total,
+                }
+            })
+            .collect());
+    }
+    let (lo, hi) = (rows[0].0.ln(), rows[rows.len() - 1].0.ln());
+    let width = (hi - lo) / bins as f64;
+    let mut mass = vec![0.0; bins];
+    let mut lnd = vec![0.0; bins];
+    for &(d, w) in &rows {
+        let k = (((d.ln() - lo) / width).floor() as usize).min(bins - 1);
+        mass[k] += w;
+        lnd[k] += w * d.ln();
+    }
+    Ok((0..bins)
+        .filter(|&k| mass[k] > 0.0)
+        .map(|k| SizeClass {
+            diameter: (lnd[k] / mass[k]).exp(),
+            lower: (lo + width * k as f64).exp(),
+            upper: (lo + width * (k + 1) as f64).exp(),
+            mass_fraction: mass[k] / total,
+        })
+        .collect())
+}
+
+/// Mass-median diameter of a discretised distribution, m: the cumulative mass reaches 1/2
+/// inside a class; interpolated linearly in ln d between that class's edges.
+pub fn mass_median(classes: &[SizeClass]) -> f64 {
+    let mut cum = 0.0;
+    for c in classes {
+        if cum + c.mass_fraction >= 0.5 && c.mass_fraction > 0.0 {
+            let t = (0.5 - cum) / c.mass_fraction;
+            return (c.lower.ln() + t * (c.upper.ln() - c.lower.ln())).exp();
+        }
+        cum += c.mass_fraction;
+    }
+    classes.last().map(|c| c.diameter).unwrap_or(f64::NAN)
+}
+
+/// Impact velocity and temperature as functions of the particle diameter.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Conditions {
+    /// v = v_ref (d / d_ref)^(−alpha) (m/s), at one particle temperature (K).
+    PowerLaw {
+        /// Velocity at the reference diameter, m/s.
+        v_ref: f64,
+        /// Reference diameter, m.
+        d_ref: f64,
+        /// Exponent (dimensionless; > 0: small particles are faster).
+        alpha: f64,
+        /// Particle temperature, K.
+        temperature: f64,
+    },
+    /// Rows (diameter m, velocity m/s, temperature K), sorted by diameter; linear
+    /// interpolation in the diameter, the end values held outside the table.
+    Table(Vec<(f64, f64, f64)>),
+}
+
+impl Conditions {
+    /// Checks the parameters (positive, finite; a table with at least one row).
+    pub fn validate(&self) -> Result<(), Error> {
+        let pos = |name: &str, v: f64, unit: &str| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(arg_err(
+                    name,
+                    format!("must be finite and > 0 {unit}, got {v}"),
+                ))
+            }
+        };
+        match self {
+            Conditions::PowerLaw {
+                v_ref,
+                d_ref,
+                alpha,
+                temperature,
+            } => {
+                pos("v-ref", *v_ref, "m/s")?;
+                pos("d-ref", *d_ref, "m")?;
+                pos("temperature", *temperature, "K")?;
+                if !alpha.is_finite() {
+                    return Err(arg_err("alpha", format!("must be finite, got {alpha}")));
+                }
+            }
+            Conditions::Table(rows) => {
+                if rows.is_empty() {
+                    return Err(arg_err("table", "the table has no rows"));
+                }
+                for (i, &(d, v, t)) in rows.iter().enumerate() {
+                    let row = |e: Error| match e {
+                        Error::InvalidArgument { name, reason } => {
+                            arg_err("table", format!("row {}: {name} {reason}", i + 1))
+                        }
+                        e => e,
+                    };
+                    pos("diameter", d, "m").map_err(row)?;
+                    pos("velocity", v, "m/s").map_err(row)?;
+                    pos("temperature", t, "K").map_err(row)?;
+                }
+                if rows.windows(2).any(|w| w[1].0 <= w[0].0) {
+                    return Err(arg_err("table", "diameters must be strictly increasing"));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// (velocity m/s, temperature K, outside the table's range) at diameter `d` m.
+    pub fn at(&self, d: f64) -> (f64, f64, bool) {
+        match self {
+            Conditions::PowerLaw {
+                v_ref,
+                d_ref,
+                alpha,
+                temperature,
+            } => (v_ref * (d / d_ref).powf(-alpha), *temperature, false),
+            Conditions::Table(rows) => {
+                let first = rows[0];
+                let last = rows[rows.len() - 1];
+                if d <= first.0 {
+                    return (first.1, first.2, d < first.0);
+                }
+                if d >= last.0 {
+                    return (last.1, last.2, d > last.0);
+                }
+                let i = rows.partition_point(|r| r.0 <= d) - 1;
+                let (a, b) = (rows[i], rows[i + 1]);
+                let t = (d - a.0) / (b.0 - a.0);
+                (a.1 + t * (b.1 - a.1), a.2 + t * (b.2 - a.2), false)
+            }
+        }
+    }
+}
+
+/// Numeric rows of a CSV with `cols` columns: blank lines, `#` comments and a header line
+/// (first field not a number) are skipped; `name` is the flag named in errors.
+pub fn parse_csv_rows(name: &str, text: &str, cols: usize) -> Result<Vec<Vec<f64>>, Error> {
+    let mut rows = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        let line = line.trim();
+        if line.is_empty() || line.starts_with('#') {
+            continue;
+        }
+        let fields: Vec<&str> = line.split(',').map(str::trim).collect();
+        if rows.is_empty() && fields[0].parse::<f64>().is_err() {
+            continue; // header
+        }
+        if fields.len() < cols {
+            return Err(arg_err(
+                name,
+                format!(
+                    "line {}: expected {cols} columns, got {}",
+                    i + 1,
+                    fields.len()
+                ),
+            ));
+        }
+        let row = fields[..cols]
+            .iter()
+            .map(|f| {
+                f.parse::<f64>()
+                    .map_err(|_| arg_err(name, format!("line {}: `{f}` is not a number", i + 1)))
+            })
+            .collect::<Result<Vec<f64>, Error>>()?;
+        rows.push(row);
+    }
+    if rows.is_empty() {
+        return Err(arg_err(name, "no data rows"));
+    }
+    Ok(rows)
+}
+
+/// One class's impact.
+#[derive(Clone, Debug)]
+pub struct ClassResult {
+    /// The size class.
+    pub class: SizeClass,
+    /// Impact velocity, m/s.
+    pub velocity: f64,
+    /// Particle temperature, K.
+    pub temperature: f64,
+    /// The impact's outputs, or why it could not run.
+    pub result: Result<Outputs, Error>,
+}
+
+impl ClassResult {
+    /// True when the particle stuck.
+    pub fn stuck(&self) -> bool {
+        matches!(&self.result, Ok(o) if o.outcome == Outcome::Stuck)
+    }
+
+    /// "stuck", "rebounded", "undecided" or "error".
+    pub fn outcome_str(&self) -> &'static str {
+        match &self.result {
+            Ok(o) => o.outcome.as_str(),
+            Err(_) => "error",
+        }
+    }
+}
+
+/// A powder's deposition: every class and the efficiency.
+#[derive(Clone, Debug)]
+pub struct Deposition {
+    /// The classes, smallest first.
+    pub classes: Vec<ClassResult>,
+    /// Mass-weighted deposition efficiency Σ mass fraction × stuck (dimensionless, 0..1).
+    pub efficiency: f64,
+}
+
+/// Σ mass fraction over the stuck classes (in class order).
+pub fn efficiency(classes: &[ClassResult]) -> f64 {
+    let mut de = 0.0;
+    for c in classes {
+        if c.stuck() {
+            de += c.class.mass_fraction;
+        }
+    }
+    de
+}
+
+/// Runs one impact per class (in parallel): `base` with the class's diameter and the velocity
+/// and temperature of `conditions` at that diameter. `progress` is called once per class.
+pub fn run(
+    base: &Scene,
+    classes: &[SizeClass],
+    conditions: &Conditions,
+    progress: &(dyn Fn() + Sync),
+) -> Result<Deposition, Error> {
+    conditions.validate()?;
+    let results: Vec<ClassResult> = classes
+        .par_iter()
+        .map(|c| {
+            let (velocity, temperature, _) = conditions.at(c.diameter);
+            let result = (|| {
+                let mut s = base.clone();
+                s.particle.diameter = c.diameter;
+                s.particle.velocity = velocity;
+                s.particle.temperature = temperature;
+                s.validate()?;
+                Impact::new(&s)?.run()
+            })();
+            progress();
+            ClassResult {
+                class: *c,
+                velocity,
+                temperature,
+                result,
+            }
+        })
+        .collect();
+    let efficiency = efficiency(&results);
+    Ok(Deposition {
+        classes: results,
+        efficiency,
+    })
+}
+
+/// CSV: one row per class (SI units), shortest round-trip floats.
+pub fn to_csv(dep: &Deposition) -> String {
+    let mut s = String::from(
+        "diameter_m,lower_m,upper_m,mass_fraction,velocity_m_s,temperature_K,outcome,rebound_velocity_m_s,adhesion_energy_J,error\n",
+    );
+    for c in &dep.classes {
+        s.push_str(&format!(
+            "{:e},{:e},{:e},{:e},{:e},{:e},{},",
+            c.class.diameter,
+            c.class.lower,
+            c.class.upper,
+            c.class.mass_fraction,
+            c.velocity,
+            c.temperature,
+            c.outcome_str()
+        ));
+        match &c.result {
+            Ok(o) => s.push_str(&format!(
+                "{:e},{:e},\n",
+                o.rebound_velocity, o.adhesion_energy
+            )),
+            Err(e) => s.push_str(&format!(",,\"{}\"\n", e.to_string().replace('"', "'"))),
+        }
+    }
+    s
+}
+
+/// JSON: `deposition_efficiency` and the classes.
+pub fn to_json(dep: &Deposition) -> serde_json::Value {
+    let classes: Vec<serde_json::Value> = dep
+        .classes
+        .iter()
+        .map(|c| {
+            let mut v = serde_json::json!({
+                "diameter": c.class.diameter,
+                "lower": c.class.lower,
+                "upper": c.class.upper,
+                "mass_fraction": c.class.mass_fraction,
+                "velocity": c.velocity,
+                "temperature": c.temperature,
+                "outcome": c.outcome_str(),
+            });
+            match &c.result {
+                Ok(o) => {
+                    v["rebound_velocity"] = o.rebound_velocity.into();
+                    v["adhesion_energy"] = o.adhesion_energy.into();
+                }
+                Err(e) => v["error"] = e.to_string().into(),
+            }
+            v
+        })
+        .collect();
+    serde_json::json!({
+        "deposition_efficiency": dep.efficiency,
+        "mass_median_diameter": mass_median(&dep.classes.iter().map(|c| c.class).collect::<Vec<_>>()),
+        "classes": classes,
+    })
+}
+
+/// PNG: the mass distribution as bars over the diameter (log axis), each bar coloured by its
+/// outcome (green stuck, red rebounded, grey undecided or error), the impact velocity as a line
+/// on the right axis, the DE in the title. Labels need a TrueType font (DejaVu Sans from the
+/// system); without one the plot is drawn unlabelled.
+pub fn write_png(path: &Path, dep: &Deposition) -> Result<(), String> {
+    use plotters::prelude::*;
+    if dep.classes.is_empty() {
+        return Err("no classes".into());
+    }
+    let font = register_font();
+    let tmp = path.with_extension("png.partial.png");
+    {
+        let root = BitMapBackend::new(&tmp, (900, 600)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| e.to_string())?;
+        let um = 1e6;
+        let mut lo = f64::INFINITY;
+        let mut hi = f64::NEG_INFINITY;
+        for c in &dep.classes {
+            lo = lo.min(c.class.lower.min(c.class.diameter));
+            hi = hi.max(c.class.upper.max(c.class.diameter));
+        }
+        if hi <= lo * 1.0001 {
+            lo /= 1.2;
+            hi *= 1.2;
+        }
+        let (x0, x1) = (lo * um / 1.05, hi * um * 1.05);
+        let fmax = dep
+            .classes
+            .iter()
+            .map(|c| c.class.mass_fraction)
+            .fold(0.0, f64::max)
+            .max(1e-12)
+            * 1.15;
+        let vmin = dep
+            .classes
+            .iter()
+            .map(|c| c.velocity)
+            .fold(f64::INFINITY, f64::min);
+        let vmax = dep
+            .classes
+            .iter()
+            .map(|c| c.velocity)
+            .fold(f64::NEG_INFINITY, f64::max);
+        let (v0, v1) = if vmax - vmin < 1e-9 * vmax.abs().max(1.0) {
+            (vmin * 0.9, vmax * 1.1)
+        } else {
+            (vmin - 0.1 * (vmax - vmin), vmax + 0.1 * (vmax - vmin))
+        };
+        let mut b = ChartBuilder::on(&root);
+        b.margin(20);
+        if font {
+            b.caption(
+                format!(
+                    "Deposition efficiency DE = {:.4} (green: stuck, red: rebounded, grey: undecided)",
+                    dep.efficiency
+                ),
+                ("sans-serif", 18),
+            )
+            .x_label_area_size(50)
+            .y_label_area_size(70)
+            .right_y_label_area_size(70);
+        }
+        let mut chart = b
+            .build_cartesian_2d((x0..x1).log_scale(), 0.0..fmax)
+            .map_err(|e| e.to_string())?
+            .set_secondary_coord((x0..x1).log_scale(), v0..v1);
+        if font {
+            chart
+                .configure_mesh()
+                .x_desc("particle diameter (µm)")
+                .y_desc("mass fraction per class (-)")
+                .draw()
+                .map_err(|e| e.to_string())?;
+            chart
+                .configure_secondary_axes()
+                .y_desc("impact velocity (m/s)")
+                .draw()
+                .map_err(|e| e.to_string())?;
+        }
+        for c in &dep.classes {
+            let color = match &c.result {
+                Ok(o) if o.outcome == Outcome::Stuck => RGBColor(40, 170, 60),
+                Ok(o) if o.outcome == Outcome::Rebounded => RGBColor(210, 50, 50),
+                _ => RGBColor(170, 170, 170),
+            };
+            let (l, u) = if c.class.upper > c.class.lower {
+                (c.class.lower * um, c.class.upper * um)
+            } else {
+                (c.class.diameter * um / 1.02, c.class.diameter * um * 1.02)
+            };
+            chart
+                .draw_series(std::iter::once(Rectangle::new(
+                    [(l, 0.0), (u, c.class.mass_fraction)],
+                    color.filled(),
+                )))
+                .map_err(|e| e.to_string())?;
+            chart
+                .draw_series(std::iter::once(Rectangle::new(
+                    [(l, 0.0), (u, c.class.mass_fraction)],
+                    BLACK.stroke_width(1),
+                )))
+                .map_err(|e| e.to_string())?;
+        }
+        chart
+            .draw_secondary_series(std::iter::once(PathElement::new(
+                dep.classes
+                    .iter()
+                    .map(|c| (c.class.diameter * um, c.velocity))
+                    .collect::<Vec<_>>(),
+                BLUE.stroke_width(2),
+            )))
+            .map_err(|e| e.to_string())?;
+        chart
+            .draw_secondary_series(
+                dep.classes
+                    .iter()
+                    .map(|c| Circle::new((c.class.diameter * um, c.velocity), 4, BLUE.filled())),
+            )
+            .map_err(|e| e.to_string())?;
+        root.present().map_err(|e| e.to_string())?;
+    }
+    std::fs::rename(&tmp, path).map_err(|e| e.to_string())
+}
+
+/// Registers DejaVu Sans (if the system has it) as plotters' "sans-serif"; true on success.
+fn register_font() -> bool {
+    static DONE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *DONE.get_or_init(|| {
+        for p in [
+            "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
+            "/usr/share/fonts/TTF/DejaVuSans.ttf",
+        ] {
+            if let Ok(bytes) = std::fs::read(p) {
+                let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
+                if plotters::style::register_font(
+                    "sans-serif",
+                    plotters::style::FontStyle::Normal,
+                    bytes,
+                )
+                .is_ok()
+                {
+                    return true;
+                }
+            }
+        }
+        false
+    })
+}
+
+/// `coldspray deposition`: the powder, the impact conditions and the outputs.
+#[derive(Clone, Debug, clap::Args)]
+pub struct DepositionArgs {
+    /// Scene file (TOML); the embedded default scene when omitted. Its particle diameter,
+    /// velocity and temperature are replaced per size class.
+    pub scene: Option<PathBuf>,
+    /// Override a scene key by its dotted name, e.g. `--set numerics.resolution=8` (SI units).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// Log-normal size distribution by mass: mass-median diameter, m.
+    #[arg(long, value_name = "M", conflicts_with = "psd", requires = "sigma_g")]
+    pub d50: Option<f64>,
+    /// Log-normal size distribution: geometric standard deviation (dimensionless, ≥ 1).
+    #[arg(long, value_name = "SIGMA", requires = "d50")]
+    pub sigma_g: Option<f64>,
+    /// Size distribution as a CSV: diameter (m), mass fraction (dimensionless, normalised to
+    /// sum 1); one row per size, a header line is allowed.
+    #[arg(long, value_name = "CSV")]
+    pub psd: Option<PathBuf>,
+    /// Power law v = v_ref (d/d_ref)^(−alpha): velocity at the reference diameter, m/s.
+    #[arg(long, value_name = "M_PER_S", conflicts_with = "table")]
+    pub v_ref: Option<f64>,
+    /// Power law: reference diameter, m (default: d50, or the median of --psd).
+    #[arg(long, value_name = "M", conflicts_with = "table")]
+    pub d_ref: Option<f64>,
+    /// Power law: exponent alpha (dimensionless; > 0 means small particles fly faster).
+    #[arg(
+        long,
+        value_name = "ALPHA",
+        default_value_t = 0.0,
+        conflicts_with = "table"
+    )]
+    pub alpha: f64,
+    /// Power law: particle temperature, K (default: the scene's particle temperature).
+    #[arg(long, value_name = "K", conflicts_with = "table")]
+    pub temperature: Option<f64>,
+    /// Impact conditions as a CSV: diameter (m), velocity (m/s), temperature (K); linear in
+    /// the diameter between rows, the end rows held outside.
+    #[arg(long, value_name = "CSV")]
+    pub table: Option<PathBuf>,
+    /// Number of size classes (one impact each).
+    #[arg(long, default_value_t = 15)]
+    pub bins: usize,
+    /// CSV output: one row per class (written atomically).
+    #[arg(long, default_value = "deposition.csv")]
+    pub output: PathBuf,
+    /// PNG plot: the mass distribution coloured by outcome, impact velocity, DE in the title.
+    #[arg(long, default_value = "deposition.png")]
+    pub png: PathBuf,
+    /// Print one JSON object (DE and the classes) on stdout instead of the table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+impl DepositionArgs {
+    /// The size classes these arguments describe.
+    pub fn classes(&self) -> Result<Vec<SizeClass>, Error> {
+        match (self.d50, self.sigma_g, &self.psd) {
+            (Some(d50), Some(sg), None) => lognormal_classes(d50, sg, self.bins),
+            (None, None, Some(p)) => {
+                let text = std::fs::read_to_string(p)
+                    .map_err(|e| arg_err("psd", format!("{}: {e}", p.display())))?;
+                let rows: Vec<(f64, f64)> = parse_csv_rows("psd", &text, 2)?
+                    .into_iter()
+                    .map(|r| (r[0], r[1]))
+                    .collect();
+                table_classes(&rows, self.bins)
+            }
+            _ => Err(arg_err(
+                "d50",
+                "give the size distribution: --d50 M and --sigma-g SIGMA, or --psd CSV",
+            )),
+        }
+    }
+
+    /// The impact conditions these arguments describe (`scene` gives the default temperature,
+    /// `classes` the default reference diameter).
+    pub fn conditions(&self, scene: &Scene, classes: &[SizeClass]) -> Result<Conditions, Error> {
+        let c = match (&self.table, self.v_ref) {
+            (Some(p), None) => {
+                let text = std::fs::read_to_string(p)
+                    .map_err(|e| arg_err("table", format!("{}: {e}", p.display())))?;
+                let mut rows: Vec<(f64, f64, f64)> = parse_csv_rows("table", &text, 3)?
+                    .into_iter()
+                    .map(|r| (r[0], r[1], r[2]))
+                    .collect();
+                rows.sort_by(|a, b| a.0.total_cmp(&b.0));
+                Conditions::Table(rows)
+            }
+            (None, Some(v_ref)) => Conditions::PowerLaw {
+                v_ref,
+                d_ref: self
+                    .d_ref
+                    .or(self.d50)
+                    .unwrap_or_else(|| mass_median(classes)),
+                alpha: self.alpha,
+                temperature: self.temperature.unwrap_or(scene.particle.temperature),
+            },
+            _ => {
+                return Err(arg_err(
+                    "v-ref",
+                    "give the impact conditions: --v-ref M_PER_S [--d-ref M --alpha A \
+                     --temperature K], or --table CSV",
+                ))
+            }
+        };
+        c.validate()?;
+        Ok(c)
+    }
+}
+
+/// Runs `coldspray deposition` on the loaded `scene`: the impacts, the table (or JSON), the CSV
+/// and the PNG.
+pub fn run_cli(scene: &Scene, args: &DepositionArgs) -> anyhow::Result<()> {
+    use anyhow::Context;
+    let classes = args.classes()?;
+    let conditions = args.conditions(scene, &classes)?;
+    let outside = classes
+        .iter()
+        .filter(|c| conditions.at(c.diameter).2)
+        .count();
+    if outside > 0 {
+        eprintln!(
+            "warning: {outside} size classes lie outside the --table diameters (end rows held)"
+        );
+    }
+    let pb = indicatif::ProgressBar::new(classes.len() as u64);
+    pb.set_draw_target(indicatif::ProgressDrawTarget::stderr());
+    let t0 = std::time::Instant::now();
+    let dep = run(scene, &classes, &conditions, &|| pb.inc(1))?;
+    pb.finish_and_clear();
+    crate::vtk::write_atomic(&args.output, to_csv(&dep).as_bytes())
+        .with_context(|| format!("writing {}", args.output.display()))?;
+    let png = write_png(&args.png, &dep);
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&to_json(&dep))?);
+    } else {
+        println!("| diameter (µm) | velocity (m/s) | temperature (K) | mass fraction | outcome |");
+        println!("|---|---|---|---|---|");
+        for c in &dep.classes {
+            println!(
+                "| {:.3} | {:.1} | {:.1} | {:.4} | {} |",
+                c.class.diameter * 1e6,
+                c.velocity,
+                c.temperature,
+                c.class.mass_fraction,
+                c.outcome_str()
+            );
+        }
+        println!(
+            "deposition efficiency {:.4} ({} classes in {:.1} s) → {}",
+            dep.efficiency,
+            dep.classes.len(),
+            t0.elapsed().as_secs_f64(),
+            args.output.display()
+        );
+    }
+    match png {
+        Ok(()) => eprintln!("plot → {}", args.png.display()),
+        Err(e) => eprintln!("warning: no PNG plot: {e}"),
+    }
+    let undecided = dep
+        .classes
+        .iter()
+        .filter(|c| !c.stuck() && !matches!(&c.result, Ok(o) if o.outcome == Outcome::Rebounded))
+        .count();
+    if undecided > 0 {
+        eprintln!(
+            "warning: {undecided} classes undecided or failed (counted as not deposited; see the CSV)"
+        );
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The log-normal classes carry the whole mass (fractions sum to 1) and their mass-median
+    /// diameter is d50 (the distribution is symmetric in ln d about ln d50), for odd and even
+    /// class counts and several widths.
+    #[test]
+    fn lognormal_bins_sum_to_one_and_median_is_d50() {
+        for &sg in &[1.2, 1.6, 2.5] {
+            for &n in &[1usize, 4, 7, 20] {
+                let c = lognormal_classes(20e-6, sg, n).unwrap();
+                assert_eq!(c.len(), n);
+                let sum: f64 = c.iter().map(|c| c.mass_fraction).sum();
+                assert!((sum - 1.0).abs() < 1e-14, "σg {sg}, {n} bins: Σ {sum}");
+                let med = mass_median(&c);
+                assert!(
+                    (med / 20e-6 - 1.0).abs() < 1e-9,
+                    "σg {sg}, {n} bins: median {med}"
+                );
+                for w in c.windows(2) {
+                    assert!(w[0].upper == w[1].lower && w[0].diameter < w[1].diameter);
+                }
+                assert!((c[0].lower / (20e-6 * sg.powf(-3.0)) - 1.0).abs() < 1e-12);
+            }
+        }
+    }
+
+    /// Class masses are the Gaussian masses of their ln d intervals: with 6 classes over ±3σ
+    /// the middle two hold P(|Z| < 1) / P(|Z| < 3) = 0.682689492137086 / 0.997300203936740
+    /// (standard normal table, Abramowitz & Stegun 26.2), to 1e-12.
+    #[test]
+    fn lognormal_class_masses_are_normal_probabilities() {
+        let c = lognormal_classes(10e-6, 1.5, 6).unwrap();
+        let mid = c[2].mass_fraction + c[3].mass_fraction;
+        let want = 0.682689492137086 / 0.997300203936740;
+        assert!((mid - want).abs() < 1e-12, "{mid} vs {want}");
+        let outer = c[0].mass_fraction + c[5].mass_fraction;
+        let want = (0.997300203936740 - 0.954499736103642) / 0.997300203936740;
+        assert!((outer - want).abs() < 1e-12, "{outer} vs {want}");
+    }
+
+    /// Bad distribution parameters are errors naming the flag.
+    #[test]
+    fn bad_parameters_name_the_flag() {
+        let e = lognormal_classes(-1.0, 1.5, 5).unwrap_err().to_string();
+        assert!(e.contains("d50"), "{e}");
+        let e = lognormal_classes(1e-5, 0.5, 5).unwrap_err().to_string();
+        assert!(e.contains("sigma-g"), "{e}");
+        let e = table_classes(&[(1e-5, -1.0)], 5).unwrap_err().to_string();
+        assert!(e.contains("psd") && e.contains("row 1"), "{e}");
+        let bad = Conditions::PowerLaw {
+            v_ref: 0.0,
+            d_ref: 1e-5,
+            alpha: 0.3,
+            temperature: 293.0,
+        };
+        assert!(bad.validate().unwrap_err().to_string().contains("v-ref"));
+    }
+
+    /// A PSD table with few rows keeps them as classes (normalised); with more rows than bins
+    /// they merge into log-uniform classes that conserve the mass.
+    #[test]
+    fn table_classes_normalise_and_merge() {
+        let rows = [(10e-6, 1.0), (20e-6, 2.0), (40e-6, 1.0)];
+        let c = table_classes(&rows, 5).unwrap();
+        assert_eq!(c.len(), 3);
+        assert_eq!(c[1].mass_fraction, 0.5);
+        assert!((c[0].upper - (200e-12f64).sqrt()).abs() < 1e-18);
+        let many: Vec<(f64, f64)> = (0..40).map(|i| (1e-6 * (1.0 + i as f64), 1.0)).collect();
+        let m = table_classes(&many, 4).unwrap();
+        assert!(m.len() <= 4);
+        let sum: f64 = m.iter().map(|c| c.mass_fraction).sum();
+        assert!((sum - 1.0).abs() < 1e-14);
+        for c in &m {
+            assert!(c.lower <= c.diameter && c.diameter <= c.upper * (1.0 + 1e-12));
+        }
+    }
+
+    /// The power law gives v_ref at d_ref and scales as d^(−α); the table interpolates linearly
+    /// and holds its end rows.
+    #[test]
+    fn conditions_power_law_and_table() {
+        let p = Conditions::PowerLaw {
+            v_ref: 600.0,
+            d_ref: 20e-6,
+            alpha: 0.5,
+            temperature: 400.0,
+        };
+        assert_eq!(p.at(20e-6), (600.0, 400.0, false));
+        assert!((p.at(80e-6).0 - 300.0).abs() < 1e-9);
+        let t = Conditions::Table(vec![(10e-6, 700.0, 300.0), (30e-6, 500.0, 400.0)]);
+        t.validate().unwrap();
+        let (v, temp, out) = t.at(20e-6);
+        assert!((v - 600.0).abs() < 1e-9 && (temp - 350.0).abs() < 1e-9 && !out);
+        assert_eq!(t.at(5e-6), (700.0, 300.0, true));
+        assert_eq!(t.at(40e-6), (500.0, 400.0, true));
+    }
+
+    fn small_scene() -> Scene {
+        let mut s = Scene::default_scene();
+        s.numerics.resolution = 6;
+        s
+    }
+
+    /// The critical diameter bounds the DE (physics.md §4: adhesion energy ∝ G_adh d², rebound
+    /// energy ∝ d³, so d_c ∝ G_adh; tests/oracles.rs `small_sticks_large_rebounds`: a 5 µm
+    /// copper particle at 500 m/s sticks with G_adh = 20 J/m²; resolution 6). A narrow powder around 5 µm
+    /// (σ_g 1.1, classes between 3.76 and 6.65 µm) lies entirely below d_c with the default
+    /// G_adh = 20 J/m²: DE = 1; with G_adh = 0 the critical diameter is 0, the same powder lies
+    /// entirely above it and rebounds: DE = 0.
+    #[test]
+    fn de_is_one_below_and_zero_above_the_critical_diameter() {
+        let mut s = small_scene();
+        let cond = Conditions::PowerLaw {
+            v_ref: 500.0,
+            d_ref: 5e-6,
+            alpha: 0.0,
+            temperature: 293.0,
+        };
+        let powder = lognormal_classes(5e-6, 1.1, 3).unwrap();
+        let dep = run(&s, &powder, &cond, &|| {}).unwrap();
+        for c in &dep.classes {
+            assert!(c.stuck(), "{:?}", c);
+        }
+        assert!(
+            (dep.efficiency - 1.0).abs() < 1e-14,
+            "DE {}",
+            dep.efficiency
+        );
+        s.adhesion.energy = 0.0;
+        let dep = run(&s, &powder, &cond, &|| {}).unwrap();
+        for c in &dep.classes {
+            assert_eq!(c.outcome_str(), "rebounded", "{:?}", c);
+        }
+        assert_eq!(dep.efficiency, 0.0);
+    }
+}

@@ -1,0 +1,100 @@
+//! `coldspray deposition`: bad powder or condition flags are clear errors naming the flag, and
+//! `--json` reports classes whose mass fractions sum to 1 and a DE equal to the stuck mass.
+
+use std::process::Command;
+
+fn coldspray() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_coldspray"))
+}
+
+fn stderr_of(args: &[&str]) -> String {
+    let out = coldspray().args(args).output().unwrap();
+    assert!(!out.status.success(), "{args:?} succeeded");
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+/// Missing or non-physical inputs fail before any impact, naming the flag and the reason.
+#[test]
+fn bad_flags_name_the_flag() {
+    let e = stderr_of(&[
+        "deposition",
+        "--d50=-1e-6",
+        "--sigma-g",
+        "1.5",
+        "--v-ref",
+        "600",
+    ]);
+    assert!(e.contains("d50") && e.contains("> 0"), "{e}");
+    let e = stderr_of(&[
+        "deposition",
+        "--d50",
+        "1e-5",
+        "--sigma-g",
+        "0.5",
+        "--v-ref",
+        "600",
+    ]);
+    assert!(e.contains("sigma-g"), "{e}");
+    let e = stderr_of(&["deposition", "--d50", "1e-5", "--sigma-g", "1.5"]);
+    assert!(e.contains("v-ref") && e.contains("--table"), "{e}");
+    let e = stderr_of(&["deposition", "--v-ref", "600"]);
+    assert!(e.contains("--d50") && e.contains("--psd"), "{e}");
+    let e = stderr_of(&[
+        "deposition",
+        "--d50",
+        "1e-5",
+        "--sigma-g",
+        "1.5",
+        "--v-ref=-3",
+    ]);
+    assert!(e.contains("v-ref"), "{e}");
+}
+
+/// A monodisperse powder (σ_g = 1: one class holding all the mass) of 5 µm copper at 500 m/s
+/// on the default scene (resolution 6): the JSON has one class with mass fraction 1 and the DE
+/// is 1 if that class stuck, else 0 (DE = Σ mass fraction × stuck); the CSV and PNG exist.
+#[test]
+fn json_de_is_the_stuck_mass() {
+    let dir = std::env::temp_dir().join(format!("coldspray-deposition-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (csv, png) = (dir.join("d.csv"), dir.join("d.png"));
+    let out = coldspray()
+        .args([
+            "deposition",
+            "--d50",
+            "5e-6",
+            "--sigma-g",
+            "1",
+            "--v-ref",
+            "500",
+            "--set",
+            "numerics.resolution=6",
+            "--json",
+            "--output",
+            csv.to_str().unwrap(),
+            "--png",
+            png.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let classes = v["classes"].as_array().unwrap();
+    assert_eq!(classes.len(), 1);
+    assert_eq!(classes[0]["mass_fraction"], 1.0);
+    assert_eq!(classes[0]["diameter"], 5e-6);
+    assert_eq!(classes[0]["velocity"], 500.0);
+    let stuck = classes[0]["outcome"] == "stuck";
+    assert_eq!(
+        v["deposition_efficiency"].as_f64().unwrap(),
+        if stuck { 1.0 } else { 0.0 }
+    );
+    let text = std::fs::read_to_string(&csv).unwrap();
+    assert_eq!(text.lines().count(), 2, "{text}");
+    assert!(std::fs::metadata(&png).unwrap().len() > 1000);
+    std::fs::remove_dir_all(&dir).ok();
+}

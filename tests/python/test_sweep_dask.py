@@ -1,0 +1,187 @@
+"""examples/sweep_dask.py: the FMU swept on a Dask cluster through fmpy gives exactly the results of
+`coldspray sweep` / `coldspray deposition`, streams its CSV, and resumes a killed sweep.
+
+The grid is 3 x 3 (300..900 m/s x 5..50 µm) on the default scene at resolution 6, so the file runs
+in about a minute on 2 cores.
+Run: bash tests/setup_venv.sh && .venv/bin/python -m pytest tests/python/test_sweep_dask.py -q
+"""
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+from dask.distributed import LocalCluster
+
+from conftest import CLI, ROOT
+
+SCRIPT = ROOT / "examples" / "sweep_dask.py"
+GRID = ["--velocity", "300:900:3", "--diameter", "5e-6:50e-6:3"]
+SETS = ["--set", "numerics.resolution=6"]
+KEYS = ["particle.velocity", "particle.diameter"]
+# Columns both CSVs carry (the CLI's also has simulated and wall time; the FMU's the maximum
+# temperature and contact time).
+COMPARED = [
+    "outcome",
+    "rebound_velocity_m_s",
+    "restitution",
+    "adhesion_energy_J",
+    "plastic_work_J",
+    "energy_error",
+]
+DEPOSITION = ["--d50", "10e-6", "--sigma-g", "1.5", "--v-ref", "600", "--d-ref", "10e-6",
+              "--alpha", "0.3", "--bins", "4"]
+
+
+def read_rows(path, nkeys=2):
+    """{point (floats): row} of a sweep CSV; a point appearing twice is an error."""
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    out = {}
+    for r in rows:
+        key = tuple(float(r[k]) for k in list(r)[:nkeys])
+        assert key not in out, f"{path}: point {key} appears twice"
+        out[key] = r
+    return out
+
+
+def same(a, b):
+    """Both rows give the same outcome and the same floats (round-trip values compared ==)."""
+    for k in COMPARED:
+        if k == "outcome":
+            assert a[k] == b[k], (k, a, b)
+        else:
+            assert float(a[k]) == float(b[k]), (k, a[k], b[k])
+
+
+@pytest.fixture(scope="session")
+def reference(cli, tmp_path_factory):
+    """`coldspray sweep` on the grid (the release CLI, built by the `cli` fixture)."""
+    d = tmp_path_factory.mktemp("ref")
+    subprocess.run(
+        [str(CLI), "sweep", *GRID, *SETS, "--output", str(d / "ref.csv"), "--png", str(d / "ref.png")],
+        check=True, cwd=ROOT, capture_output=True,
+    )
+    rows = read_rows(d / "ref.csv")
+    assert len(rows) == 9
+    return rows
+
+
+@pytest.fixture(scope="session")
+def cluster():
+    """A LocalCluster of 2 worker processes with one thread each."""
+    c = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None)
+    yield c
+    c.close()
+
+
+def run_script(fmu_path, *args, timeout=300):
+    p = subprocess.run([sys.executable, str(SCRIPT), fmu_path, *args, "--json"],
+                       capture_output=True, text=True, cwd=ROOT, timeout=timeout)
+    assert p.returncode == 0, p.stderr[-3000:]
+    return json.loads(p.stdout.strip().splitlines()[-1])
+
+
+def test_dask_sweep_equals_cli_sweep(fmu_path, reference, cluster, tmp_path):
+    """On a 2-worker LocalCluster (reached by its scheduler address) the 3 x 3 grid gives
+    exactly `coldspray sweep`'s outcomes and values; both workers take part, each unpacked the
+    FMU once and reused one instance; the sticking-window PNG is written."""
+    out = tmp_path / "sweep.csv"
+    s = run_script(fmu_path, *GRID, *SETS, "--scheduler", cluster.scheduler_address,
+                   "--output", str(out))
+    assert s["points"] == 9 and s["computed"] == 9
+    rows = read_rows(out)
+    assert set(rows) == set(reference)
+    for k, ref in reference.items():
+        same(rows[k], ref)
+    assert len(s["worker_pids"]) == 2, s["worker_pids"]
+    for pid, w in s["workers"].items():
+        assert w == {"extractions": 1, "instances": 1}, (pid, w)
+    png = tmp_path / "sweep.png"
+    assert png.stat().st_size > 1000 and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_killed_sweep_resumes_each_point_once(fmu_path, reference, cluster, tmp_path):
+    """A sweep (its own LocalCluster) killed with SIGKILL to its whole process group once the
+    CSV holds at least 2 but not all rows keeps those rows; `--resume` computes only the
+    missing points, and every point then appears exactly once with the reference values."""
+    out = tmp_path / "sweep.csv"
+    p = subprocess.Popen([sys.executable, str(SCRIPT), fmu_path, *GRID, *SETS, "--workers", "2",
+                          "--output", str(out)], cwd=ROOT, start_new_session=True,
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.time() + 240
+        rows = 0
+        while time.time() < deadline and p.poll() is None:
+            if out.exists():
+                rows = out.read_text().count("\n") - 1
+                if rows >= 2:
+                    break
+            time.sleep(0.05)
+        assert p.poll() is None, "the sweep ended before it could be killed"
+        assert 2 <= rows < 9, rows
+    finally:
+        try:
+            os.killpg(p.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+        p.wait()
+    kept = read_rows(out)  # complete rows only
+    assert 2 <= len(kept) < 9
+    for k, r in kept.items():
+        same(r, reference[k])
+    # the group (script, nanny and worker processes) is gone
+    for _ in range(100):
+        try:
+            os.killpg(p.pid, 0)
+        except ProcessLookupError:
+            break
+        time.sleep(0.05)
+    else:
+        pytest.fail("processes of the killed sweep are still alive")
+
+    s = run_script(fmu_path, *GRID, *SETS, "--scheduler", cluster.scheduler_address,
+                   "--output", str(out), "--resume")
+    rows = read_rows(out)  # asserts no point twice
+    assert set(rows) == set(reference)
+    assert s["computed"] == 9 - len(kept), (s["computed"], len(kept))
+    for k, ref in reference.items():
+        same(rows[k], ref)
+
+
+PSD_CSV = "diameter_m,mass_fraction\n5e-6,1\n10e-6,2\n20e-6,1\n"
+TABLE_CSV = "diameter_m,velocity_m_s,temperature_K\n4e-6,800,300\n25e-6,500,350\n"
+
+
+@pytest.mark.parametrize("powder", ["lognormal", "tables"])
+def test_dask_deposition_equals_cli_deposition(fmu_path, cli, cluster, tmp_path, powder):
+    """The script's deposition option bins the powder exactly as `coldspray deposition` (same
+    diameters, class edges, velocities, temperatures and mass fractions, bit for bit), gets the
+    same outcome per class and the same DE: for a log-normal powder (d50 10 µm, σ_g 1.5,
+    v = 600 (d/10 µm)^-0.3 m/s, 4 classes) and for a 3-row PSD CSV with a 2-row velocity and
+    temperature table (linear in d)."""
+    if powder == "lognormal":
+        args = DEPOSITION
+        n = 4
+    else:
+        (tmp_path / "psd.csv").write_text(PSD_CSV)
+        (tmp_path / "table.csv").write_text(TABLE_CSV)
+        args = ["--psd", str(tmp_path / "psd.csv"), "--table", str(tmp_path / "table.csv")]
+        n = 3
+    p = subprocess.run([str(CLI), "deposition", *args, *SETS, "--json",
+                        "--output", str(tmp_path / "cli.csv"), "--png", str(tmp_path / "cli.png")],
+                       capture_output=True, text=True, cwd=ROOT, check=True)
+    ref = json.loads(p.stdout)
+    s = run_script(fmu_path, *args, *SETS, "--scheduler", cluster.scheduler_address,
+                   "--output", str(tmp_path / "dask.csv"))
+    assert len(s["classes"]) == len(ref["classes"]) == n
+    for a, b in zip(s["classes"], ref["classes"]):
+        for k in ("diameter", "lower", "upper", "mass_fraction", "velocity", "temperature", "outcome"):
+            assert a[k] == b[k], (k, a, b)
+    assert s["deposition_efficiency"] == ref["deposition_efficiency"]
+    assert abs(sum(c["mass_fraction"] for c in s["classes"]) - 1.0) < 1e-14
+    assert (tmp_path / "dask.png").stat().st_size > 1000

@@ -1,0 +1,243 @@
+//! The measurement commands of issue 5: `study` (accuracy against cost), `bench` (threads,
+//! LAMMPS-comparable case, resolution scaling) and `effects`. Kept cheap: small resolutions and
+//! few steps.
+
+use std::process::Command;
+
+fn coldspray() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_coldspray"))
+}
+
+fn tmpdir(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("coldspray-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// `study --quick --case hertz` writes a CSV with the documented columns (one row per run:
+/// 3 resolutions + 2 extra CFL numbers, × 2 contact methods), a non-empty PNG and the markdown
+/// table; every run's errors against Hertz (physics.md §5: t_c = 30.8 ns, F_max = 0.224 N) are
+/// finite, and below 100 % (a solver that lost the contact would give ≥ 100 %).
+#[test]
+fn quick_hertz_study_writes_csv_png_and_markdown() {
+    let dir = tmpdir("study");
+    let out = coldspray()
+        .args(["study", "--quick", "--case", "hertz", "--output-dir"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let csv = std::fs::read_to_string(dir.join("study.csv")).unwrap();
+    let mut lines = csv.lines();
+    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+    assert_eq!(head, coldspray::study::CSV_COLUMNS);
+    for col in [
+        "method",
+        "resolution",
+        "cfl",
+        "wall_time_s",
+        "particles",
+        "steps",
+        "outcome",
+        "rebound_velocity_m_s",
+        "adhesion_energy_J",
+        "flattening_ratio",
+        "max_plastic_strain",
+        "energy_error",
+        "err_contact_time",
+        "err_peak_force",
+        "error",
+    ] {
+        assert!(head.contains(&col), "missing column {col}");
+    }
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows.len(), 10, "{csv}");
+    let col = |name: &str| head.iter().position(|h| *h == name).unwrap();
+    let mut methods = std::collections::BTreeSet::new();
+    for r in &rows {
+        assert_eq!(r.len(), head.len(), "{r:?}");
+        assert_eq!(r[col("case")], "hertz");
+        methods.insert(r[col("method")]);
+        for c in ["err_contact_time", "err_peak_force", "error", "wall_time_s"] {
+            let v: f64 = r[col(c)].parse().unwrap_or(f64::NAN);
+            assert!(v.is_finite() && v >= 0.0, "{c} = {}", r[col(c)]);
+            if c != "wall_time_s" {
+                assert!(v < 1.0, "{c} = {v}");
+            }
+        }
+    }
+    assert_eq!(methods.len(), 2, "both contact methods");
+    let png = std::fs::metadata(dir.join("study_hertz.png")).unwrap();
+    assert!(png.len() > 1000, "PNG of {} bytes", png.len());
+    let md = std::fs::read_to_string(dir.join("study.md")).unwrap();
+    assert!(md.contains("| method | res | CFL |") && md.contains("Hertz"));
+    assert!(String::from_utf8_lossy(&out.stdout).contains("| lagrange | 16 |"));
+}
+
+/// Richardson extrapolation through the public API: f(h) = 1 + h² on the ladder 8, 12, 16
+/// (h = 1/resolution) extrapolates to 1 with observed order 2, within 1e-9 (the method is exact
+/// for a pure power law).
+#[test]
+fn richardson_extrapolates_a_known_sequence() {
+    let h = [1.0 / 8.0, 1.0 / 12.0, 1.0 / 16.0];
+    let r = coldspray::study::richardson(h, h.map(|h| 1.0 + h * h)).unwrap();
+    assert!(r.observed);
+    assert!((r.value - 1.0).abs() < 1e-9, "f∞ = {}", r.value);
+    assert!((r.order - 2.0).abs() < 1e-9, "p = {}", r.order);
+}
+
+/// `bench --threads 1,2 --json` reports one run per thread count (threads 1 and 2), the
+/// speed-up of each over the first (1 for the first, finite and positive for the second), and
+/// keeps the top-level contract fields.
+#[test]
+fn bench_threads_json_has_both_entries() {
+    let out = coldspray()
+        .args([
+            "bench",
+            "--set",
+            "numerics.resolution=6",
+            "--steps",
+            "5",
+            "--threads",
+            "1,2",
+            "--json",
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    for k in [
+        "particles",
+        "steps",
+        "neighbors_per_particle",
+        "threads",
+        "us_per_particle_step",
+        "stage_share",
+    ] {
+        assert!(v.get(k).is_some(), "missing {k}");
+    }
+    let runs = v["runs"].as_array().unwrap();
+    let threads: Vec<u64> = runs
+        .iter()
+        .map(|r| r["threads"].as_u64().unwrap())
+        .collect();
+    assert_eq!(threads, vec![1, 2]);
+    for r in runs {
+        let us = r["us_per_particle_step"].as_f64().unwrap();
+        assert!(us.is_finite() && us > 0.0);
+    }
+    let sp: Vec<f64> = v["speedup"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    assert_eq!(sp.len(), 2);
+    assert_eq!(sp[0], 1.0);
+    assert!(sp[1].is_finite() && sp[1] > 0.0);
+}
+
+/// `bench --case lammps --scaling 4,5,6 --json`: the LAMMPS-comparable case has two SPH bodies
+/// (more particles than the projectile alone) with 20–40 reference neighbours per particle, and
+/// the scaling has one full impact per resolution with growing particle counts and a finite
+/// fitted exponent.
+#[test]
+fn bench_lammps_case_and_scaling() {
+    let out = coldspray()
+        .args([
+            "bench",
+            "--case",
+            "lammps",
+            "--set",
+            "numerics.resolution=6",
+            "--steps",
+            "3",
+            "--scaling",
+            "4,5,6",
+            "--json",
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["case"], "lammps");
+    let nb = v["neighbors_per_particle"].as_f64().unwrap();
+    assert!((20.0..40.0).contains(&nb), "neighbours {nb}");
+    let pts = v["scaling"].as_array().unwrap();
+    assert_eq!(pts.len(), 3);
+    let n: Vec<u64> = pts
+        .iter()
+        .map(|p| p["particles"].as_u64().unwrap())
+        .collect();
+    assert!(n[0] < n[1] && n[1] < n[2], "{n:?}");
+    let k = v["scaling_exponent"].as_f64().unwrap();
+    assert!(k.is_finite(), "k = {k}");
+}
+
+/// `effects` prints a row for every switch of the issue (baseline, rigid substrate, thermal,
+/// damage on, adhesion, plasticity, strain rate) and writes the same table with --output.
+#[test]
+fn effects_table_has_all_rows() {
+    let dir = tmpdir("effects");
+    let file = dir.join("effects.md");
+    let out = coldspray()
+        .args([
+            "effects",
+            "--set",
+            "numerics.resolution=5",
+            "--steps",
+            "3",
+            "--output",
+        ])
+        .arg(&file)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout).to_string();
+    for row in [
+        "| all as given (baseline) |",
+        "| rigid substrate (instead of sph) |",
+        "| thermal off |",
+        "| damage on |",
+        "| adhesion off |",
+        "| plasticity off |",
+        "| strain_rate off |",
+    ] {
+        assert!(stdout.contains(row), "missing row {row}\n{stdout}");
+    }
+    assert!(stdout.contains("| +0.0 % |"), "baseline saving is 0");
+    assert_eq!(std::fs::read_to_string(&file).unwrap(), stdout);
+}
+
+/// A bad --case or --threads value is refused with a message naming the flag.
+#[test]
+fn bad_flags_are_named() {
+    let out = coldspray()
+        .args(["study", "--case", "everything"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--case"));
+    let out = coldspray()
+        .args(["bench", "--threads", "0", "--steps", "1"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--threads"));
+}
