@@ -730,12 +730,22 @@ impl Solver {
             self.rows.clear();
             self.current_rows(true);
             if !self.rows.is_empty() {
-                self.lagrange.solve(
-                    &self.rows,
-                    &self.particles.inv_mass,
-                    dt,
-                    &mut self.impulses,
-                )?;
+                let now = self.time;
+                self.lagrange
+                    .solve(&self.rows, &self.particles.inv_mass, dt, &mut self.impulses)
+                    .map_err(|e| match e {
+                        // the contact solver does not know the time: name it here
+                        Error::Numerical {
+                            time,
+                            particle,
+                            reason,
+                        } if time.is_nan() => Error::Numerical {
+                            time: now,
+                            particle,
+                            reason,
+                        },
+                        e => e,
+                    })?;
                 let p = &mut self.particles;
                 let mut w = 0.0;
                 let mut total = 0.0;
