@@ -500,10 +500,9 @@ pub fn write_png(path: &Path, dep: &Deposition) -> Result<(), String> {
     if dep.classes.is_empty() {
         return Err("no classes".into());
     }
-    let font = register_font();
-    let tmp = path.with_extension("png.partial.png");
-    {
-        let root = BitMapBackend::new(&tmp, (900, 600)).into_drawing_area();
+    let font = crate::sweep::register_font();
+    crate::sweep::write_png_atomic(path, |tmp| {
+        let root = BitMapBackend::new(tmp, (900, 600)).into_drawing_area();
         root.fill(&WHITE).map_err(|e| e.to_string())?;
         let um = 1e6;
         let mut lo = f64::INFINITY;
@@ -611,32 +610,7 @@ pub fn write_png(path: &Path, dep: &Deposition) -> Result<(), String> {
             )
             .map_err(|e| e.to_string())?;
         root.present().map_err(|e| e.to_string())?;
-    }
-    std::fs::rename(&tmp, path).map_err(|e| e.to_string())
-}
-
-/// Registers DejaVu Sans (if the system has it) as plotters' "sans-serif"; true on success.
-fn register_font() -> bool {
-    static DONE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-    *DONE.get_or_init(|| {
-        for p in [
-            "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
-            "/usr/share/fonts/TTF/DejaVuSans.ttf",
-        ] {
-            if let Ok(bytes) = std::fs::read(p) {
-                let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
-                if plotters::style::register_font(
-                    "sans-serif",
-                    plotters::style::FontStyle::Normal,
-                    bytes,
-                )
-                .is_ok()
-                {
-                    return true;
-                }
-            }
-        }
-        false
+        Ok(())
     })
 }
 

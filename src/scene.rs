@@ -364,25 +364,30 @@ impl Scene {
     pub fn parse_toml_str(text: &str) -> Result<Scene, Error> {
         let mut scene: Scene =
             toml::from_str(text).map_err(|e| Error::Parse(e.to_string().trim_end().to_string()))?;
-        if let Some(a) = scene.numerics.accuracy {
-            // The preset fills what the [numerics] table does not say explicitly.
+        if scene.numerics.accuracy.is_some() {
             let table: toml::Table = toml::from_str(text)
                 .map_err(|e| Error::Parse(e.to_string().trim_end().to_string()))?;
-            let given = |key: &str| {
-                table
-                    .get("numerics")
-                    .and_then(|n| n.as_table())
-                    .is_some_and(|n| n.contains_key(key))
-            };
-            let (res, cfl) = a.numerics();
-            if !given("resolution") {
-                scene.numerics.resolution = res;
-            }
-            if !given("cfl") {
-                scene.numerics.cfl = cfl;
-            }
+            scene.fill_accuracy_preset(&table);
         }
         Ok(scene)
+    }
+
+    /// Applies the accuracy preset to what the `[numerics]` section of `table` (the TOML the
+    /// scene was read from) does not say explicitly: `resolution` and `cfl` written beside
+    /// `accuracy` win. Nothing happens without a preset.
+    pub fn fill_accuracy_preset(&mut self, table: &toml::Table) {
+        let Some(a) = self.numerics.accuracy else {
+            return;
+        };
+        let numerics = table.get("numerics").and_then(|n| n.as_table());
+        let given = |key: &str| numerics.is_some_and(|n| n.contains_key(key));
+        let (res, cfl) = a.numerics();
+        if !given("resolution") {
+            self.numerics.resolution = res;
+        }
+        if !given("cfl") {
+            self.numerics.cfl = cfl;
+        }
     }
 
     /// Applies an accuracy preset: sets `numerics.accuracy`, `numerics.resolution` and

@@ -764,7 +764,7 @@ impl CaseStudy {
 
     fn draw_png(&self, path: &Path) -> Result<(), String> {
         use plotters::prelude::*;
-        let font = register_font();
+        let font = crate::sweep::register_font();
         let pts: Vec<(&Run, f64, f64)> = self
             .runs
             .iter()
@@ -786,11 +786,8 @@ impl CaseStudy {
         };
         let (x0, x1) = span(&mut pts.iter().map(|p| p.1));
         let (y0, y1) = span(&mut pts.iter().map(|p| p.2));
-        let mut tmp = path.as_os_str().to_owned();
-        tmp.push(".partial.png");
-        let tmp = PathBuf::from(tmp);
-        {
-            let root = BitMapBackend::new(&tmp, (900, 650)).into_drawing_area();
+        crate::sweep::write_png_atomic(path, |tmp| {
+            let root = BitMapBackend::new(tmp, (900, 650)).into_drawing_area();
             root.fill(&WHITE).map_err(|e| e.to_string())?;
             let mut b = ChartBuilder::on(&root);
             b.margin(20);
@@ -905,34 +902,9 @@ impl CaseStudy {
                     .map_err(|e| e.to_string())?;
             }
             root.present().map_err(|e| e.to_string())?;
-        }
-        std::fs::rename(&tmp, path).map_err(|e| e.to_string())
+            Ok(())
+        })
     }
-}
-
-/// Registers DejaVu Sans (if the system has it) as plotters' "sans-serif"; true on success.
-fn register_font() -> bool {
-    static DONE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-    *DONE.get_or_init(|| {
-        for p in [
-            "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
-            "/usr/share/fonts/TTF/DejaVuSans.ttf",
-        ] {
-            if let Ok(bytes) = std::fs::read(p) {
-                let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
-                if plotters::style::register_font(
-                    "sans-serif",
-                    plotters::style::FontStyle::Normal,
-                    bytes,
-                )
-                .is_ok()
-                {
-                    return true;
-                }
-            }
-        }
-        false
-    })
 }
 
 /// Loads a scene: the file at `path` (or `default_text` when `None`), then the `preset` keys,

@@ -263,9 +263,8 @@ pub fn write_png(path: &std::path::Path, axes: &[Axis], points: &[Point]) -> Res
     }
     let font = register_font();
     let (ax, ay) = (&axes[0], &axes[1]);
-    let tmp = path.with_extension("png.partial.png");
-    {
-        let root = BitMapBackend::new(&tmp, (900, 700)).into_drawing_area();
+    write_png_atomic(path, |tmp| {
+        let root = BitMapBackend::new(tmp, (900, 700)).into_drawing_area();
         root.fill(&WHITE).map_err(|e| e.to_string())?;
         let span = |v: &[f64]| {
             let lo = v.iter().cloned().fold(f64::INFINITY, f64::min);
@@ -332,8 +331,8 @@ pub fn write_png(path: &std::path::Path, axes: &[Axis], points: &[Point]) -> Res
                 .map_err(|e| e.to_string())?;
         }
         root.present().map_err(|e| e.to_string())?;
-    }
-    std::fs::rename(&tmp, path).map_err(|e| e.to_string())
+        Ok(())
+    })
 }
 
 /// Unit of a swept scene key, for axis labels.
@@ -349,8 +348,28 @@ fn unit_of(key: &str) -> &'static str {
     }
 }
 
+/// Draws a PNG under a temporary name beside `path` (`PATH.partial.png`), then renames it into
+/// place: an interrupted or failed plot never leaves a truncated PNG under the final name.
+/// Shared by every plot of the crate.
+pub(crate) fn write_png_atomic(
+    path: &std::path::Path,
+    draw: impl FnOnce(&std::path::Path) -> Result<(), String>,
+) -> Result<(), String> {
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(".partial.png");
+    let tmp = std::path::PathBuf::from(tmp);
+    match draw(&tmp) {
+        Ok(()) => std::fs::rename(&tmp, path).map_err(|e| e.to_string()),
+        Err(e) => {
+            let _ = std::fs::remove_file(&tmp);
+            Err(e)
+        }
+    }
+}
+
 /// Registers DejaVu Sans (if the system has it) as plotters' "sans-serif"; true on success.
-fn register_font() -> bool {
+/// Shared by every plot of the crate (sweep, deposition, study).
+pub(crate) fn register_font() -> bool {
     static DONE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
     *DONE.get_or_init(|| {
         for p in [

@@ -21,16 +21,14 @@ fn assert_finite(o: &coldspray::Outputs) {
 }
 
 /// Hertz (physics.md §5): an elastic Cu sphere (d = 20 µm) on a rigid flat at 100 m/s,
-/// δ_max = 0.91 µm = 0.09 R. Hertz: t_c = 67.4 ns · v^(−1/5), F_max = 2.05 mN · v^(6/5).
-/// Multiplier contact, measured at resolution 16: t_c within 10 % (0.90 of Hertz), peak force
-/// 1.12 of Hertz, asserted within 15 % as a regression bound (it does not converge with
-/// resolution: exact impenetrability stops each touching node dead; the penalty test below
-/// meets 10 % on both). Restitution ≥ 0.95 and energy error ≤ 1 % as the issue asks.
-#[test]
-fn hertz_elastic_sphere_on_rigid_wall() {
+/// δ_max = 0.91 µm = 0.09 R, resolution 16, contact `method`. Hertz: t_c = 67.4 ns · v^(−1/5),
+/// F_max = 2.05 mN · v^(6/5). Asserts t_c within 10 %, F_max within `force_tol`, restitution
+/// ≥ 0.95 and energy error ≤ 1 % (the issue's).
+fn hertz_on_rigid_wall(method: ContactMethod, force_tol: f64) {
     let mut s = Scene::from_path(std::path::Path::new("examples/hertz.toml")).unwrap();
     s.numerics.resolution = 16;
     s.numerics.hourglass = 1.0;
+    s.contact.method = method;
     let v = 100.0;
     s.particle.velocity = v;
     let o = Impact::new(&s).unwrap().run().unwrap();
@@ -39,49 +37,33 @@ fn hertz_elastic_sphere_on_rigid_wall() {
     assert_eq!(o.outcome, Outcome::Rebounded);
     assert!(
         (o.contact_time / tc - 1.0).abs() < 0.10,
-        "t_c {} vs Hertz {tc}",
+        "{method:?}: t_c {} vs Hertz {tc}",
         o.contact_time
     );
     assert!(
-        (o.max_contact_force / fmax - 1.0).abs() < 0.15,
-        "F_max {} vs Hertz {fmax}",
+        (o.max_contact_force / fmax - 1.0).abs() < force_tol,
+        "{method:?}: F_max {} vs Hertz {fmax}",
         o.max_contact_force
     );
     assert!(o.restitution >= 0.95, "restitution {}", o.restitution);
     assert!(o.energy_error <= 0.01, "energy error {}", o.energy_error);
 }
 
-/// Hertz with penalty contact (physics.md §5): the same elastic Cu sphere (20 µm, 100 m/s,
-/// δ_max = 0.09 R) on the rigid flat, contact by the pinball penalty force instead of exact
-/// multipliers. Hertz: t_c = 67.4 ns · v^(−1/5), F_max = 2.05 mN · v^(6/5); tolerance 10 % on
-/// both (the issue's), restitution ≥ 0.95, energy error ≤ 1 %. Holds at resolution 16
+/// Hertz with multiplier contact, measured at resolution 16: t_c within 10 % (0.90 of Hertz),
+/// peak force 1.12 of Hertz, asserted within 15 % as a regression bound (it does not converge
+/// with resolution: exact impenetrability stops each touching node dead; the penalty test
+/// below meets 10 % on both).
+#[test]
+fn hertz_elastic_sphere_on_rigid_wall() {
+    hertz_on_rigid_wall(ContactMethod::Lagrange, 0.15);
+}
+
+/// Hertz with penalty contact: contact by the pinball penalty force instead of exact
+/// multipliers; tolerance 10 % on both t_c and F_max (the issue's). Holds at resolution 16
 /// (measured: t_c +4.6 %, F_max −3.2 %; `coldspray study --case hertz` shows 2.4 % at 32).
-/// The multiplier contact stops each touching node dead, which stiffens the contact of a
-/// discrete surface (t_c −10 %, F_max +12 % at any resolution, test above).
 #[test]
 fn hertz_elastic_sphere_on_rigid_wall_penalty() {
-    let mut s = Scene::from_path(std::path::Path::new("examples/hertz.toml")).unwrap();
-    s.numerics.resolution = 16;
-    s.numerics.hourglass = 1.0;
-    s.contact.method = ContactMethod::Penalty;
-    let v = 100.0;
-    s.particle.velocity = v;
-    let o = Impact::new(&s).unwrap().run().unwrap();
-    let tc = 67.4e-9 * f64::powf(v, -0.2);
-    let fmax = 2.05e-3 * f64::powf(v, 1.2);
-    assert_eq!(o.outcome, Outcome::Rebounded);
-    assert!(
-        (o.contact_time / tc - 1.0).abs() < 0.10,
-        "t_c {} vs Hertz {tc}",
-        o.contact_time
-    );
-    assert!(
-        (o.max_contact_force / fmax - 1.0).abs() < 0.10,
-        "F_max {} vs Hertz {fmax}",
-        o.max_contact_force
-    );
-    assert!(o.restitution >= 0.95, "restitution {}", o.restitution);
-    assert!(o.energy_error <= 0.01, "energy error {}", o.energy_error);
+    hertz_on_rigid_wall(ContactMethod::Penalty, 0.10);
 }
 
 /// Elastic wave speed: a slender elastic bar (L = 10 d) hitting a rigid wall stays in contact

@@ -256,9 +256,11 @@ pub fn overlay_scene(base: &Scene, text: &str) -> Result<Scene, Error> {
     let overlay: toml::Table = text
         .parse()
         .map_err(|e: toml::de::Error| Error::Parse(format!("parameter `scene`: {e}")))?;
-    let numerics = overlay.get("numerics").and_then(|n| n.as_table());
-    let given = |key: &str| numerics.is_some_and(|n| n.contains_key(key));
-    let (preset, res_given, cfl_given) = (given("accuracy"), given("resolution"), given("cfl"));
+    let preset_given = overlay
+        .get("numerics")
+        .and_then(|n| n.as_table())
+        .is_some_and(|n| n.contains_key("accuracy"));
+    let overlay_copy = preset_given.then(|| overlay.clone());
     let mut merged = toml::Table::try_from(base).map_err(|e| Error::Parse(e.to_string()))?;
     merge(&mut merged, overlay);
     let mut scene = toml::Value::Table(merged)
@@ -266,14 +268,8 @@ pub fn overlay_scene(base: &Scene, text: &str) -> Result<Scene, Error> {
         .map_err(|e| Error::Parse(format!("parameter `scene`: {e}")))?;
     // An accuracy preset in the text sets what the text does not say explicitly (as in a
     // scene file).
-    if let (true, Some(a)) = (preset, scene.numerics.accuracy) {
-        let (res, cfl) = a.numerics();
-        if !res_given {
-            scene.numerics.resolution = res;
-        }
-        if !cfl_given {
-            scene.numerics.cfl = cfl;
-        }
+    if let Some(t) = overlay_copy {
+        scene.fill_accuracy_preset(&t);
     }
     Ok(scene)
 }
