@@ -137,7 +137,8 @@ pub struct Solver {
     pub bodies: Vec<BodyParams>,
     pub pass: PassParams,
     pub kernel: Kernel,
-    /// Pinball radii (m), R = ½ dx J^{1/3}.
+    /// Pinball radii (m), R = ½ dx J^{1/3} at the surface nodes (the only ones that carry
+    /// pinballs); interior entries keep their initial ½ dx.
     pub radii: Vec<f64>,
     /// Projectile surface nodes (carry pinballs).
     pub projectile_surface: Vec<u32>,

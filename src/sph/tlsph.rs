@@ -442,8 +442,11 @@ fn stress_pass_impl<const PLAST: bool, const RATE: bool, const THERM: bool, cons
                 *pk_ref = pk1;
                 *b_ref = pk1 * nb.kinv_t[i];
                 *f_old_ref = f_new;
-                let cbrt_j = j_det.cbrt();
-                *r_ref = 0.5 * dx * cbrt_j;
+                if nb.surface[i] {
+                    // only surface nodes carry pinballs (the contact node sets are drawn from
+                    // them): the cube root is not spent on the interior
+                    *r_ref = 0.5 * dx * j_det.cbrt();
+                }
             }
             out
         })

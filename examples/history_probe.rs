@@ -1,0 +1,63 @@
+//! History probe: the time history of one impact, every `probe.every` seconds of simulated time.
+//!
+//! `cargo run --release --example history_probe -- [key=value ...]` (any scene key, as `--set`
+//! takes it; default scene). Prints a table: time (ns), projectile centre-of-mass velocity
+//! normal to the substrate (m/s, positive away), active contact rows, alive adhesion links,
+//! smallest gap between the bodies (in units of the lattice spacing), the energy ledger's
+//! kinetic, stress (elastic + plastic) and hourglass terms (µJ), and the projectile's lowest
+//! and highest node heights (µm) — to see when and how a particle separates or is held.
+
+use coldspray::{Impact, Scene};
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let mut s = Scene::default_scene();
+    let mut every = 2e-9; // s
+    for kv in std::env::args().skip(1) {
+        let (k, v) = kv
+            .split_once('=')
+            .ok_or_else(|| format!("expected key=value, got {kv}"))?;
+        if k == "probe.every" {
+            every = v.parse()?;
+            continue;
+        }
+        s.set(k, v)?;
+    }
+    s.validate()?;
+    let mut imp = Impact::new(&s)?;
+    println!("t_ns  vz_m/s  rows  links  gap_dx  ke_uJ  stress_uJ  plastic_uJ  hg_uJ  zmin_um  zmax_um");
+    loop {
+        let sv = imp.solver();
+        let np = sv.n_projectile;
+        let p = &sv.particles;
+        let (zmin, zmax) = p.x[..np]
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| (a.min(x.z), b.max(x.z)));
+        let l = &sv.ledger;
+        println!(
+            "{:6.1} {:8.3} {:5} {:6} {:7.3} {:8.4} {:9.4} {:9.4} {:8.4} {:8.3} {:8.3}",
+            sv.time * 1e9,
+            imp.com_velocity_z(),
+            sv.contact.active,
+            sv.alive_links(),
+            sv.min_gap() / p.spacing,
+            p.kinetic_energy() * 1e6,
+            l.stress_energy * 1e6,
+            l.plastic_work * 1e6,
+            l.hourglass_dissipated * 1e6,
+            zmin * 1e6,
+            zmax * 1e6
+        );
+        if imp.is_decided() || sv.time >= s.numerics.end_time * (1.0 - 1e-9) {
+            break;
+        }
+        imp.step(every)?;
+    }
+    let o = imp.outputs();
+    println!(
+        "outcome {} at {:.1} ns, rebound {:.3} m/s",
+        o.outcome.as_str(),
+        o.time * 1e9,
+        o.rebound_velocity
+    );
+    Ok(())
+}
