@@ -24,14 +24,18 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     s.validate()?;
     let mut imp = Impact::new(&s)?;
-    println!("t_ns  vz_m/s  rows  links  gap_dx  ke_uJ  stress_uJ  plastic_uJ  hg_uJ  zmin_um  zmax_um");
+    println!(
+        "t_ns  vz_m/s  rows  links  gap_dx  ke_uJ  stress_uJ  plastic_uJ  hg_uJ  zmin_um  zmax_um"
+    );
     loop {
         let sv = imp.solver();
         let np = sv.n_projectile;
         let p = &sv.particles;
         let (zmin, zmax) = p.x[..np]
             .iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| (a.min(x.z), b.max(x.z)));
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
+                (a.min(x.z), b.max(x.z))
+            });
         let l = &sv.ledger;
         println!(
             "{:6.1} {:8.3} {:5} {:6} {:7.3} {:8.4} {:9.4} {:9.4} {:8.4} {:8.3} {:8.3}",

@@ -92,6 +92,16 @@ pub struct Outputs {
     /// Mass added by selective mass scaling (`numerics.mass_scaling`), kg (0 when off).
     #[serde(default)]
     pub added_mass: f64,
+    /// Energy held by the hourglass control at the end, J: its net work −∫ P_hg dt (stored in
+    /// the stiffness form's springs, dissipated by the viscous form).
+    #[serde(default)]
+    pub hourglass_energy: f64,
+    /// Largest value `hourglass_energy` reached during the run, J. Peak minus final is what
+    /// the hourglass springs gave back on unloading: when that is not small next to the
+    /// rebound energy ½ m v², the rebound velocity carries the hourglass control's numerical
+    /// uncertainty (README, "What accuracy costs").
+    #[serde(default)]
+    pub hourglass_energy_peak: f64,
 }
 
 /// Progress of the sticking decision.
@@ -392,6 +402,8 @@ impl Impact {
                 fr.members[k].iter().map(|&i| p.mass[i as usize]).sum()
             }),
             added_mass: s.added_mass,
+            hourglass_energy: s.ledger.hourglass_dissipated,
+            hourglass_energy_peak: s.hourglass_peak.max(s.ledger.hourglass_dissipated),
         }
     }
 }

@@ -393,6 +393,23 @@ fn run_impact(scene: &Scene, json: bool, vtk: Option<PathBuf>, frames: usize) ->
             out.plastic_work, out.initial_kinetic_energy
         );
         println!("energy error          {:.3e}", out.energy_error);
+        let released = out.hourglass_energy_peak - out.hourglass_energy;
+        let mut hg_line = format!(
+            "hourglass energy      {:.4e} J at the end, peak {:.4e} J ({:.1} % of the initial kinetic energy)",
+            out.hourglass_energy,
+            out.hourglass_energy_peak,
+            100.0 * out.hourglass_energy_peak / out.initial_kinetic_energy
+        );
+        if out.outcome == coldspray::Outcome::Rebounded && out.restitution > 0.0 {
+            // rebound energy ½ m v_r² = E0 e²
+            let e_reb = out.initial_kinetic_energy * out.restitution.powi(2);
+            hg_line += &format!(
+                "; gave back {:.4e} J = {:.1}× the rebound energy",
+                released,
+                released / e_reb
+            );
+        }
+        println!("{hg_line}");
         println!("max temperature       {:.1} K", out.max_temperature);
         println!("max plastic strain    {:.3}", out.max_plastic_strain);
         println!("contact time          {:.3} ns", out.contact_time * 1e9);

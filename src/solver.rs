@@ -192,6 +192,10 @@ pub struct Solver {
     /// Mass added by selective mass scaling (`numerics.mass_scaling`), kg.
     #[serde(default)]
     pub added_mass: f64,
+    /// Largest net work absorbed by the hourglass control so far
+    /// (max over steps of `ledger.hourglass_dissipated`), J.
+    #[serde(default)]
+    pub hourglass_peak: f64,
     /// Contact forces of the last steps, N.
     force_window: [f64; FORCE_WINDOW],
     /// Time per stage, accumulated over the run.
@@ -455,6 +459,7 @@ impl Solver {
             eroded_count: 0,
             erosions: [0; 6],
             added_mass: 0.0,
+            hourglass_peak: 0.0,
             force_window: [0.0; FORCE_WINDOW],
             stage_times: StageTimes::default(),
         };
@@ -517,6 +522,7 @@ impl Solver {
             self.scale_masses(&fs.rescale);
         }
         self.ledger.hourglass_dissipated -= fs.hourglass_power * dt;
+        self.hourglass_peak = self.hourglass_peak.max(self.ledger.hourglass_dissipated);
         self.ledger.viscous_dissipated -= fs.viscous_power * dt;
         self.stage_times.forces += lap(&mut t);
         self.external_forces(dt);

@@ -163,3 +163,41 @@ fn mass_scaling_keeps_the_step_floor_and_conserves_momentum() {
         added_on
     );
 }
+
+/// The hourglass-energy outputs: `hourglass_energy` is the ledger's net hourglass work at the end
+/// and `hourglass_energy_peak` its running maximum (checked against the maximum tracked here
+/// after every step; exact, the same sums); the peak is a positive fraction (< 50 %) of the
+/// impact energy for a plastic impact on the rigid wall; with the hourglass control off
+/// (coefficient 0) both are exactly zero.
+#[test]
+fn hourglass_energy_outputs_follow_the_ledger() {
+    let scene = |hg: &str| {
+        let mut s = Scene::from_toml_str(
+            &std::fs::read_to_string("examples/rigid_wall.toml").expect("example scene"),
+        )
+        .unwrap();
+        s.set("numerics.resolution", "6").unwrap();
+        s.set("numerics.hourglass", hg).unwrap();
+        s
+    };
+    let mut imp = coldspray::Impact::new(&scene("3.0")).unwrap();
+    let mut peak = 0.0f64;
+    while !imp.is_decided() && imp.solver().time < 1.5e-7 {
+        imp.step(1e-10).unwrap();
+        peak = peak.max(imp.solver().ledger.hourglass_dissipated);
+    }
+    let o = imp.outputs();
+    assert_eq!(o.hourglass_energy, imp.solver().ledger.hourglass_dissipated);
+    // the running maximum inside the solver sees every step, the one here every 0.1 ns
+    assert!(o.hourglass_energy_peak >= peak && peak > 0.0, "{o:?}");
+    assert!(o.hourglass_energy_peak >= o.hourglass_energy);
+    assert!(
+        o.hourglass_energy_peak < 0.5 * o.initial_kinetic_energy,
+        "{o:?}"
+    );
+    let off = coldspray::Impact::new(&scene("0")).unwrap().run().unwrap();
+    assert_eq!(
+        (off.hourglass_energy, off.hourglass_energy_peak),
+        (0.0, 0.0)
+    );
+}
