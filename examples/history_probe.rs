@@ -63,5 +63,28 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         o.time * 1e9,
         o.rebound_velocity
     );
+    if let Some(links) = imp.solver().adhesion_links() {
+        let mut nodes = std::collections::BTreeMap::<u32, usize>::new();
+        for l in links.links() {
+            *nodes.entry(l.a).or_default() += 1;
+            *nodes.entry(l.b).or_default() += 1;
+        }
+        let np = imp.solver().n_projectile as u32;
+        let (pa, sa) = nodes.keys().fold(
+            (0, 0),
+            |(p, q), &k| if k < np { (p + 1, q) } else { (p, q + 1) },
+        );
+        println!(
+            "adhesion links: {} created ({} alive), on {} particle and {} substrate nodes ({:.2} links per node); dissipated {:.4e} J = G x {:.4e} m² (face area {:.4e} m²)",
+            links.len(),
+            links.alive(),
+            pa,
+            sa,
+            2.0 * links.len() as f64 / nodes.len().max(1) as f64,
+            o.adhesion_energy,
+            o.adhesion_energy / s.adhesion.energy,
+            std::f64::consts::PI * (0.5 * o.face_diameter).powi(2)
+        );
+    }
     Ok(())
 }

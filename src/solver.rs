@@ -750,6 +750,11 @@ impl Solver {
         }
     }
 
+    /// The adhesion links of the run (None without adhesion or on a rigid substrate).
+    pub fn adhesion_links(&self) -> Option<&crate::adhesion::Links> {
+        self.links.as_ref()
+    }
+
     /// Unbroken adhesion links.
     pub fn alive_links(&self) -> usize {
         self.links.as_ref().map_or(0, |l| l.alive())

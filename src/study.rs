@@ -554,6 +554,8 @@ pub const CSV_COLUMNS: &[&str] = &[
     "max_contact_force_N",
     "final_length_m",
     "face_diameter_m",
+    "hourglass_energy_peak_J",
+    "hourglass_released_J",
     "err_rebound_velocity",
     "err_contact_time",
     "err_peak_force",
@@ -583,7 +585,7 @@ impl Study {
                         let o = &ro.outputs;
                         let e = &r.errors;
                         s.push_str(&format!(
-                            "{},{},{:e},{},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{},{},{},{},{},{},\n",
+                            "{},{},{:e},{},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{},{},{},{},{},{},\n",
                             o.particles,
                             o.steps,
                             o.wall_time,
@@ -597,6 +599,8 @@ impl Study {
                             o.max_contact_force,
                             o.final_length,
                             o.face_diameter,
+                            o.hourglass_energy_peak,
+                            o.hourglass_energy_peak - o.hourglass_energy,
                             csv_opt(e.rebound_velocity),
                             csv_opt(e.contact_time),
                             csv_opt(e.peak_force),
@@ -677,12 +681,15 @@ impl CaseStudy {
                         )),
                     }
                 }
+                s.push_str(
+                    "\n`hg back / E_reb`: the energy the hourglass springs gave back during unloading (peak − final hourglass energy) over the rebound's kinetic energy ½ m v²; well above 1, the rebound velocity is set by numerical (hourglass) energy rather than by the material's elastic spring-back.\n",
+                );
                 s.push('\n');
             }
             None => s.push_str("Reference: none.\n\n"),
         }
         let (extra_head, extra_rule): (&str, &str) = match self.case {
-            Case::Default => (" err v_reb |", "---|"),
+            Case::Default => (" hg back / E_reb | err v_reb |", "---|---|"),
             Case::Hertz => (
                 " t_c (ns) | F_max (N) | err t_c | err F_max |",
                 "---|---|---|---|",
@@ -710,7 +717,18 @@ impl CaseStudy {
                     let o = &ro.outputs;
                     let e = &r.errors;
                     let extra = match self.case {
-                        Case::Default => format!(" {} |", pct(e.rebound_velocity)),
+                        Case::Default => {
+                            // what the hourglass springs gave back, against the rebound energy
+                            // ½ m v² = E0 e² (README: the rebound velocity's energy budget)
+                            let e_reb = o.initial_kinetic_energy * o.restitution.powi(2);
+                            let back = o.hourglass_energy_peak - o.hourglass_energy;
+                            let ratio = if o.outcome == Outcome::Rebounded && e_reb > 0.0 {
+                                format!("{:.1}", back / e_reb)
+                            } else {
+                                "–".to_string()
+                            };
+                            format!(" {ratio} | {} |", pct(e.rebound_velocity))
+                        }
                         Case::Hertz => format!(
                             " {:.2} | {:.4} | {} | {} |",
                             o.contact_time * 1e9,

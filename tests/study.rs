@@ -50,6 +50,8 @@ fn quick_hertz_study_writes_csv_png_and_markdown() {
         "energy_error",
         "err_contact_time",
         "err_peak_force",
+        "hourglass_energy_peak_J",
+        "hourglass_released_J",
         "error",
     ] {
         assert!(head.contains(&col), "missing column {col}");
@@ -69,6 +71,10 @@ fn quick_hertz_study_writes_csv_png_and_markdown() {
                 assert!(v < 1.0, "{c} = {v}");
             }
         }
+        // the hourglass energy's peak bounds what it gave back (peak − final ≥ 0)
+        let peak: f64 = r[col("hourglass_energy_peak_J")].parse().unwrap();
+        let back: f64 = r[col("hourglass_released_J")].parse().unwrap();
+        assert!(peak >= back && back >= 0.0, "peak {peak} J, back {back} J");
     }
     assert_eq!(methods.len(), 2, "both contact methods");
     let png = std::fs::metadata(dir.join("study_hertz.png")).unwrap();
