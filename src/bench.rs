@@ -323,10 +323,58 @@ pub struct BenchReport {
     pub runs: Vec<StepBench>,
     /// µs per particle-step of the first thread count over that of each run (1 for the first).
     pub speedup: Vec<f64>,
+    /// Per run, the speed-up of a compute-bound reference loop (no memory traffic, no
+    /// synchronisation) on that many threads over one: the ceiling this machine sets on
+    /// `speedup` at the time of the run ([`machine_speedup`]).
+    pub machine_speedup: Vec<f64>,
     /// Full impacts per resolution (empty without `--scaling`).
     pub scaling: Vec<ScalingPoint>,
     /// Exponent k of wall time ∝ N^k (least squares on log-log), when `--scaling` has ≥ 2 points.
     pub scaling_exponent: Option<f64>,
+}
+
+/// Iterations of the reference loop of [`machine_speedup`] (≈ 30 ms on one core here).
+const REFERENCE_ITERATIONS: u64 = 20_000_000;
+
+/// Wall time (s) of `items` copies of a compute-bound floating-point recurrence run in parallel
+/// in the current rayon pool (registers only: no memory traffic, no synchronisation inside).
+fn reference_loop_seconds(items: usize) -> f64 {
+    use rayon::prelude::*;
+    let t = std::time::Instant::now();
+    let sum: f64 = (0..items)
+        .into_par_iter()
+        .map(|k| {
+            let mut x = 1.0 + 1e-9 * k as f64;
+            for _ in 0..std::hint::black_box(REFERENCE_ITERATIONS) {
+                x = x * 1.000_000_1 + 1e-9;
+                if x > 2.0 {
+                    x -= 1.0;
+                }
+            }
+            x
+        })
+        .sum();
+    std::hint::black_box(sum);
+    t.elapsed().as_secs_f64()
+}
+
+/// Speed-up of the reference loop on the current pool's threads over one thread: one copy
+/// alone, then one copy per thread at once (fastest of `repeat` timings each). On a machine
+/// whose cores are all free this is ≈ the thread count; a shared or throttled core lowers it,
+/// and with it the best speed-up any code can show at that moment.
+pub fn machine_speedup(repeat: u32) -> f64 {
+    let n = rayon::current_num_threads();
+    if n <= 1 {
+        return 1.0;
+    }
+    let best = |items: usize| {
+        (0..repeat.max(1))
+            .map(|_| reference_loop_seconds(items))
+            .fold(f64::INFINITY, f64::min)
+    };
+    let one = best(1);
+    let all = best(n);
+    n as f64 * one / all
 }
 
 /// The scene of a bench case.
@@ -353,16 +401,22 @@ pub fn bench(opts: &BenchOptions) -> Result<BenchReport, Error> {
             .collect(),
         None => vec![],
     };
-    let runs = match &counts {
+    let (runs, machine_speedup): (Vec<StepBench>, Vec<f64>) = match &counts {
         Some(c) => c
             .iter()
             .map(|&n| {
                 in_pool(n, || {
-                    time_steps_with(&scene, opts.steps, false, opts.repeat)
+                    let r = time_steps_with(&scene, opts.steps, false, opts.repeat)?;
+                    Ok((r, machine_speedup(opts.repeat)))
                 })
             })
-            .collect::<Result<Vec<_>, _>>()?,
-        None => vec![time_steps_with(&scene, opts.steps, false, opts.repeat)?],
+            .collect::<Result<Vec<_>, _>>()?
+            .into_iter()
+            .unzip(),
+        None => (
+            vec![time_steps_with(&scene, opts.steps, false, opts.repeat)?],
+            vec![machine_speedup(opts.repeat)],
+        ),
     };
     let speedup = runs
         .iter()
@@ -387,6 +441,7 @@ pub fn bench(opts: &BenchOptions) -> Result<BenchReport, Error> {
         case: case.name().into(),
         runs,
         speedup,
+        machine_speedup,
         scaling,
         scaling_exponent,
     })
@@ -411,6 +466,7 @@ impl BenchReport {
             "runs": self.runs,
             "speedup": self.speedup,
             "parallel_speedup": self.speedup.last(),
+            "machine_speedup": self.machine_speedup,
             "scaling": self.scaling,
             "scaling_exponent": self.scaling_exponent,
         })
@@ -428,7 +484,12 @@ impl BenchReport {
                 r.neighbors_per_particle
             ));
         }
-        for (r, sp) in self.runs.iter().zip(&self.speedup) {
+        for ((r, sp), ms) in self
+            .runs
+            .iter()
+            .zip(&self.speedup)
+            .zip(&self.machine_speedup)
+        {
             s.push_str(&format!("threads                 {}\n", r.threads));
             s.push_str(&format!(
                 "µs per particle-step    {:.4} (fastest of {}; median {:.4})\n",
@@ -442,6 +503,12 @@ impl BenchReport {
                 s.push_str(&format!(
                     "speed-up                {sp:.2}× over {} thread(s)\n",
                     self.runs[0].threads
+                ));
+            }
+            if r.threads > 1 {
+                s.push_str(&format!(
+                    "machine reference       {ms:.2}× (a compute-bound loop on {} threads over 1: this machine's ceiling now)\n",
+                    r.threads
                 ));
             }
             s.push_str(&format!(

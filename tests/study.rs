@@ -152,6 +152,17 @@ fn bench_threads_json_has_both_entries() {
     assert_eq!(sp.len(), 2);
     assert_eq!(sp[0], 1.0);
     assert!(sp[1].is_finite() && sp[1] > 0.0);
+    // the machine's reference speed-up: 1 on one thread by definition, and on two threads
+    // positive and at most 2 plus timing slack
+    let ms: Vec<f64> = v["machine_speedup"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    assert_eq!(ms.len(), 2);
+    assert_eq!(ms[0], 1.0);
+    assert!(ms[1] > 0.0 && ms[1] < 2.5, "{ms:?}");
 }
 
 /// `bench --case lammps --scaling 4,5,6 --json`: the LAMMPS-comparable case has two SPH bodies
