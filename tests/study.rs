@@ -8,6 +8,15 @@ fn coldspray() -> Command {
     Command::new(env!("CARGO_BIN_EXE_coldspray"))
 }
 
+/// The numbers of a JSON array.
+fn numbers(v: &serde_json::Value) -> Vec<f64> {
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect()
+}
+
 fn tmpdir(name: &str) -> std::path::PathBuf {
     let d = std::env::temp_dir().join(format!("coldspray-{name}-{}", std::process::id()));
     std::fs::create_dir_all(&d).unwrap();
@@ -143,23 +152,13 @@ fn bench_threads_json_has_both_entries() {
         assert_eq!(r["repeats"].as_u64(), Some(3));
         assert!(us <= r["us_median"].as_f64().unwrap());
     }
-    let sp: Vec<f64> = v["speedup"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|x| x.as_f64().unwrap())
-        .collect();
+    let sp = numbers(&v["speedup"]);
     assert_eq!(sp.len(), 2);
     assert_eq!(sp[0], 1.0);
     assert!(sp[1].is_finite() && sp[1] > 0.0);
     // the machine's reference speed-up: 1 on one thread by definition, and on two threads
     // positive and at most 2 plus timing slack
-    let ms: Vec<f64> = v["machine_speedup"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|x| x.as_f64().unwrap())
-        .collect();
+    let ms = numbers(&v["machine_speedup"]);
     assert_eq!(ms.len(), 2);
     assert_eq!(ms[0], 1.0);
     assert!(ms[1] > 0.0 && ms[1] < 2.5, "{ms:?}");
