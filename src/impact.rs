@@ -104,6 +104,21 @@ pub struct Outputs {
     pub hourglass_energy_peak: f64,
 }
 
+impl Outputs {
+    /// Energy the hourglass control gave back after its peak (peak − final), J.
+    pub fn hourglass_given_back(&self) -> f64 {
+        self.hourglass_energy_peak - self.hourglass_energy
+    }
+
+    /// [`Self::hourglass_given_back`] over the rebound energy ½ m v² = E0 e² (dimensionless),
+    /// for a rebound; well above 1, the rebound velocity is set by numerical energy.
+    pub fn hourglass_back_over_rebound(&self) -> Option<f64> {
+        let e_reb = self.initial_kinetic_energy * self.restitution.powi(2);
+        (self.outcome == Outcome::Rebounded && e_reb > 0.0)
+            .then(|| self.hourglass_given_back() / e_reb)
+    }
+}
+
 /// Progress of the sticking decision.
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
 struct Decision {

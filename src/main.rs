@@ -393,20 +393,16 @@ fn run_impact(scene: &Scene, json: bool, vtk: Option<PathBuf>, frames: usize) ->
             out.plastic_work, out.initial_kinetic_energy
         );
         println!("energy error          {:.3e}", out.energy_error);
-        let released = out.hourglass_energy_peak - out.hourglass_energy;
         let mut hg_line = format!(
             "hourglass energy      {:.4e} J at the end, peak {:.4e} J ({:.1} % of the initial kinetic energy)",
             out.hourglass_energy,
             out.hourglass_energy_peak,
             100.0 * out.hourglass_energy_peak / out.initial_kinetic_energy
         );
-        if out.outcome == coldspray::Outcome::Rebounded && out.restitution > 0.0 {
-            // rebound energy ½ m v_r² = E0 e²
-            let e_reb = out.initial_kinetic_energy * out.restitution.powi(2);
+        if let Some(ratio) = out.hourglass_back_over_rebound() {
             hg_line += &format!(
-                "; gave back {:.4e} J = {:.1}× the rebound energy",
-                released,
-                released / e_reb
+                "; gave back {:.4e} J = {ratio:.1}× the rebound energy",
+                out.hourglass_given_back()
             );
         }
         println!("{hg_line}");

@@ -600,7 +600,7 @@ impl Study {
                             o.final_length,
                             o.face_diameter,
                             o.hourglass_energy_peak,
-                            o.hourglass_energy_peak - o.hourglass_energy,
+                            o.hourglass_given_back(),
                             csv_opt(e.rebound_velocity),
                             csv_opt(e.contact_time),
                             csv_opt(e.peak_force),
@@ -717,18 +717,12 @@ impl CaseStudy {
                     let o = &ro.outputs;
                     let e = &r.errors;
                     let extra = match self.case {
-                        Case::Default => {
-                            // what the hourglass springs gave back, against the rebound energy
-                            // ½ m v² = E0 e² (README: the rebound velocity's energy budget)
-                            let e_reb = o.initial_kinetic_energy * o.restitution.powi(2);
-                            let back = o.hourglass_energy_peak - o.hourglass_energy;
-                            let ratio = if o.outcome == Outcome::Rebounded && e_reb > 0.0 {
-                                format!("{:.1}", back / e_reb)
-                            } else {
-                                "–".to_string()
-                            };
-                            format!(" {ratio} | {} |", pct(e.rebound_velocity))
-                        }
+                        Case::Default => format!(
+                            " {} | {} |",
+                            o.hourglass_back_over_rebound()
+                                .map_or("–".to_string(), |r| format!("{r:.1}")),
+                            pct(e.rebound_velocity)
+                        ),
                         Case::Hertz => format!(
                             " {:.2} | {:.4} | {} | {} |",
                             o.contact_time * 1e9,
