@@ -146,6 +146,16 @@ pub fn time_steps_with(
     from_contact: bool,
     repeats: u32,
 ) -> Result<StepBench, Error> {
+    check_counts(steps, repeats)?;
+    let start = warmed_up(scene, from_contact)?;
+    let mut timings = Timings::default();
+    for _ in 0..repeats {
+        timings.add(time_from(&start, steps)?);
+    }
+    Ok(timings.bench(steps))
+}
+
+fn check_counts(steps: u64, repeats: u32) -> Result<(), Error> {
     if steps == 0 {
         return Err(Error::InvalidArgument {
             name: "--steps".into(),
@@ -158,6 +168,12 @@ pub fn time_steps_with(
             reason: "must be ≥ 1".into(),
         });
     }
+    Ok(())
+}
+
+/// The solver of `scene` after its warm-up (see [`time_steps_with`]), stage times zeroed. The
+/// state does not depend on the thread count (every reduction adds fixed chunks in order).
+fn warmed_up(scene: &Scene, from_contact: bool) -> Result<Solver, Error> {
     let end = scene.numerics.end_time;
     let mut scene = scene.clone();
     scene.numerics.end_time = f64::MAX / 4.0;
@@ -171,37 +187,110 @@ pub fn time_steps_with(
         solver.advance()?;
     }
     solver.stage_times = Default::default();
-    let start = solver;
-    let mut timings = Vec::new();
-    let mut best: Option<(f64, Solver)> = None;
-    for _ in 0..repeats {
-        let mut s = start.clone();
-        let t0 = std::time::Instant::now();
-        for _ in 0..steps {
-            s.advance()?;
-        }
-        let secs = t0.elapsed().as_secs_f64();
-        timings.push(secs);
-        if best.as_ref().is_none_or(|(b, _)| secs < *b) {
-            best = Some((secs, s));
+    Ok(solver)
+}
+
+/// Wall time (s) of `steps` steps from a copy of `start` in the current pool, and the solver
+/// after them.
+fn time_from(start: &Solver, steps: u64) -> Result<(f64, Solver), Error> {
+    let mut s = start.clone();
+    let t0 = std::time::Instant::now();
+    for _ in 0..steps {
+        s.advance()?;
+    }
+    Ok((t0.elapsed().as_secs_f64(), s))
+}
+
+/// The timings of one thread count: all of them, and the solver of the fastest.
+#[derive(Default)]
+struct Timings {
+    secs: Vec<f64>,
+    best: Option<(f64, Solver)>,
+}
+
+impl Timings {
+    fn add(&mut self, (secs, solver): (f64, Solver)) {
+        self.secs.push(secs);
+        if self.best.as_ref().is_none_or(|(b, _)| secs < *b) {
+            self.best = Some((secs, solver));
         }
     }
-    let (secs, solver) = best.expect("repeats ≥ 1");
-    timings.sort_by(f64::total_cmp);
-    let median = timings[timings.len() / 2];
-    let n = solver.len();
-    let per = |t: f64| t * 1e6 / (n as f64 * steps as f64);
-    Ok(StepBench {
-        threads: rayon::current_num_threads(),
-        particles: n,
-        steps,
-        neighbors_per_particle: solver.neighbors.mean_count(),
-        us_per_particle_step: per(secs),
-        us_median: per(median),
-        repeats,
-        wall_time: secs,
-        stage_share: StageShare::of(&solver.stage_times),
-    })
+
+    fn bench(mut self, steps: u64) -> StepBench {
+        let (secs, solver) = self.best.expect("repeats ≥ 1");
+        self.secs.sort_by(f64::total_cmp);
+        let median = self.secs[self.secs.len() / 2];
+        let n = solver.len();
+        let per = |t: f64| t * 1e6 / (n as f64 * steps as f64);
+        StepBench {
+            threads: rayon::current_num_threads(),
+            particles: n,
+            steps,
+            neighbors_per_particle: solver.neighbors.mean_count(),
+            us_per_particle_step: per(secs),
+            us_median: per(median),
+            repeats: self.secs.len() as u32,
+            wall_time: secs,
+            stage_share: StageShare::of(&solver.stage_times),
+        }
+    }
+}
+
+/// Times the same steps of `scene` on each thread count, round-robin: repeat k times the steps
+/// on every count before repeat k + 1, so a burst of other load on the machine falls on the
+/// counts alike instead of on whichever count ran during it (the fastest per count counts).
+/// Also the machine reference per count ([`machine_speedup`]), interleaved the same way.
+pub fn time_thread_counts(
+    scene: &Scene,
+    steps: u64,
+    counts: &[usize],
+    repeats: u32,
+) -> Result<(Vec<StepBench>, Vec<f64>), Error> {
+    check_counts(steps, repeats)?;
+    let pools = counts
+        .iter()
+        .map(|&n| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(n)
+                .build()
+                .map_err(|e| Error::InvalidArgument {
+                    name: "--threads".into(),
+                    reason: format!("cannot build a pool of {n} threads: {e}"),
+                })
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    let Some(first) = pools.first() else {
+        return Ok((vec![], vec![]));
+    };
+    let start = first.install(|| warmed_up(scene, false))?;
+    let mut timings: Vec<Timings> = pools.iter().map(|_| Timings::default()).collect();
+    // fastest reference loop per count: one copy alone, one copy per thread
+    let mut reference = vec![(f64::INFINITY, f64::INFINITY); pools.len()];
+    for _ in 0..repeats {
+        for (k, pool) in pools.iter().enumerate() {
+            timings[k].add(pool.install(|| time_from(&start, steps))?);
+            let n = pool.current_num_threads();
+            if n > 1 {
+                let (one, all) = &mut reference[k];
+                *one = one.min(pool.install(|| reference_loop_seconds(1)));
+                *all = all.min(pool.install(|| reference_loop_seconds(n)));
+            }
+        }
+    }
+    let reference = pools
+        .iter()
+        .zip(reference)
+        .map(|(pool, (one, all))| match pool.current_num_threads() {
+            n if n > 1 => n as f64 * one / all,
+            _ => 1.0,
+        })
+        .collect();
+    let runs = pools
+        .iter()
+        .zip(timings)
+        .map(|(pool, t)| pool.install(|| t.bench(steps)))
+        .collect();
+    Ok((runs, reference))
 }
 
 /// Runs `f` in a fresh rayon pool of `threads` threads.
@@ -402,17 +491,7 @@ pub fn bench(opts: &BenchOptions) -> Result<BenchReport, Error> {
         None => vec![],
     };
     let (runs, machine_speedup): (Vec<StepBench>, Vec<f64>) = match &counts {
-        Some(c) => c
-            .iter()
-            .map(|&n| {
-                in_pool(n, || {
-                    let r = time_steps_with(&scene, opts.steps, false, opts.repeat)?;
-                    Ok((r, machine_speedup(opts.repeat)))
-                })
-            })
-            .collect::<Result<Vec<_>, _>>()?
-            .into_iter()
-            .unzip(),
+        Some(c) => time_thread_counts(&scene, opts.steps, c, opts.repeat)?,
         None => (
             vec![time_steps_with(&scene, opts.steps, false, opts.repeat)?],
             vec![machine_speedup(opts.repeat)],
