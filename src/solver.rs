@@ -207,6 +207,11 @@ pub struct Solver {
 /// of its initial value.
 pub const MIN_DT_FRACTION: f64 = 0.01;
 
+/// Fewest particles per task of the integration loops (kicks, drift): a few flops per
+/// particle, so below 2 × this many particles waking a second thread costs more than it
+/// saves (measured at 7824 particles: these loops took 1.4× longer on 2 threads than on 1).
+const LIGHT_LOOP_MIN_LEN: usize = 16_384;
+
 /// Particles that may be eroded in one step to restore the time step.
 pub const MAX_DT_EROSIONS: usize = 16;
 
@@ -777,6 +782,7 @@ impl Solver {
                 .zip(self.f_int.par_iter())
                 .zip(self.f_other.par_iter())
                 .zip(p.inv_mass.par_iter())
+                .with_min_len(LIGHT_LOOP_MIN_LEN)
                 .for_each(|(((v, fi), fo), im)| *v += 0.5 * dt * ((fi + fo) * *im));
         }
         std::mem::swap(&mut self.f_int, &mut self.f_int_prev);
@@ -843,6 +849,7 @@ impl Solver {
             let p = &mut self.particles;
             p.x.par_iter_mut()
                 .zip(p.v.par_iter())
+                .with_min_len(LIGHT_LOOP_MIN_LEN)
                 .for_each(|(x, v)| *x += dt * v);
         }
         // 4. forces at the new positions
@@ -859,6 +866,7 @@ impl Solver {
             let parts: Vec<(f64, f64)> =
                 p.v.par_chunks_mut(tlsph::CHUNK)
                     .enumerate()
+                    .with_min_len(LIGHT_LOOP_MIN_LEN / tlsph::CHUNK)
                     .map(|(c, vs)| {
                         let (mut w, mut ke) = (0.0, 0.0);
                         for (k, v) in vs.iter_mut().enumerate() {
