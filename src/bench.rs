@@ -118,8 +118,9 @@ pub struct StepBench {
     pub steps: u64,
     /// Mean reference neighbours per particle.
     pub neighbors_per_particle: f64,
-    /// Wall time per particle per step, µs (the fastest of `repeats` timings of the same
-    /// steps: the least disturbed by other load on the machine).
+    /// Wall time per particle per step, µs: per block of [`BENCH_BLOCK`] steps the fastest of
+    /// `repeats` timings of the same steps (the least disturbed by other load on the
+    /// machine), summed over the blocks.
     pub us_per_particle_step: f64,
     /// Median over the repeats, µs per particle-step.
     pub us_median: f64,
@@ -146,13 +147,9 @@ pub fn time_steps_with(
     from_contact: bool,
     repeats: u32,
 ) -> Result<StepBench, Error> {
-    check_counts(steps, repeats)?;
-    let start = warmed_up(scene, from_contact)?;
-    let mut timings = Timings::default();
-    for _ in 0..repeats {
-        timings.add(time_from(&start, steps)?);
-    }
-    Ok(timings.bench(steps))
+    let n = rayon::current_num_threads();
+    let (mut runs, _) = time_counts(scene, steps, from_contact, &[n], repeats)?;
+    Ok(runs.remove(0))
 }
 
 fn check_counts(steps: u64, repeats: u32) -> Result<(), Error> {
@@ -201,48 +198,30 @@ fn time_from(start: &Solver, steps: u64) -> Result<(f64, Solver), Error> {
     Ok((t0.elapsed().as_secs_f64(), s))
 }
 
-/// The timings of one thread count: all of them, and the solver of the fastest.
-#[derive(Default)]
-struct Timings {
-    secs: Vec<f64>,
-    best: Option<(f64, Solver)>,
-}
+/// Steps per timed block of [`time_thread_counts`] (≈ 0.1 s at 8000 particles on one thread).
+pub const BENCH_BLOCK: u64 = 20;
 
-impl Timings {
-    fn add(&mut self, (secs, solver): (f64, Solver)) {
-        self.secs.push(secs);
-        if self.best.as_ref().is_none_or(|(b, _)| secs < *b) {
-            self.best = Some((secs, solver));
-        }
-    }
-
-    fn bench(mut self, steps: u64) -> StepBench {
-        let (secs, solver) = self.best.expect("repeats ≥ 1");
-        self.secs.sort_by(f64::total_cmp);
-        let median = self.secs[self.secs.len() / 2];
-        let n = solver.len();
-        let per = |t: f64| t * 1e6 / (n as f64 * steps as f64);
-        StepBench {
-            threads: rayon::current_num_threads(),
-            particles: n,
-            steps,
-            neighbors_per_particle: solver.neighbors.mean_count(),
-            us_per_particle_step: per(secs),
-            us_median: per(median),
-            repeats: self.secs.len() as u32,
-            wall_time: secs,
-            stage_share: StageShare::of(&solver.stage_times),
-        }
-    }
-}
-
-/// Times the same steps of `scene` on each thread count, round-robin: repeat k times the steps
-/// on every count before repeat k + 1, so a burst of other load on the machine falls on the
-/// counts alike instead of on whichever count ran during it (the fastest per count counts).
-/// Also the machine reference per count ([`machine_speedup`]), interleaved the same way.
+/// Times the same steps of `scene` on each thread count, in blocks of [`BENCH_BLOCK`] steps:
+/// each block, from the same state, runs `repeats` times on every count, round-robin (repeat
+/// k on every count before repeat k + 1), and its fastest timing per count counts; a count's
+/// time is the sum of its blocks' fastest. Other load on the machine only ever slows a block
+/// down, and a burst of it (seconds here) then spoils single blocks of either count, not a
+/// whole run of one count. The median is that of the per-repeat sums. Also the machine
+/// reference per count ([`machine_speedup`]), interleaved the same way in the first block.
 pub fn time_thread_counts(
     scene: &Scene,
     steps: u64,
+    counts: &[usize],
+    repeats: u32,
+) -> Result<(Vec<StepBench>, Vec<f64>), Error> {
+    time_counts(scene, steps, false, counts, repeats)
+}
+
+/// [`time_thread_counts`], warmed up as [`time_steps_with`] says for `from_contact`.
+fn time_counts(
+    scene: &Scene,
+    steps: u64,
+    from_contact: bool,
     counts: &[usize],
     repeats: u32,
 ) -> Result<(Vec<StepBench>, Vec<f64>), Error> {
@@ -262,20 +241,42 @@ pub fn time_thread_counts(
     let Some(first) = pools.first() else {
         return Ok((vec![], vec![]));
     };
-    let start = first.install(|| warmed_up(scene, false))?;
-    let mut timings: Vec<Timings> = pools.iter().map(|_| Timings::default()).collect();
+    let mut state = first.install(|| warmed_up(scene, from_contact))?;
+    // per count: the sum over blocks of each block's fastest timing, the sum per repeat (for
+    // the median), the stage times of each block's fastest timing
+    let mut best = vec![0.0; pools.len()];
+    let mut per_repeat = vec![vec![0.0; repeats as usize]; pools.len()];
+    let mut stages = vec![StageTimes::default(); pools.len()];
     // fastest reference loop per count: one copy alone, one copy per thread
     let mut reference = vec![(f64::INFINITY, f64::INFINITY); pools.len()];
-    for _ in 0..repeats {
-        for (k, pool) in pools.iter().enumerate() {
-            timings[k].add(pool.install(|| time_from(&start, steps))?);
-            let n = pool.current_num_threads();
-            if n > 1 {
-                let (one, all) = &mut reference[k];
-                *one = one.min(pool.install(|| reference_loop_seconds(1)));
-                *all = all.min(pool.install(|| reference_loop_seconds(n)));
+    let mut done = 0;
+    while done < steps {
+        let block = BENCH_BLOCK.min(steps - done);
+        let mut fastest: Vec<Option<(f64, Solver)>> = pools.iter().map(|_| None).collect();
+        for r in 0..repeats as usize {
+            for (k, pool) in pools.iter().enumerate() {
+                let (secs, s) = pool.install(|| time_from(&state, block))?;
+                per_repeat[k][r] += secs;
+                if fastest[k].as_ref().is_none_or(|(b, _)| secs < *b) {
+                    fastest[k] = Some((secs, s));
+                }
+                let n = pool.current_num_threads();
+                if n > 1 && done == 0 {
+                    let (one, all) = &mut reference[k];
+                    *one = one.min(pool.install(|| reference_loop_seconds(1)));
+                    *all = all.min(pool.install(|| reference_loop_seconds(n)));
+                }
             }
         }
+        for (k, f) in fastest.into_iter().enumerate() {
+            let (secs, s) = f.expect("repeats ≥ 1");
+            best[k] += secs;
+            stages[k].add(&s.stage_times);
+            // every count ends the block in the same state (reductions in fixed order)
+            state = s;
+        }
+        state.stage_times = StageTimes::default();
+        done += block;
     }
     let reference = pools
         .iter()
@@ -285,10 +286,23 @@ pub fn time_thread_counts(
             _ => 1.0,
         })
         .collect();
-    let runs = pools
-        .iter()
-        .zip(timings)
-        .map(|(pool, t)| pool.install(|| t.bench(steps)))
+    let n = state.len();
+    let per = |t: f64| t * 1e6 / (n as f64 * steps as f64);
+    let runs = (0..pools.len())
+        .map(|k| {
+            per_repeat[k].sort_by(f64::total_cmp);
+            StepBench {
+                threads: pools[k].current_num_threads(),
+                particles: n,
+                steps,
+                neighbors_per_particle: state.neighbors.mean_count(),
+                us_per_particle_step: per(best[k]),
+                us_median: per(per_repeat[k][per_repeat[k].len() / 2]),
+                repeats,
+                wall_time: best[k],
+                stage_share: StageShare::of(&stages[k]),
+            }
+        })
         .collect();
     Ok((runs, reference))
 }
@@ -571,7 +585,7 @@ impl BenchReport {
         {
             s.push_str(&format!("threads                 {}\n", r.threads));
             s.push_str(&format!(
-                "µs per particle-step    {:.4} (fastest of {}; median {:.4})\n",
+                "µs per particle-step    {:.4} (fastest of {} per {BENCH_BLOCK}-step block; median {:.4})\n",
                 r.us_per_particle_step, r.repeats, r.us_median
             ));
             s.push_str(&format!(

@@ -129,10 +129,10 @@ enum Command {
         /// and fit wall time ∝ N^k.
         #[arg(long, value_name = "R1,R2,...")]
         scaling: Option<String>,
-        /// Times the same steps this often per thread count and reports the fastest (and the
-        /// median): other load on the machine only ever slows a run down. With --threads the
-        /// counts take turns (repeat k on every count before repeat k + 1), so a burst of other
-        /// load does not fall on one count only.
+        /// Times the same steps this often per thread count, in blocks of 20 steps, and
+        /// reports the sum of each block's fastest timing (and the median): other load on the
+        /// machine only ever slows a block down. With --threads the counts take turns within
+        /// each block, so a burst of other load does not fall on one count only.
         #[arg(long, default_value_t = 3)]
         repeat: u32,
     },

@@ -90,6 +90,16 @@ pub struct StageTimes {
 }
 
 impl StageTimes {
+    /// Adds `other`'s times to these.
+    pub fn add(&mut self, other: &StageTimes) {
+        self.stress += other.stress;
+        self.forces += other.forces;
+        self.external += other.external;
+        self.contact += other.contact;
+        self.integrate += other.integrate;
+        self.stats += other.stats;
+    }
+
     /// Total, s.
     pub fn total(&self) -> f64 {
         self.stress + self.forces + self.external + self.contact + self.integrate + self.stats
