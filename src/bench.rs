@@ -245,7 +245,7 @@ fn time_counts(
     // per count: the sum over blocks of each block's fastest timing, the sum per repeat (for
     // the median), the stage times of each block's fastest timing
     let mut best = vec![0.0; pools.len()];
-    let mut per_repeat = vec![vec![0.0; repeats as usize]; pools.len()];
+    let mut per_repeat = vec![vec![0.0; pools.len()]; repeats as usize];
     let mut stages = vec![StageTimes::default(); pools.len()];
     // fastest reference loop per count: one copy alone, one copy per thread
     let mut reference = vec![(f64::INFINITY, f64::INFINITY); pools.len()];
@@ -253,10 +253,10 @@ fn time_counts(
     while done < steps {
         let block = BENCH_BLOCK.min(steps - done);
         let mut fastest: Vec<Option<(f64, Solver)>> = pools.iter().map(|_| None).collect();
-        for r in 0..repeats as usize {
+        for sums in per_repeat.iter_mut() {
             for (k, pool) in pools.iter().enumerate() {
                 let (secs, s) = pool.install(|| time_from(&state, block))?;
-                per_repeat[k][r] += secs;
+                sums[k] += secs;
                 if fastest[k].as_ref().is_none_or(|(b, _)| secs < *b) {
                     fastest[k] = Some((secs, s));
                 }
@@ -290,14 +290,15 @@ fn time_counts(
     let per = |t: f64| t * 1e6 / (n as f64 * steps as f64);
     let runs = (0..pools.len())
         .map(|k| {
-            per_repeat[k].sort_by(f64::total_cmp);
+            let mut sums: Vec<f64> = per_repeat.iter().map(|r| r[k]).collect();
+            sums.sort_by(f64::total_cmp);
             StepBench {
                 threads: pools[k].current_num_threads(),
                 particles: n,
                 steps,
                 neighbors_per_particle: state.neighbors.mean_count(),
                 us_per_particle_step: per(best[k]),
-                us_median: per(per_repeat[k][per_repeat[k].len() / 2]),
+                us_median: per(sums[sums.len() / 2]),
                 repeats,
                 wall_time: best[k],
                 stage_share: StageShare::of(&stages[k]),
