@@ -7,22 +7,12 @@
 //! kinetic, stress (elastic + plastic) and hourglass terms (µJ), and the projectile's lowest
 //! and highest node heights (µm) — to see when and how a particle separates or is held.
 
-use coldspray::{Impact, Scene};
+mod common;
+
+use coldspray::Impact;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let mut s = Scene::default_scene();
-    let mut every = 2e-9; // s
-    for kv in std::env::args().skip(1) {
-        let (k, v) = kv
-            .split_once('=')
-            .ok_or_else(|| format!("expected key=value, got {kv}"))?;
-        if k == "probe.every" {
-            every = v.parse()?;
-            continue;
-        }
-        s.set(k, v)?;
-    }
-    s.validate()?;
+    let (s, every) = common::scene_and_interval(2e-9)?; // s
     let mut imp = Impact::new(&s)?;
     println!(
         "t_ns  vz_m/s  rows  links  gap_dx  ke_uJ  stress_uJ  plastic_uJ  hg_uJ  zmin_um  zmax_um"

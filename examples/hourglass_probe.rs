@@ -3,22 +3,12 @@
 //! substrate), by whether a pair touches a surface node, and by the pair's plastic strain.
 //! `cargo run --release --example hourglass_probe -- [key=value ...] [probe.every=S]`.
 
-use coldspray::{Impact, Scene};
+mod common;
+
+use coldspray::Impact;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let mut s = Scene::default_scene();
-    let mut every = 4e-9; // s
-    for kv in std::env::args().skip(1) {
-        let (k, v) = kv
-            .split_once('=')
-            .ok_or_else(|| format!("expected key=value, got {kv}"))?;
-        if k == "probe.every" {
-            every = v.parse()?;
-            continue;
-        }
-        s.set(k, v)?;
-    }
-    s.validate()?;
+    let (s, every) = common::scene_and_interval(4e-9)?; // s
     let mut imp = Impact::new(&s)?;
     println!("t_ns  vz  ledger_hg_nJ  spring_nJ | P_surf P_int S_surf S_int | eps<0.1 0.1-0.5 >0.5 | elastic_nJ");
     loop {
