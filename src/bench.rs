@@ -187,10 +187,14 @@ fn warmed_up(scene: &Scene, from_contact: bool) -> Result<Solver, Error> {
     Ok(solver)
 }
 
-/// Wall time (s) of `steps` steps from a copy of `start` in the current pool, and the solver
-/// after them.
+/// Wall time (s) of `steps` steps from a copy of `start` in the current pool (after one
+/// untimed step), and the solver after them.
 fn time_from(start: &Solver, steps: u64) -> Result<(f64, Solver), Error> {
     let mut s = start.clone();
+    // one untimed step first: the copy was written by this thread alone, and the other
+    // threads' caches would start the timed steps cold
+    s.advance()?;
+    s.stage_times = StageTimes::default();
     let t0 = std::time::Instant::now();
     for _ in 0..steps {
         s.advance()?;
