@@ -1,7 +1,7 @@
 //! The component's C ABI: an opaque [`CsImpact`] handle over [`Impact`], not FMI.
 //!
 //! Conventions (after rustls-ffi and regex's C API):
-//! - Every exported function body runs through one guard ([`guard`]) that catches panics
+//! - Every exported function body runs through one guard (`guard`) that catches panics
 //!   (`catch_unwind`), maps [`Error`] variants to fixed status codes and records the last error
 //!   message of the calling thread. NULL pointers are checked first, inside the guard.
 //! - Status codes ([`CsStatus`]) are fixed numbers: new codes get new numbers, none is reused.

@@ -1,4 +1,4 @@
-//! `coldspray cosim`: the command-line face of [`run_cosim`](super::run_cosim).
+//! `coldspray cosim`: the command-line face of [`run_cosim`].
 
 use super::cosim::{run_cosim, CosimOptions};
 use anyhow::{Context, Result};
