@@ -776,6 +776,28 @@ pub fn effects_command(
 mod tests {
     use super::*;
 
+    /// Timing in blocks, the counts in turn: 25 steps are two full blocks and a partial one;
+    /// every count reports all 25 steps, the fastest-per-block sum is at most the median of the
+    /// per-repeat sums, and the machine reference is 1 on one thread.
+    #[test]
+    fn thread_counts_timed_in_blocks() {
+        let mut scene = Scene::default_scene();
+        scene.numerics.resolution = 5;
+        let steps = 2 * BENCH_BLOCK + 5;
+        let (runs, reference) = time_thread_counts(&scene, steps, &[1, 2], 2).unwrap();
+        assert_eq!(runs.iter().map(|r| r.threads).collect::<Vec<_>>(), [1, 2]);
+        for r in &runs {
+            assert_eq!((r.steps, r.repeats), (steps, 2));
+            assert!(r.wall_time > 0.0 && r.us_per_particle_step > 0.0);
+            assert!(r.us_per_particle_step <= r.us_median);
+            assert_eq!(r.particles, runs[0].particles);
+        }
+        assert_eq!(reference[0], 1.0);
+        assert!(reference[1] > 0.0);
+        assert!(time_thread_counts(&scene, 0, &[1], 1).is_err());
+        assert!(time_thread_counts(&scene, 1, &[1], 0).is_err());
+    }
+
     /// The least-squares exponent of an exact power law y = 3 x^1.3 is 1.3 (to rounding).
     #[test]
     fn exponent_of_power_law() {
