@@ -148,7 +148,7 @@ pub fn time_steps_with(
     repeats: u32,
 ) -> Result<StepBench, Error> {
     let n = rayon::current_num_threads();
-    let (mut runs, _) = time_counts(scene, steps, from_contact, &[n], repeats)?;
+    let (mut runs, _) = time_counts(scene, steps, from_contact, &[n], repeats, false)?;
     Ok(runs.remove(0))
 }
 
@@ -211,23 +211,25 @@ pub const BENCH_BLOCK: u64 = 20;
 /// time is the sum of its blocks' fastest. Other load on the machine only ever slows a block
 /// down, and a burst of it (seconds here) then spoils single blocks of either count, not a
 /// whole run of one count. The median is that of the per-repeat sums. Also the machine
-/// reference per count ([`machine_speedup`]), interleaved the same way in the first block.
+/// reference per count ([`reference_loop_seconds`]), interleaved the same way in the first block.
 pub fn time_thread_counts(
     scene: &Scene,
     steps: u64,
     counts: &[usize],
     repeats: u32,
 ) -> Result<(Vec<StepBench>, Vec<f64>), Error> {
-    time_counts(scene, steps, false, counts, repeats)
+    time_counts(scene, steps, false, counts, repeats, true)
 }
 
-/// [`time_thread_counts`], warmed up as [`time_steps_with`] says for `from_contact`.
+/// [`time_thread_counts`], warmed up as [`time_steps_with`] says for `from_contact`; the machine
+/// reference only `with_reference` (all 1 otherwise).
 fn time_counts(
     scene: &Scene,
     steps: u64,
     from_contact: bool,
     counts: &[usize],
     repeats: u32,
+    with_reference: bool,
 ) -> Result<(Vec<StepBench>, Vec<f64>), Error> {
     check_counts(steps, repeats)?;
     let pools = counts
@@ -265,7 +267,7 @@ fn time_counts(
                     fastest[k] = Some((secs, s));
                 }
                 let n = pool.current_num_threads();
-                if n > 1 && done == 0 {
+                if with_reference && n > 1 && done == 0 {
                     let (one, all) = &mut reference[k];
                     *one = one.min(pool.install(|| reference_loop_seconds(1)));
                     *all = all.min(pool.install(|| reference_loop_seconds(n)));
@@ -433,7 +435,7 @@ pub struct BenchReport {
     pub speedup: Vec<f64>,
     /// Per run, the speed-up of a compute-bound reference loop (no memory traffic, no
     /// synchronisation) on that many threads over one: the ceiling this machine sets on
-    /// `speedup` at the time of the run ([`machine_speedup`]).
+    /// `speedup` at the time of the run ([`reference_loop_seconds`]).
     pub machine_speedup: Vec<f64>,
     /// Full impacts per resolution (empty without `--scaling`).
     pub scaling: Vec<ScalingPoint>,
@@ -441,12 +443,16 @@ pub struct BenchReport {
     pub scaling_exponent: Option<f64>,
 }
 
-/// Iterations of the reference loop of [`machine_speedup`] (≈ 30 ms on one core here).
+/// Iterations of the machine's reference loop ([`reference_loop_seconds`]; ≈ 30 ms on one core
+/// here).
 const REFERENCE_ITERATIONS: u64 = 20_000_000;
 
 /// Wall time (s) of `items` copies of a compute-bound floating-point recurrence run in parallel
 /// in the current rayon pool (registers only: no memory traffic, no synchronisation inside).
-fn reference_loop_seconds(items: usize) -> f64 {
+/// The machine reference of n threads is n × (time of one copy alone) / (time of n copies at
+/// once): ≈ n on a machine whose cores are all free; a shared or throttled core lowers it, and
+/// with it the best speed-up any code can show at that moment.
+pub fn reference_loop_seconds(items: usize) -> f64 {
     use rayon::prelude::*;
     let t = std::time::Instant::now();
     let sum: f64 = (0..items)
@@ -464,25 +470,6 @@ fn reference_loop_seconds(items: usize) -> f64 {
         .sum();
     std::hint::black_box(sum);
     t.elapsed().as_secs_f64()
-}
-
-/// Speed-up of the reference loop on the current pool's threads over one thread: one copy
-/// alone, then one copy per thread at once (fastest of `repeat` timings each). On a machine
-/// whose cores are all free this is ≈ the thread count; a shared or throttled core lowers it,
-/// and with it the best speed-up any code can show at that moment.
-pub fn machine_speedup(repeat: u32) -> f64 {
-    let n = rayon::current_num_threads();
-    if n <= 1 {
-        return 1.0;
-    }
-    let best = |items: usize| {
-        (0..repeat.max(1))
-            .map(|_| reference_loop_seconds(items))
-            .fold(f64::INFINITY, f64::min)
-    };
-    let one = best(1);
-    let all = best(n);
-    n as f64 * one / all
 }
 
 /// The scene of a bench case.
@@ -511,10 +498,14 @@ pub fn bench(opts: &BenchOptions) -> Result<BenchReport, Error> {
     };
     let (runs, machine_speedup): (Vec<StepBench>, Vec<f64>) = match &counts {
         Some(c) => time_thread_counts(&scene, opts.steps, c, opts.repeat)?,
-        None => (
-            vec![time_steps_with(&scene, opts.steps, false, opts.repeat)?],
-            vec![machine_speedup(opts.repeat)],
-        ),
+        None => time_counts(
+            &scene,
+            opts.steps,
+            false,
+            &[rayon::current_num_threads()],
+            opts.repeat,
+            true,
+        )?,
     };
     let speedup = runs
         .iter()
