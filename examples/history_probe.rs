@@ -4,8 +4,10 @@
 //! takes it; default scene). Prints a table: time (ns), projectile centre-of-mass velocity
 //! normal to the substrate (m/s, positive away), active contact rows, alive adhesion links,
 //! smallest gap between the bodies (in units of the lattice spacing), the energy ledger's
-//! kinetic, stress (elastic + plastic) and hourglass terms (µJ), and the projectile's lowest
-//! and highest node heights (µm) — to see when and how a particle separates or is held.
+//! kinetic, stress (elastic + plastic) and hourglass terms (µJ), the projectile's lowest
+//! and highest node heights (µm), and the multiplier contact's z impulse on the projectile so
+//! far (nN·s), away from the substrate and towards it (`j_in`: substrate nodes above projectile
+//! nodes, the surfaces interlock) — to see when and how a particle separates or is held.
 
 mod common;
 
@@ -15,7 +17,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let (s, every) = common::scene_and_interval(2e-9)?; // s
     let mut imp = Impact::new(&s)?;
     println!(
-        "t_ns  vz_m/s  rows  links  gap_dx  ke_uJ  stress_uJ  plastic_uJ  hg_uJ  zmin_um  zmax_um"
+        "t_ns  vz_m/s  rows  links  gap_dx  ke_uJ  stress_uJ  plastic_uJ  hg_uJ  zmin_um  zmax_um  j_out_nNs  j_in_nNs"
     );
     loop {
         let sv = imp.solver();
@@ -28,7 +30,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             });
         let l = &sv.ledger;
         println!(
-            "{:6.1} {:8.3} {:5} {:6} {:7.3} {:8.4} {:9.4} {:9.4} {:8.4} {:8.3} {:8.3}",
+            "{:6.1} {:8.3} {:5} {:6} {:7.3} {:8.4} {:9.4} {:9.4} {:8.4} {:8.3} {:8.3} {:9.3} {:8.4}",
             sv.time * 1e9,
             imp.com_velocity_z(),
             sv.contact.active,
@@ -39,7 +41,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             l.plastic_work * 1e6,
             l.hourglass_dissipated * 1e6,
             zmin * 1e6,
-            zmax * 1e6
+            zmax * 1e6,
+            sv.contact.impulse_out * 1e9,
+            sv.contact.impulse_in * 1e9
         );
         if imp.is_decided() || sv.time >= s.numerics.end_time * (1.0 - 1e-9) {
             break;

@@ -192,6 +192,8 @@ pub struct ContactSpec {
     pub method: ContactMethod,
     /// Penalty stiffness as a multiple of the reference stiffness E*·R (dimensionless).
     pub penalty_factor: f64,
+    /// How the pinball radii follow the deformation: "volume" (default) or "area".
+    pub pinball_radius: PinballRadius,
 }
 
 impl Default for ContactSpec {
@@ -199,8 +201,27 @@ impl Default for ContactSpec {
         ContactSpec {
             method: ContactMethod::Lagrange,
             penalty_factor: 1.0,
+            pinball_radius: PinballRadius::default(),
         }
     }
+}
+
+/// How a surface node's pinball radius R follows the deformation (`contact.pinball_radius`);
+/// both start at R = ½ dx and give the same radius without deformation.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PinballRadius {
+    /// R = ½ dx √(da/dA): the pinball's cross-section follows the current area of the surface
+    /// patch its node stands for (Nanson: da/dA = J |F⁻ᵀ N|, N the reference outward normal),
+    /// so the pinballs of a surface stretched in its plane keep covering it. The adhesion
+    /// links' glued surface S = ½π(R₁² + R₂²) then follows the current surface area too.
+    Area,
+    /// R = ½ dx J^{1/3} (the node's volume; the default). A surface stretched at constant
+    /// volume keeps pinballs of the same size while its nodes move apart: beyond an in-plane
+    /// stretch of ≈ √2 the pinballs leave holes that the other body's pinballs nest in, and
+    /// the two surfaces interlock (`ContactStats::impulse_in`).
+    #[default]
+    Volume,
 }
 
 /// `[adhesion]`: Dugdale cohesive links between pinball pairs.

@@ -128,6 +128,15 @@ pub struct ContactStats {
     pub max_penetration: f64,
     /// Smallest pinball gap among the candidate pairs after the last step, m (∞ if none).
     pub min_gap: f64,
+    /// Multiplier contact: the normal (z) impulse the contact has given the projectile away
+    /// from the substrate so far, N·s (the sum of the rows' positive z components).
+    #[serde(default)]
+    pub impulse_out: f64,
+    /// Multiplier contact: the magnitude of the z impulse that pushed projectile nodes towards
+    /// the substrate so far, N·s — rows whose substrate node lies above the projectile node:
+    /// the two surfaces interlock (a frictionless flat or convex contact gives none).
+    #[serde(default)]
+    pub impulse_in: f64,
 }
 
 /// Which nodes take part in contact and how.
@@ -422,6 +431,7 @@ impl Solver {
             hourglass_viscous_plastic: scene.numerics.hourglass_plastic
                 == crate::scene::HourglassForm::Viscous,
             dt_floor: 0.0,
+            pinball_area: scene.contact.pinball_radius == crate::scene::PinballRadius::Area,
         };
         let vmax = scene.particle.velocity;
         let cmax = bodies.iter().map(|b| b.wave_speed).fold(0.0, f64::max);
@@ -823,11 +833,20 @@ impl Solver {
                 let p = &mut self.particles;
                 let mut w = 0.0;
                 let mut total = 0.0;
+                let (mut j_out, mut j_in) = (0.0, 0.0);
                 for (r, &imp) in self.rows.iter().zip(&self.impulses) {
                     if imp <= 0.0 {
                         continue;
                     }
                     total += imp / dt;
+                    // a is the projectile node (the rows run from its surface to the
+                    // substrate's), the normal points from b to a
+                    let jz = imp * r.normal.z;
+                    if jz >= 0.0 {
+                        j_out += jz;
+                    } else {
+                        j_in -= jz;
+                    }
                     let a = r.a as usize;
                     let dva = r.normal * (imp * p.inv_mass[a]);
                     let vn_a = p.v[a]
@@ -851,6 +870,8 @@ impl Solver {
                 }
                 self.ledger.contact_work += w;
                 self.last_contact_force = total;
+                self.contact.impulse_out += j_out;
+                self.contact.impulse_in += j_in;
             }
         }
         self.stage_times.contact += lap(&mut t);

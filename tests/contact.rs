@@ -143,3 +143,43 @@ fn outcome_independent_of_block_size() {
         large.rebound_velocity
     );
 }
+
+/// The projectile touches nothing but the substrate, so its momentum changes only by the
+/// multiplier contact impulses (Newton's third law at the interface; internal, hourglass and
+/// viscous pair forces cancel within the body): P_z(end) − P_z(0) = `impulse_out` −
+/// `impulse_in` (`ContactStats`). Default scene, adhesion off, resolution 8, both pinball radius
+/// rules. Tolerance 1e-9 of the initial momentum (round-off of the sums over ~10⁵ steps × rows).
+#[test]
+fn projectile_momentum_changes_by_the_contact_impulse() {
+    use coldspray::scene::PinballRadius;
+    for mode in [PinballRadius::Volume, PinballRadius::Area] {
+        let mut s = Scene::default_scene();
+        s.numerics.resolution = 8;
+        s.effects.adhesion = false;
+        s.contact.pinball_radius = mode;
+        let mut imp = coldspray::Impact::new(&s).unwrap();
+        let momentum = |imp: &coldspray::Impact| {
+            let sv = imp.solver();
+            let p = &sv.particles;
+            (0..sv.n_projectile)
+                .map(|i| p.mass[i] * p.v[i].z)
+                .sum::<f64>()
+        };
+        let p0 = momentum(&imp);
+        let o = imp.run().unwrap();
+        assert_eq!(o.outcome.as_str(), "rebounded", "{mode:?}");
+        let c = &imp.solver().contact;
+        let dp = momentum(&imp) - p0;
+        assert!(
+            c.impulse_out > 0.0 && c.impulse_in >= 0.0,
+            "{mode:?}: {c:?}"
+        );
+        let err = (dp - (c.impulse_out - c.impulse_in)).abs() / p0.abs();
+        assert!(
+            err < 1e-9,
+            "{mode:?}: ΔP = {dp:e} N·s, impulses {:e} − {:e} N·s (error {err:e})",
+            c.impulse_out,
+            c.impulse_in
+        );
+    }
+}

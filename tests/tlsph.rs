@@ -201,3 +201,62 @@ fn hourglass_energy_outputs_follow_the_ledger() {
         (0.0, 0.0)
     );
 }
+
+/// Pinball radii on a surface stretched in its plane (physics.md §3: "the seed's radii evolve
+/// with the deformation"). Under x = F X with F = diag(λ, λ, 1/λ²) (isochoric, the top face
+/// of the block stretched by λ = 1.5 in its plane), `contact.pinball_radius = "area"` gives
+/// R = ½ dx √(J |F⁻ᵀ N|) = ½ dx λ at the face's nodes (Nanson), `"volume"` keeps R = ½ dx J^{1/3}
+/// = ½ dx. Geometric consequence: a pinball of the other body (radius ½ dx, unstretched)
+/// passes through the square hole between four neighbouring face pinballs iff ½√2 λ dx ≥
+/// R + ½ dx — it does with volume radii (λ = 1.5 > √2) and not with area radii. Tolerance
+/// 1e-12 relative (round-off of the corrected gradient sums).
+#[test]
+fn stretched_surface_keeps_its_pinballs_closed_with_area_radii() {
+    use coldspray::scene::PinballRadius;
+    let lam = 1.5;
+    let f = Matrix3::new(lam, 0.0, 0.0, 0.0, lam, 0.0, 0.0, 0.0, 1.0 / (lam * lam));
+    for mode in [PinballRadius::Area, PinballRadius::Volume] {
+        let mut s = Scene::default();
+        s.numerics.resolution = 8;
+        s.effects.plasticity = false;
+        s.effects.thermal = false;
+        s.effects.adhesion = false;
+        s.contact.pinball_radius = mode;
+        let mut solver = Solver::new(&s).unwrap();
+        let n = solver.len();
+        for i in 0..n {
+            solver.particles.x[i] = f * solver.particles.x0[i];
+        }
+        solver.compute_forces(1e-12).unwrap();
+        let dx = solver.particles.spacing;
+        let np = solver.n_projectile;
+        let top = (np..n)
+            .map(|i| solver.particles.x0[i].z)
+            .fold(f64::MIN, f64::max);
+        let face: Vec<usize> = (np..n)
+            .filter(|&i| {
+                let x0 = solver.particles.x0[i];
+                (x0.z - top).abs() < 1e-3 * dx && x0.x.abs() < 6.0 * dx && x0.y.abs() < 6.0 * dx
+            })
+            .collect();
+        assert!(face.len() >= 16, "face nodes: {}", face.len());
+        let expected = match mode {
+            PinballRadius::Area => 0.5 * dx * lam,
+            PinballRadius::Volume => 0.5 * dx,
+        };
+        for &i in &face {
+            let r = solver.radii[i];
+            assert!(
+                (r - expected).abs() < 1e-12 * expected,
+                "{mode:?}: node {i} R = {r:e} m, expected {expected:e} m"
+            );
+        }
+        // the hole between four neighbouring face nodes (spacing λ dx) admits a pinball of
+        // radius ½√2 λ dx − R
+        let hole = 0.5 * std::f64::consts::SQRT_2 * lam * dx - expected;
+        match mode {
+            PinballRadius::Area => assert!(hole < 0.5 * dx, "area radii leave a hole {hole:e}"),
+            PinballRadius::Volume => assert!(hole > 0.5 * dx, "volume radii: hole {hole:e}"),
+        }
+    }
+}

@@ -71,6 +71,9 @@ pub struct PassParams {
     pub hourglass_viscous_plastic: bool,
     /// Floor of the stable step kept by selective mass scaling, s (0 = off).
     pub dt_floor: f64,
+    /// Pinball radii from the surface's area stretch (true) or the node's volume (false).
+    #[serde(default)]
+    pub pinball_area: bool,
 }
 
 /// Sums of a stress pass.
@@ -445,7 +448,13 @@ fn stress_pass_impl<const PLAST: bool, const RATE: bool, const THERM: bool, cons
                 if nb.surface[i] {
                     // only surface nodes carry pinballs (the contact node sets are drawn from
                     // them): the cube root is not spent on the interior
-                    *r_ref = 0.5 * dx * j_det.cbrt();
+                    let nrm = nb.normal[i];
+                    *r_ref = if pp.pinball_area && nrm.norm_squared() > 0.5 {
+                        // the patch's area stretch (Nanson): da/dA = J |F⁻ᵀ N|
+                        0.5 * dx * (j_det * (f_inv.transpose() * nrm).norm()).sqrt()
+                    } else {
+                        0.5 * dx * j_det.cbrt()
+                    };
                 }
             }
             out
