@@ -45,7 +45,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             sv.contact.impulse_out * 1e9,
             sv.contact.impulse_in * 1e9
         );
-        if imp.is_decided() || sv.time >= s.numerics.end_time * (1.0 - 1e-9) {
+        if imp.is_finished() {
             break;
         }
         imp.step(every)?;

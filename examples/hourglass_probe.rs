@@ -68,7 +68,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             by_eps[2] * 1e9,
             (l.stress_energy - l.plastic_work) * 1e9
         );
-        if imp.is_decided() || sv.time >= s.numerics.end_time * (1.0 - 1e-9) {
+        if imp.is_finished() {
             break;
         }
         imp.step(every)?;

@@ -22,7 +22,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut imp = Impact::new(&s)?;
     let n = imp.solver().particles.len();
     let mut max_tension = vec![0.0f64; n]; // Pa
-    while !imp.is_decided() && imp.solver().time < s.numerics.end_time * (1.0 - 1e-9) {
+    while !imp.is_finished() {
         imp.step(1e-10)?;
         for (m, p) in max_tension.iter_mut().zip(&imp.solver().particles.pressure) {
             *m = m.max(-p);

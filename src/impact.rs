@@ -191,10 +191,9 @@ impl Impact {
         }
         let target = self.comm_time + dt;
         let t0 = std::time::Instant::now();
-        let end = self.scene.numerics.end_time;
         let mut result = Ok(());
         while self.decision.outcome.is_none()
-            && self.solver.time + self.solver.dt <= end * (1.0 + 1e-12)
+            && self.next_step_fits()
             && self.solver.time + self.solver.dt <= target * (1.0 + 1e-12)
         {
             if let Err(e) = self.advance() {
@@ -218,9 +217,7 @@ impl Impact {
         let end = self.scene.numerics.end_time;
         let mut result = Ok(());
         // Every internal step that ends at or before end_time, as `step` does.
-        while self.decision.outcome.is_none()
-            && self.solver.time + self.solver.dt <= end * (1.0 + 1e-12)
-        {
+        while self.decision.outcome.is_none() && self.next_step_fits() {
             if let Err(e) = self.advance() {
                 result = Err(e);
                 break;
@@ -324,6 +321,17 @@ impl Impact {
     /// True once the outcome is stuck or rebounded.
     pub fn is_decided(&self) -> bool {
         self.decision.outcome.is_some()
+    }
+
+    /// True once no further internal step will run: the outcome is decided, or the next step
+    /// would end after `numerics.end_time` (the solver's time then stays below end_time by
+    /// less than one step).
+    pub fn is_finished(&self) -> bool {
+        self.is_decided() || !self.next_step_fits()
+    }
+
+    fn next_step_fits(&self) -> bool {
+        self.solver.time + self.solver.dt <= self.scene.numerics.end_time * (1.0 + 1e-12)
     }
 
     /// The outputs at the current time.
