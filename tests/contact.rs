@@ -183,3 +183,29 @@ fn projectile_momentum_changes_by_the_contact_impulse() {
         );
     }
 }
+
+/// `Impact::is_finished`: a master stepping until it holds stops at `end_time` even though
+/// the solver's last internal step ends short of it (the next one would pass it), and the run
+/// is then exactly the one `Impact::run` gives (same steps, same time). Resolution 6, end time
+/// 7 ns (undecided), communication step 1 ns.
+#[test]
+fn stepping_until_finished_stops_at_end_time() {
+    let mut s = Scene::default_scene();
+    s.numerics.resolution = 6;
+    s.numerics.end_time = 7e-9;
+    let mut imp = coldspray::Impact::new(&s).unwrap();
+    let mut calls = 0;
+    while !imp.is_finished() {
+        imp.step(1e-9).unwrap();
+        calls += 1;
+        assert!(
+            calls <= 8,
+            "still not finished after {calls} communication steps"
+        );
+    }
+    let sv = imp.solver();
+    assert!(sv.time <= 7e-9 * (1.0 + 1e-12) && sv.time + sv.dt > 7e-9);
+    assert!(!imp.is_decided());
+    let o = coldspray::Impact::new(&s).unwrap().run().unwrap();
+    assert_eq!((o.steps, o.time), (sv.steps, sv.time));
+}
