@@ -79,6 +79,14 @@ pub struct Link {
     pub dissipated: f64,
     /// The link has released its energy (or reached u_c): no force, never re-created.
     pub broken: bool,
+    /// Largest gap at which the force has acted (m; `f64::MIN` before it first acts): with
+    /// envelope opening the link acts only at or beyond it.
+    #[serde(default = "no_gap_yet")]
+    pub peak_gap: f64,
+}
+
+fn no_gap_yet() -> f64 {
+    f64::MIN
 }
 
 /// Default onset tolerance: fraction of R_a + R_b by which a pair may still overlap and count as
@@ -98,12 +106,20 @@ pub struct Links {
     /// The adhesion force starts once g > −onset_tolerance·(R_a + R_b) (dimensionless).
     /// Default [`DEFAULT_ONSET_TOLERANCE`].
     pub onset_tolerance: f64,
+    /// Envelope opening (`adhesion.opening = "envelope"`): a link acts only while its gap is at
+    /// or beyond the largest gap at which it has acted (`Link::peak_gap`), so a pair that
+    /// closes and re-opens — the lattice-scale vibration of surface nodes — gets no force and
+    /// dissipates nothing until its gap passes that envelope. False (default, "cumulative"):
+    /// every opening increment counts, wherever the gap is.
+    pub envelope: bool,
 }
 
 #[derive(Serialize, Deserialize)]
 struct LinksRepr {
     links: Vec<Link>,
     onset_tolerance: f64,
+    #[serde(default)]
+    envelope: bool,
 }
 
 impl From<LinksRepr> for Links {
@@ -122,6 +138,7 @@ impl From<LinksRepr> for Links {
             links,
             index,
             onset_tolerance: r.onset_tolerance,
+            envelope: r.envelope,
         }
     }
 }
@@ -131,6 +148,7 @@ impl From<Links> for LinksRepr {
         Self {
             links: l.links,
             onset_tolerance: l.onset_tolerance,
+            envelope: l.envelope,
         }
     }
 }
@@ -141,6 +159,7 @@ impl Default for Links {
             links: Vec::new(),
             index: BTreeMap::new(),
             onset_tolerance: DEFAULT_ONSET_TOLERANCE,
+            envelope: false,
         }
     }
 }
@@ -172,6 +191,7 @@ impl Links {
                     b,
                     opening: 0.0,
                     dissipated: 0.0,
+                    peak_gap: no_gap_yet(),
                     broken: false,
                 });
                 true
@@ -220,8 +240,15 @@ impl Links {
             let (ra, rb) = (radii[a], radii[b]);
             let gap = dist - (ra + rb);
             let rate = n.dot(&(velocities[a] - velocities[b]));
-            if !(rate > 0.0 && gap > -self.onset_tolerance * (ra + rb)) {
+            let tol = self.onset_tolerance * (ra + rb);
+            if !(rate > 0.0 && gap > -tol) {
                 continue; // closing, or still in compression
+            }
+            if self.envelope {
+                if gap < link.peak_gap {
+                    continue; // re-opening inside the envelope already paid for
+                }
+                link.peak_gap = gap;
             }
             let s = glued_surface(ra, rb);
             let step_opening = rate * dt;
@@ -539,5 +566,56 @@ mod tests {
             serde_json::from_str(&serde_json::to_string(&broken).unwrap()).unwrap();
         assert!(!back.touch(1, 0) && !broken.touch(0, 1));
         assert_eq!(back.alive(), 0);
+    }
+
+    /// A pair that vibrates: the gap opens to u₁ = 0.3 u_c, closes back to contact, five times
+    /// (prescribed motion). Cumulative opening (the default) counts every opening: the link
+    /// spends σ·S·u per cycle and breaks in the fourth (1/0.3 = 3.3 cycles' worth of G·S).
+    /// Envelope opening counts only opening beyond the largest reached: it spends σ·S·u₁ once
+    /// and stays alive with 70 % of G·S. Tolerances: cumulative 1e-9 of G·S (sums of ~10³
+    /// increments); envelope one step's opening per cycle (the envelope is the gap at the last
+    /// step that acted, one increment short of u₁, so each re-opening acts once more).
+    #[test]
+    fn envelope_opening_does_not_pay_for_vibration() {
+        let u_c = law().critical_opening();
+        let u1 = 0.3 * u_c;
+        let s = glued_surface(R, R);
+        let gs = law().energy * s;
+        for envelope in [false, true] {
+            let mut links = Links::new();
+            links.envelope = envelope;
+            assert!(links.touch(0, 1));
+            let radii = [R, R];
+            let n = 200;
+            let dt = 1e-12; // s
+            let speed = u1 / (n as f64 * dt); // m/s
+            let mut out = Vec::new();
+            let mut gap = 0.0;
+            for _cycle in 0..5 {
+                for dir in [1.0, -1.0] {
+                    for _ in 0..n {
+                        let x = [Vector3::new(2.0 * R + gap, 0.0, 0.0), Vector3::zeros()];
+                        let v = [Vector3::new(dir * speed, 0.0, 0.0), Vector3::zeros()];
+                        links.forces(&law(), &x, &v, &radii, dt, &mut out);
+                        gap += dir * speed * dt;
+                    }
+                }
+            }
+            let spent = links.total_dissipated();
+            if envelope {
+                assert_eq!(links.alive(), 1);
+                let once = law().stress * s * u1;
+                assert!(
+                    (spent - once).abs() <= 5.0 * once / n as f64 + 1e-9 * gs,
+                    "{spent:e} J vs σ·S·u₁ {once:e} J"
+                );
+            } else {
+                assert_eq!(links.alive(), 0);
+                assert!(
+                    (spent - gs).abs() <= 1e-9 * gs,
+                    "{spent:e} J vs G·S {gs:e} J"
+                );
+            }
+        }
     }
 }

@@ -232,6 +232,22 @@ pub struct AdhesionSpec {
     pub energy: f64,
     /// Dugdale adhesion stress σ_adh, Pa (critical opening u_c = G_adh/σ_adh).
     pub stress: f64,
+    /// Which openings count: "cumulative" (default) or "envelope".
+    pub opening: AdhesionOpening,
+}
+
+/// Which openings of a pinball pair count against its Dugdale law (`adhesion.opening`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum AdhesionOpening {
+    /// Every opening increment (ġ dt with ġ > 0 out of compression) counts and dissipates
+    /// σ_adh·S·ġ·dt, wherever the gap is: a pair that vibrates spends its G_adh·S on the
+    /// vibration.
+    #[default]
+    Cumulative,
+    /// Only opening beyond the largest opening the link has reached counts (the cohesive
+    /// law's irreversible envelope): re-opening after a closure carries no force.
+    Envelope,
 }
 
 impl Default for AdhesionSpec {
@@ -239,6 +255,7 @@ impl Default for AdhesionSpec {
         AdhesionSpec {
             energy: 20.0,
             stress: 200e6,
+            opening: AdhesionOpening::default(),
         }
     }
 }

@@ -459,7 +459,11 @@ impl Solver {
             f_other_prev: vec![V3::zeros(); n],
             speed_scale: 2.0 * scene.particle.velocity,
             dashpots,
-            links: (fx.adhesion && sub_kind == SubstrateKind::Sph).then(Links::default),
+            links: (fx.adhesion && sub_kind == SubstrateKind::Sph).then(|| {
+                let mut l = Links::default();
+                l.envelope = scene.adhesion.opening == crate::scene::AdhesionOpening::Envelope;
+                l
+            }),
             law: DugdaleLaw {
                 energy: scene.adhesion.energy,
                 stress: scene.adhesion.stress,
