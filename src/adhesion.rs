@@ -240,8 +240,7 @@ impl Links {
             let (ra, rb) = (radii[a], radii[b]);
             let gap = dist - (ra + rb);
             let rate = n.dot(&(velocities[a] - velocities[b]));
-            let tol = self.onset_tolerance * (ra + rb);
-            if !(rate > 0.0 && gap > -tol) {
+            if !(rate > 0.0 && gap > -self.onset_tolerance * (ra + rb)) {
                 continue; // closing, or still in compression
             }
             if self.envelope {
