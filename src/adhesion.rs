@@ -66,6 +66,28 @@ pub fn glued_surface(r1: f64, r2: f64) -> f64 {
     0.5 * std::f64::consts::PI * (r1 * r1 + r2 * r2)
 }
 
+/// Shared glued surface of a pair (m²): each node's disc ½ π r² divided by its number of
+/// unbroken links k (≥ 1), S = ½ π (r1²/k1 + r2²/k2). With one link per node it is seed eq. 1.
+pub fn shared_surface(r1: f64, k1: u32, r2: f64, k2: u32) -> f64 {
+    let k = |k: u32| f64::from(k.max(1));
+    0.5 * std::f64::consts::PI * (r1 * r1 / k(k1) + r2 * r2 / k(k2))
+}
+
+/// Unbroken links per node of `links` into `degree` (cleared; indexed by global node index).
+fn unbroken_degrees(links: &[Link], degree: &mut Vec<u32>) {
+    let n = links
+        .iter()
+        .map(|l| l.a.max(l.b) as usize + 1)
+        .max()
+        .unwrap_or(0);
+    degree.clear();
+    degree.resize(n, 0);
+    for l in links.iter().filter(|l| !l.broken) {
+        degree[l.a as usize] += 1;
+        degree[l.b as usize] += 1;
+    }
+}
+
 /// One cohesive link between the pinballs of nodes `a` and `b`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Link {
@@ -112,6 +134,14 @@ pub struct Links {
     /// dissipates nothing until its gap passes that envelope. False (default, "cumulative"):
     /// every opening increment counts, wherever the gap is.
     pub envelope: bool,
+    /// Shared glued surface (`adhesion.glued_surface = "shared"`): a node's disc ½ π R² is
+    /// split among its unbroken links, S = ½ π (R_a²/k_a + R_b²/k_b) with k the node's
+    /// number of unbroken links, so the Dugdale stress over a contact patch is σ_adh whatever
+    /// the number of pinball pairs covering it. False (default, "pair"): seed eq. 1 per pair,
+    /// which counts a node's disc once per partner.
+    pub shared: bool,
+    /// Unbroken links per node (global index), rebuilt by [`Links::forces`] when `shared`.
+    degree: Vec<u32>,
 }
 
 #[derive(Serialize, Deserialize)]
@@ -120,6 +150,8 @@ struct LinksRepr {
     onset_tolerance: f64,
     #[serde(default)]
     envelope: bool,
+    #[serde(default)]
+    shared: bool,
 }
 
 impl From<LinksRepr> for Links {
@@ -139,6 +171,8 @@ impl From<LinksRepr> for Links {
             index,
             onset_tolerance: r.onset_tolerance,
             envelope: r.envelope,
+            shared: r.shared,
+            degree: Vec::new(),
         }
     }
 }
@@ -149,6 +183,7 @@ impl From<Links> for LinksRepr {
             links: l.links,
             onset_tolerance: l.onset_tolerance,
             envelope: l.envelope,
+            shared: l.shared,
         }
     }
 }
@@ -160,6 +195,8 @@ impl Default for Links {
             index: BTreeMap::new(),
             onset_tolerance: DEFAULT_ONSET_TOLERANCE,
             envelope: false,
+            shared: false,
+            degree: Vec::new(),
         }
     }
 }
@@ -229,6 +266,10 @@ impl Links {
         }
         let u_c = law.critical_opening();
         let mut total = 0.0;
+        if self.shared {
+            self.count_degrees();
+        }
+        let (shared, degree) = (self.shared, &self.degree);
         for link in self.links.iter_mut().filter(|l| !l.broken) {
             let (a, b) = (link.a as usize, link.b as usize);
             let d = positions[a] - positions[b];
@@ -249,7 +290,11 @@ impl Links {
                 }
                 link.peak_gap = gap;
             }
-            let s = glued_surface(ra, rb);
+            let s = if shared {
+                shared_surface(ra, degree[a], rb, degree[b])
+            } else {
+                glued_surface(ra, rb)
+            };
             let step_opening = rate * dt;
             let full_work = law.stress * s * step_opening;
             let remaining_energy = (law.energy * s - link.dissipated).max(0.0);
@@ -272,6 +317,11 @@ impl Links {
             }
         }
         total
+    }
+
+    /// Unbroken links per node into `degree` (indexed by global node index).
+    fn count_degrees(&mut self) {
+        unbroken_degrees(&self.links, &mut self.degree);
     }
 
     /// Energy dissipated by all links so far (J).
@@ -309,11 +359,20 @@ impl Links {
     /// Energy the unbroken links can still dissipate, Σ (G_adh·S − dissipated) (J), with S from
     /// the current `radii` (m).
     pub fn remaining_capacity(&self, law: &DugdaleLaw, radii: &[f64]) -> f64 {
+        let mut degree = Vec::new();
+        if self.shared {
+            unbroken_degrees(&self.links, &mut degree);
+        }
         self.links
             .iter()
             .filter(|l| !l.broken)
             .map(|l| {
-                let s = glued_surface(radii[l.a as usize], radii[l.b as usize]);
+                let (a, b) = (l.a as usize, l.b as usize);
+                let s = if self.shared {
+                    shared_surface(radii[a], degree[a], radii[b], degree[b])
+                } else {
+                    glued_surface(radii[a], radii[b])
+                };
                 (law.energy * s - l.dissipated).max(0.0)
             })
             .sum()
@@ -615,6 +674,66 @@ mod tests {
                     "{spent:e} J vs G·S {gs:e} J"
                 );
             }
+        }
+    }
+
+    /// Shared glued surface: the links' surfaces partition the linked nodes' discs,
+    /// Σ_links S = Σ_linked nodes ½ π R² exactly (seed eq. 1 counts a node's disc once per
+    /// partner: here node 0 with three partners is glued over three discs), and the Dugdale
+    /// traction on a node with k partners is σ_adh over its own disc plus its partners' shares,
+    /// not k discs. Node 0 (radius R) touches nodes 1, 2, 3 (radius 2R) lined up below it;
+    /// nodes 4, 5 (radius R) form a lone pair.
+    #[test]
+    fn shared_glued_surface_partitions_the_linked_discs() {
+        let radii = [R, 2.0 * R, 2.0 * R, 2.0 * R, R, R];
+        let disc = |r: f64| 0.5 * std::f64::consts::PI * r * r;
+        let mut pair = Links::new();
+        let mut shared = Links::new();
+        shared.shared = true;
+        for l in [&mut pair, &mut shared] {
+            for (a, b) in [(0, 1), (0, 2), (0, 3), (4, 5)] {
+                assert!(l.touch(a, b));
+            }
+        }
+        let discs: f64 = radii.iter().map(|&r| disc(r)).sum();
+        let g = law().energy;
+        let rel = |a: f64, b: f64| (a - b).abs() / b;
+        assert!(rel(shared.remaining_capacity(&law(), &radii), g * discs) <= 1e-14);
+        let pair_sum = 3.0 * glued_surface(R, 2.0 * R) + glued_surface(R, R);
+        assert!(rel(pair.remaining_capacity(&law(), &radii), g * pair_sum) <= 1e-14);
+        assert!(
+            pair_sum > discs + disc(R),
+            "pair rule counts node 0's disc three times"
+        );
+        // All four pairs exactly at contact (gap 0) and opening at 5 m/s: force per link σ S.
+        let x = [
+            Vector3::new(0.0, 0.0, 3.0 * R),
+            Vector3::new(-3.0 * R, 0.0, 3.0 * R),
+            Vector3::zeros(),
+            Vector3::new(3.0 * R, 0.0, 3.0 * R),
+            Vector3::new(10.0 * R, 0.0, 0.0),
+            Vector3::new(12.0 * R, 0.0, 0.0),
+        ];
+        let v = [
+            Vector3::zeros(),
+            Vector3::new(-5.0, 0.0, 0.0),
+            Vector3::new(0.0, 0.0, -5.0),
+            Vector3::new(5.0, 0.0, 0.0),
+            Vector3::zeros(),
+            Vector3::new(5.0, 0.0, 0.0),
+        ];
+        let mut out = Vec::new();
+        shared.forces(&law(), &x, &v, &radii, 1e-12, &mut out);
+        assert_eq!(out.len(), 4);
+        let sigma = law().stress;
+        for &(a, b, f) in &out {
+            let expected = if a == 0 {
+                sigma * (disc(R) / 3.0 + disc(2.0 * R))
+            } else {
+                assert_eq!((a, b), (4, 5));
+                sigma * 2.0 * disc(R)
+            };
+            assert!(rel(f.norm(), expected) <= 1e-12, "link ({a}, {b})");
         }
     }
 }

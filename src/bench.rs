@@ -46,7 +46,9 @@ impl BenchCase {
 
 /// The LAMMPS-comparable case (as LAMMPS' MACHDYN TLSPH examples: an elastic-plastic copper
 /// sphere on a copper plate, both bodies TLSPH, Johnson-Cook strength without heating or
-/// damage, penalty (Hertz-like) contact between the bodies, no absorbing boundary), applied on
+/// damage, penalty (Hertz-like) contact between the bodies with pinball radii that follow the
+/// node's volume only, as LAMMPS' contact radius does not follow the surface's stretch, no
+/// absorbing boundary), applied on
 /// top of the given scene before the user's `--set`. At the default kernel radius the bodies
 /// have ≈ 28 reference neighbours per particle (the bench prints the measured mean).
 pub const LAMMPS_PRESET: &[(&str, &str)] = &[
@@ -61,6 +63,7 @@ pub const LAMMPS_PRESET: &[(&str, &str)] = &[
     ("effects.damage", "false"),
     ("effects.adhesion", "false"),
     ("contact.method", "penalty"),
+    ("contact.pinball_radius", "volume"),
 ];
 
 /// Share of each stage of the step in the timed steps (fractions summing to 1).

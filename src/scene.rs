@@ -192,7 +192,8 @@ pub struct ContactSpec {
     pub method: ContactMethod,
     /// Penalty stiffness as a multiple of the reference stiffness E*·R (dimensionless).
     pub penalty_factor: f64,
-    /// How the pinball radii follow the deformation: "volume" (default) or "area".
+    /// How the pinball radii follow the deformation: "auto" (default: "area" on an SPH
+    /// substrate, "volume" against a rigid one), "area" or "volume".
     pub pinball_radius: PinballRadius,
 }
 
@@ -215,13 +216,20 @@ pub enum PinballRadius {
     /// patch its node stands for (Nanson: da/dA = J |F⁻ᵀ N|, N the reference outward normal),
     /// so the pinballs of a surface stretched in its plane keep covering it. The adhesion
     /// links' glued surface S = ½π(R₁² + R₂²) then follows the current surface area too.
+    /// The radius breathes with the surface (Ṙ = R × the in-plane strain rate), and the contact
+    /// force works through that motion: an error of first order in dx.
     Area,
-    /// R = ½ dx J^{1/3} (the node's volume; the default). A surface stretched at constant
+    /// R = ½ dx J^{1/3} (the node's volume). A surface stretched at constant
     /// volume keeps pinballs of the same size while its nodes move apart: beyond an in-plane
     /// stretch of ≈ √2 the pinballs leave holes that the other body's pinballs nest in, and
-    /// the two surfaces interlock (`ContactStats::impulse_in`).
-    #[default]
+    /// the two surfaces interlock (`ContactStats::impulse_in`); from resolution 28 on the
+    /// default scene's particle is held in its crater without adhesion.
     Volume,
+    /// "area" where two pinball skins meet (SPH substrate: only there can one skin's holes
+    /// let the other's pinballs through), "volume" against a rigid substrate (a plane cannot
+    /// pass through holes, and J barely changes, so the radius does not breathe). The default.
+    #[default]
+    Auto,
 }
 
 /// `[adhesion]`: Dugdale cohesive links between pinball pairs.
@@ -232,8 +240,25 @@ pub struct AdhesionSpec {
     pub energy: f64,
     /// Dugdale adhesion stress σ_adh, Pa (critical opening u_c = G_adh/σ_adh).
     pub stress: f64,
-    /// Which openings count: "cumulative" (default) or "envelope".
+    /// Which openings count: "envelope" (default) or "cumulative".
     pub opening: AdhesionOpening,
+    /// How a node's glued surface is counted when it has several partners: "pair" (default,
+    /// seed eq. 1 per pair) or "shared".
+    pub glued_surface: GluedSurface,
+}
+
+/// Glued surface of a link when its nodes have several partners (`adhesion.glued_surface`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum GluedSurface {
+    /// Seed eq. 1 for every pair, S = ½ π (R₁² + R₂²): a node with k partners is glued over
+    /// k discs, so the glued surface per contact area (and the Dugdale stress on it) grows
+    /// with the number of partners, which grows with resolution.
+    #[default]
+    Pair,
+    /// Each node's disc ½ π R² split among its k unbroken links, S = ½ π (R₁²/k₁ + R₂²/k₂):
+    /// the Dugdale stress over a contact patch is σ_adh however many pairs cover it.
+    Shared,
 }
 
 /// Which openings of a pinball pair count against its Dugdale law (`adhesion.opening`).
@@ -243,10 +268,10 @@ pub enum AdhesionOpening {
     /// Every opening increment (ġ dt with ġ > 0 out of compression) counts and dissipates
     /// σ_adh·S·ġ·dt, wherever the gap is: a pair that vibrates spends its G_adh·S on the
     /// vibration.
-    #[default]
     Cumulative,
     /// Only opening beyond the largest opening the link has reached counts (the cohesive
-    /// law's irreversible envelope): re-opening after a closure carries no force.
+    /// law's irreversible envelope): re-opening after a closure carries no force. The default.
+    #[default]
     Envelope,
 }
 
@@ -256,6 +281,7 @@ impl Default for AdhesionSpec {
             energy: 20.0,
             stress: 200e6,
             opening: AdhesionOpening::default(),
+            glued_surface: GluedSurface::default(),
         }
     }
 }
@@ -281,8 +307,8 @@ impl Accuracy {
     pub fn numerics(self) -> (u32, f64) {
         match self {
             Accuracy::Draft => (8, 0.5),
-            Accuracy::Standard => (12, 0.3),
-            Accuracy::Fine => (20, 0.3),
+            Accuracy::Standard => (16, 0.3),
+            Accuracy::Fine => (24, 0.3),
         }
     }
 

@@ -159,6 +159,11 @@ pub struct Solver {
     /// Pinball radii (m), R = ½ dx J^{1/3} at the surface nodes (the only ones that carry
     /// pinballs); interior entries keep their initial ½ dx.
     pub radii: Vec<f64>,
+    /// Rate of the pinball radii over the last step (m/s), kept only with area radii
+    /// (`PassParams::pinball_area`; empty otherwise): the multiplier rows predict the gap at
+    /// the end of the next step with R + Δt·Ṙ, as they do the positions with x + Δt·v.
+    #[serde(default)]
+    radius_rate: Vec<f64>,
     /// Projectile surface nodes (carry pinballs).
     pub projectile_surface: Vec<u32>,
     substrate: Substrate,
@@ -431,7 +436,11 @@ impl Solver {
             hourglass_viscous_plastic: scene.numerics.hourglass_plastic
                 == crate::scene::HourglassForm::Viscous,
             dt_floor: 0.0,
-            pinball_area: scene.contact.pinball_radius == crate::scene::PinballRadius::Area,
+            pinball_area: match scene.contact.pinball_radius {
+                crate::scene::PinballRadius::Area => true,
+                crate::scene::PinballRadius::Volume => false,
+                crate::scene::PinballRadius::Auto => sub_kind == SubstrateKind::Sph,
+            },
         };
         let vmax = scene.particle.velocity;
         let cmax = bodies.iter().map(|b| b.wave_speed).fold(0.0, f64::max);
@@ -441,6 +450,11 @@ impl Solver {
         let ke = particles.kinetic_energy();
         let mut s = Solver {
             radii: vec![0.5 * dx; n],
+            radius_rate: if pass.pinball_area {
+                vec![0.0; n]
+            } else {
+                Vec::new()
+            },
             particles,
             neighbors,
             bodies,
@@ -462,6 +476,7 @@ impl Solver {
             links: (fx.adhesion && sub_kind == SubstrateKind::Sph).then(|| {
                 let mut l = Links::default();
                 l.envelope = scene.adhesion.opening == crate::scene::AdhesionOpening::Envelope;
+                l.shared = scene.adhesion.glued_surface == crate::scene::GluedSurface::Shared;
                 l
             }),
             law: DugdaleLaw {
@@ -510,6 +525,10 @@ impl Solver {
     /// Stress pass + force pass + external forces at the current positions and velocities.
     pub fn compute_forces(&mut self, dt: f64) -> Result<(), Error> {
         let mut t = std::time::Instant::now();
+        let track_rate = self.radius_rate.len() == self.radii.len();
+        if track_rate {
+            self.radius_rate.copy_from_slice(&self.radii); // the radii before the pass
+        }
         let sums = tlsph::stress_pass(
             self.kernel,
             &mut self.particles,
@@ -528,6 +547,12 @@ impl Solver {
         }
         for &(i, cause) in &sums.erode {
             self.erode(i, cause);
+        }
+        if track_rate {
+            let inv = if dt > 0.0 { 1.0 / dt } else { 0.0 };
+            for (rate, &r) in self.radius_rate.iter_mut().zip(&self.radii) {
+                *rate = (r - *rate) * inv;
+            }
         }
         self.ledger.stress_energy += sums.stress_work;
         self.ledger.plastic_work += sums.plastic_work;
@@ -702,6 +727,14 @@ impl Solver {
         }
     }
 
+    /// Pinball radius of node i predicted Δt = `dt` ahead (m): R + Δt·Ṙ with area radii, R
+    /// otherwise.
+    fn radius_at(&self, i: usize, dt: f64) -> f64 {
+        self.radius_rate
+            .get(i)
+            .map_or(self.radii[i], |&rate| self.radii[i] + dt * rate)
+    }
+
     /// Rows of the candidate pairs found by the last search, at x + Δt·v (Δt = `dt`).
     fn rows_from_pairs(&mut self, dt: f64) {
         let p = &self.particles;
@@ -712,11 +745,12 @@ impl Solver {
             if r <= 0.0 {
                 continue;
             }
+            let gap = r - self.radius_at(ai, dt) - self.radius_at(bi, dt);
             self.rows.push(ContactRow {
                 a,
                 b: Some(b),
                 normal: d / r,
-                gap: r - self.radii[ai] - self.radii[bi],
+                gap,
             });
         }
     }

@@ -209,3 +209,44 @@ fn stepping_until_finished_stops_at_end_time() {
     let o = coldspray::Impact::new(&s).unwrap().run().unwrap();
     assert_eq!((o.steps, o.time), (sv.steps, sv.time));
 }
+
+/// `contact.pinball_radius = "auto"` (the default) is "area" on an SPH substrate and "volume"
+/// against a rigid one: bit-identical outputs to the explicit rule. Resolution 6, 15 ns.
+#[test]
+fn auto_pinball_radius_is_area_on_sph_and_volume_on_rigid() {
+    use coldspray::scene::{PinballRadius, SubstrateKind};
+    assert_eq!(
+        Scene::default_scene().contact.pinball_radius,
+        PinballRadius::Auto
+    );
+    for (kind, same, other) in [
+        (
+            SubstrateKind::Sph,
+            PinballRadius::Area,
+            PinballRadius::Volume,
+        ),
+        (
+            SubstrateKind::Rigid,
+            PinballRadius::Volume,
+            PinballRadius::Area,
+        ),
+    ] {
+        let run = |mode: PinballRadius| {
+            let mut s = Scene::default_scene();
+            s.numerics.resolution = 6;
+            s.numerics.end_time = 15e-9;
+            s.substrate.kind = kind;
+            s.contact.pinball_radius = mode;
+            let mut imp = coldspray::Impact::new(&s).unwrap();
+            imp.run().unwrap();
+            imp.solver().radii.clone()
+        };
+        let auto = run(PinballRadius::Auto);
+        assert_eq!(auto, run(same), "{kind:?}");
+        assert_ne!(
+            auto,
+            run(other),
+            "{kind:?}: the two rules differ (the test can fail)"
+        );
+    }
+}
