@@ -121,7 +121,7 @@ fn flat_end_face_on_substrate() {
 
 /// Absorbing (Lysmer-Kuhlemeyer dashpot) faces make the default 2d × 2d × 1d block behave like
 /// a larger one: growing it to 3d × 3d × 1.5d keeps the outcome and changes the rebound velocity
-/// by less than 10 % (measured 25.7 → 24.3 m/s at resolution 8, adhesion off).
+/// by less than 10 % (measured 24.1 → 23.2 m/s at resolution 8, adhesion off).
 #[test]
 fn outcome_independent_of_block_size() {
     let run = |w: f64, depth: f64| {
