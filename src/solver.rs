@@ -160,8 +160,9 @@ pub struct Solver {
     /// pinballs); interior entries keep their initial ½ dx.
     pub radii: Vec<f64>,
     /// Rate of the pinball radii over the last step (m/s), kept only with area radii
-    /// (`PassParams::pinball_area`; empty otherwise): the multiplier rows predict the gap at
-    /// the end of the next step with R + Δt·Ṙ, as they do the positions with x + Δt·v.
+    /// (`PassParams::pinball_area`; empty otherwise): the multiplier rows between the two SPH
+    /// bodies predict the gap at the end of the next step with R + Δt·Ṙ, as they do the
+    /// positions with x + Δt·v (rigid-wall rows use R).
     #[serde(default)]
     radius_rate: Vec<f64>,
     /// Projectile surface nodes (carry pinballs).
