@@ -274,7 +274,7 @@ fn brittle_particle_at_600_m_s() {
 /// the zero-energy modes, which the plastic work — tens of % of E0 — must dominate; a blow-up
 /// shows as hourglass work of the order of E0 or more). Particle speeds stay below 2 × the
 /// impact speed. The outcome is decided (at resolution 8 with the default spall strength
-/// σ_t = 2 (A + B) the particle fragments within ≈ 6 ns: see README, hard cases).
+/// σ_t = 2 (A + B) the particle fragments within ≈ 8 ns: see README, hard cases).
 #[test]
 fn ductile_damage_at_1000_m_s() {
     for model in ["johnson-cook", "lemaitre"] {
