@@ -267,7 +267,7 @@ impl Links {
         let u_c = law.critical_opening();
         let mut total = 0.0;
         if self.shared {
-            self.count_degrees();
+            unbroken_degrees(&self.links, &mut self.degree);
         }
         let (shared, degree) = (self.shared, &self.degree);
         for link in self.links.iter_mut().filter(|l| !l.broken) {
@@ -317,11 +317,6 @@ impl Links {
             }
         }
         total
-    }
-
-    /// Unbroken links per node into `degree` (indexed by global node index).
-    fn count_degrees(&mut self) {
-        unbroken_degrees(&self.links, &mut self.degree);
     }
 
     /// Energy dissipated by all links so far (J).

@@ -211,7 +211,8 @@ fn stepping_until_finished_stops_at_end_time() {
 }
 
 /// `contact.pinball_radius = "auto"` (the default) is "area" on an SPH substrate and "volume"
-/// against a rigid one: bit-identical outputs to the explicit rule. Resolution 6, 15 ns.
+/// against a rigid one: after 15 ns at resolution 6 every pinball radius equals, bit for bit,
+/// the explicit rule's, and differs from the other rule's.
 #[test]
 fn auto_pinball_radius_is_area_on_sph_and_volume_on_rigid() {
     use coldspray::scene::{PinballRadius, SubstrateKind};
