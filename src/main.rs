@@ -77,7 +77,8 @@ enum Command {
         /// Stop when the bracket's ratio is below 1 + TOL (dimensionless).
         #[arg(long, default_value_t = 0.02)]
         tol: f64,
-        /// Print one JSON object (stuck, rebounded, estimate in m; runs) on stdout.
+        /// Print one JSON object on stdout: stuck, rebounded, estimate (m) and runs (each
+        /// impact's diameter m, outcome, rebound_velocity m/s, adhesion_energy J, wall_time s).
         #[arg(long)]
         json: bool,
     },
@@ -232,8 +233,8 @@ fn main() -> ExitCode {
             json,
         } => match load_scene(&scene) {
             Ok(s) => {
-                let r = coldspray::sweep::critical_diameter(&s, lo, hi, tol, &mut |d, o| {
-                    eprintln!("  d = {:.4} µm: {}", d * 1e6, o.as_str());
+                let r = coldspray::sweep::critical_diameter(&s, lo, hi, tol, &mut |run| {
+                    eprintln!("  {run}");
                 });
                 match r {
                     Ok(c) if json => {

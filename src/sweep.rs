@@ -114,20 +114,58 @@ pub struct Critical {
     pub rebounded: f64,
     /// Geometric midpoint of the bracket, m.
     pub estimate: f64,
-    /// Every impact run: (diameter m, outcome, wall time s).
-    pub runs: Vec<(f64, Outcome, f64)>,
+    /// Every impact run, in the order they ran (the two ends first).
+    pub runs: Vec<CriticalRun>,
+}
+
+/// One impact of a critical-diameter bisection: how far it was from the other outcome.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct CriticalRun {
+    /// Particle diameter, m.
+    pub diameter: f64,
+    /// Outcome of the impact.
+    pub outcome: Outcome,
+    /// Rebound velocity, m/s (0 unless rebounded: a small value is a near-stick).
+    pub rebound_velocity: f64,
+    /// Energy dissipated by the adhesion links, J.
+    pub adhesion_energy: f64,
+    /// Wall-clock time of the impact, s.
+    pub wall_time: f64,
+}
+
+impl std::fmt::Display for CriticalRun {
+    /// `d = 24.1898 µm: stuck (adhesion 22.31 nJ; 38.2 s)`, with the rebound velocity when
+    /// rebounded.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "d = {:.4} µm: {}",
+            self.diameter * 1e6,
+            self.outcome.as_str()
+        )?;
+        if self.outcome == Outcome::Rebounded {
+            write!(f, " at {:.2} m/s", self.rebound_velocity)?;
+        }
+        write!(
+            f,
+            " (adhesion {:.2} nJ; {:.1} s)",
+            self.adhesion_energy * 1e9,
+            self.wall_time
+        )
+    }
 }
 
 /// Critical diameter of a scene (all its keys as given, `particle.diameter` varied) by
 /// bisection in log d between `lo` (must stick) and `hi` (must rebound, m), until the bracket's
-/// ratio is below 1 + `rel_tol`. `progress` is called after each impact. An undecided impact,
+/// ratio is below 1 + `rel_tol`. `progress` is called after each impact with its record. An
+/// undecided impact,
 /// or ends that do not bracket (lo rebounds or hi sticks), is an error saying so.
 pub fn critical_diameter(
     base: &Scene,
     lo: f64,
     hi: f64,
     rel_tol: f64,
-    progress: &mut dyn FnMut(f64, Outcome),
+    progress: &mut dyn FnMut(&CriticalRun),
 ) -> Result<Critical, Error> {
     let bad = |name: &str, reason: String| Error::InvalidArgument {
         name: name.to_string(),
@@ -143,13 +181,20 @@ pub fn critical_diameter(
         return Err(bad("--tol", format!("must be > 0, got {rel_tol}")));
     }
     let mut runs = Vec::new();
-    let mut outcome_at = |d: f64, runs: &mut Vec<(f64, Outcome, f64)>| -> Result<Outcome, Error> {
+    let mut outcome_at = |d: f64, runs: &mut Vec<CriticalRun>| -> Result<Outcome, Error> {
         let mut s = base.clone();
         s.set("particle.diameter", &format!("{d:e}"))?;
         s.validate()?;
         let o = Impact::new(&s)?.run()?;
-        runs.push((d, o.outcome, o.wall_time));
-        progress(d, o.outcome);
+        let run = CriticalRun {
+            diameter: d,
+            outcome: o.outcome,
+            rebound_velocity: o.rebound_velocity,
+            adhesion_energy: o.adhesion_energy,
+            wall_time: o.wall_time,
+        };
+        progress(&run);
+        runs.push(run);
         match o.outcome {
             Outcome::Undecided => Err(bad(
                 "particle.diameter",

@@ -113,6 +113,74 @@ fn sweep_writes_csv_png_and_finds_the_critical_diameter() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// `critical` brackets the critical diameter by bisection in log d and reports every impact
+/// (outcome, rebound velocity, adhesion energy, wall time) so that a near-stick is visible; a
+/// bracket whose ends do not stick / rebound exits 2 naming the end to move.
+#[test]
+fn critical_bisects_and_reports_every_impact() {
+    let out = coldspray()
+        .args([
+            "critical",
+            "--set",
+            "numerics.resolution=6",
+            "--lo",
+            "5e-6",
+            "--hi",
+            "45e-6",
+            "--tol",
+            "0.5",
+            "--json",
+        ])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("d = 5.0000 µm: stuck (adhesion ")
+            && stderr.contains("d = 45.0000 µm: rebounded at "),
+        "{stderr}"
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let (a, b) = (
+        v["stuck"].as_f64().unwrap(),
+        v["rebounded"].as_f64().unwrap(),
+    );
+    assert!(a < b && b / a <= 1.5, "bracket {a:e}..{b:e}");
+    let est = v["estimate"].as_f64().unwrap();
+    assert!((est - (a * b).sqrt()).abs() <= 1e-12 * est);
+    let runs = v["runs"].as_array().unwrap();
+    // 9 → 3 → √3 → 3^¼ (≤ 1.5): the two ends and three bisections
+    assert_eq!(runs.len(), 5, "{runs:?}");
+    assert_eq!(runs[0]["diameter"].as_f64(), Some(5e-6));
+    assert_eq!(runs[1]["diameter"].as_f64(), Some(45e-6));
+    for r in runs {
+        let d = r["diameter"].as_f64().unwrap();
+        let vr = r["rebound_velocity"].as_f64().unwrap();
+        match r["outcome"].as_str().unwrap() {
+            "stuck" => assert!(d <= a && vr == 0.0, "{r}"),
+            "rebounded" => assert!(d >= b && vr > 0.0, "{r}"),
+            o => panic!("outcome {o} in a bracketing run: {r}"),
+        }
+        assert!(r["adhesion_energy"].as_f64().unwrap() >= 0.0, "{r}");
+        assert!(r["wall_time"].as_f64().unwrap() > 0.0, "{r}");
+    }
+    let out = coldspray()
+        .args([
+            "critical",
+            "--set",
+            "numerics.resolution=6",
+            "--lo",
+            "45e-6",
+            "--hi",
+            "60e-6",
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(e.contains("--lo") && e.contains("rebounds"), "{e}");
+}
+
 /// A damaged copper particle at 1000 m/s (resolution 8): `impact` says the outcome is
 /// "fragmented" and names how many particles eroded and why (spall dominates there: see
 /// README, hard cases); the JSON outcome is "fragmented" too.
