@@ -14,7 +14,7 @@
 //!   `rebound_velocity` is then the centre-of-mass velocity normal to the substrate.
 //! - **stuck**: after the compression phase ended (centre-of-mass v_z ≥ 0 once), the projectile is
 //!   still touching or linked, and its centre-of-mass normal speed has stayed below 1 % of the
-//!   impact speed for a hold time of 6 acoustic transits d/c_L.
+//!   impact speed for a hold time of `numerics.stuck_hold` (default 6) acoustic transits d/c_L.
 //! - **fragmented** (damage on): after contact, the projectile's largest intact fragment holds
 //!   less than half of its mass (the rest failed by damage, was eroded or broke into smaller
 //!   fragments). Damage never heals, so this is certain the moment it holds.
@@ -159,7 +159,8 @@ impl Impact {
     pub fn new(scene: &Scene) -> Result<Impact, Error> {
         scene.validate()?;
         let solver = Solver::new(scene)?;
-        let hold_time = 6.0 * scene.particle.diameter / solver.bodies[0].wave_speed;
+        let hold_time =
+            scene.numerics.stuck_hold * scene.particle.diameter / solver.bodies[0].wave_speed;
         Ok(Impact {
             scene: scene.clone(),
             solver,

@@ -369,6 +369,11 @@ pub struct Numerics {
     /// a smaller step (momentum kept, the kinetic energy removed is booked in the energy
     /// ledger, the added mass reported as `added_mass`). 0 = off.
     pub mass_scaling: f64,
+    /// Hold time of the "stuck" outcome, in acoustic transits d/c_L of the projectile
+    /// (dimensionless), (0, 1000]: the projectile counts as stuck once, after the compression
+    /// phase, it has stayed touching or linked with a normal speed below 1 % of the impact
+    /// speed for this long. Default 6.
+    pub stuck_hold: f64,
 }
 
 impl Default for Numerics {
@@ -383,6 +388,7 @@ impl Default for Numerics {
             viscosity_linear: 0.2,
             viscosity_quadratic: 0.5,
             mass_scaling: 0.0,
+            stuck_hold: 6.0,
         }
     }
 }
@@ -783,6 +789,13 @@ impl Scene {
             "finite, in [0, 1) (0 = off)",
             (0.0..1.0).contains(&n.mass_scaling),
         )?;
+        check(
+            "numerics.stuck_hold",
+            n.stuck_hold,
+            "",
+            "finite, in (0, 1000] (acoustic transits d/c_L)",
+            n.stuck_hold > 0.0 && n.stuck_hold <= 1000.0,
+        )?;
         self.check_size(MAX_PARTICLES)
     }
 }
@@ -942,6 +955,8 @@ mod tests {
             ("numerics.cfl", "0", "numerics.cfl"),
             ("numerics.cfl", "1.5", "numerics.cfl"),
             ("numerics.end_time", "0", "numerics.end_time"),
+            ("numerics.stuck_hold", "0", "numerics.stuck_hold"),
+            ("numerics.stuck_hold", "nan", "numerics.stuck_hold"),
             ("numerics.end_time", "inf", "numerics.end_time"),
             ("numerics.hourglass", "-0.1", "numerics.hourglass"),
             (

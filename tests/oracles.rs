@@ -152,6 +152,32 @@ fn small_sticks_large_rebounds() {
     assert!(large.energy_error < 0.02);
 }
 
+/// The stuck criterion's hold (`numerics.stuck_hold`, acoustic transits d/c_L): a longer hold
+/// decides the same sticking impact later by at least the extra hold (the runs are identical
+/// until the shorter one decides; c_L of copper is 4.7 km/s, so 5 km/s bounds the transit from
+/// below), and the outcome does not change.
+#[test]
+fn stuck_hold_sets_when_sticking_is_decided() {
+    let mut s = Scene::default_scene();
+    s.numerics.resolution = 8;
+    s.particle.diameter = 5e-6;
+    let short = Impact::new(&s).unwrap().run().unwrap();
+    s.set("numerics.stuck_hold", "18").unwrap();
+    let long = Impact::new(&s).unwrap().run().unwrap();
+    assert_eq!(short.outcome, Outcome::Stuck, "{short:?}");
+    assert_eq!(long.outcome, Outcome::Stuck, "{long:?}");
+    let extra = 12.0 * s.particle.diameter / 5000.0;
+    assert!(
+        long.time - short.time > extra,
+        "decided at {:e} s and {:e} s; extra hold ≥ {extra:e} s",
+        short.time,
+        long.time
+    );
+    s.set("numerics.stuck_hold", "0").unwrap();
+    let e = Impact::new(&s).unwrap_err().to_string();
+    assert!(e.contains("numerics.stuck_hold"), "{e}");
+}
+
 /// Default scene without adhesion: Cu on an SPH Cu substrate rebounds with a coefficient of
 /// restitution between 0.01 and 0.2 (Thornton 1997 elastic-plastic estimate 0.04–0.09 at
 /// 500 m/s and Cu/Cu measurements; physics.md §5). Lagrange contact keeps the pinball
