@@ -118,21 +118,23 @@ fn sweep_writes_csv_png_and_finds_the_critical_diameter() {
 /// bracket whose ends do not stick / rebound exits 2 naming the end to move.
 #[test]
 fn critical_bisects_and_reports_every_impact() {
-    let out = coldspray()
-        .args([
-            "critical",
-            "--set",
-            "numerics.resolution=6",
-            "--lo",
-            "5e-6",
-            "--hi",
-            "45e-6",
-            "--tol",
-            "0.5",
-            "--json",
-        ])
-        .output()
-        .unwrap();
+    // a resolution-6 bisection between `lo` and `hi` (m), with extra arguments
+    let critical = |lo: &str, hi: &str, extra: &[&str]| {
+        coldspray()
+            .args([
+                "critical",
+                "--set",
+                "numerics.resolution=6",
+                "--lo",
+                lo,
+                "--hi",
+                hi,
+            ])
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let out = critical("5e-6", "45e-6", &["--tol", "0.5", "--json"]);
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{stderr}");
     assert!(
@@ -164,18 +166,7 @@ fn critical_bisects_and_reports_every_impact() {
         assert!(r["adhesion_energy"].as_f64().unwrap() >= 0.0, "{r}");
         assert!(r["wall_time"].as_f64().unwrap() > 0.0, "{r}");
     }
-    let out = coldspray()
-        .args([
-            "critical",
-            "--set",
-            "numerics.resolution=6",
-            "--lo",
-            "45e-6",
-            "--hi",
-            "60e-6",
-        ])
-        .output()
-        .unwrap();
+    let out = critical("45e-6", "60e-6", &[]);
     assert_eq!(out.status.code(), Some(2));
     let e = String::from_utf8_lossy(&out.stderr);
     assert!(e.contains("--lo") && e.contains("rebounds"), "{e}");
