@@ -14,7 +14,9 @@
 //!   `rebound_velocity` is then the centre-of-mass velocity normal to the substrate.
 //! - **stuck**: after the compression phase ended (centre-of-mass v_z ≥ 0 once), the projectile is
 //!   still touching or linked, and its centre-of-mass normal speed has stayed below 1 % of the
-//!   impact speed for a hold time of `numerics.stuck_hold` (default 6) acoustic transits d/c_L.
+//!   impact speed for a hold time of `numerics.stuck_hold` (default 6) acoustic transits d/c_L;
+//!   with `numerics.stuck_drift` > 0 its mean normal speed over that hold must also stay below
+//!   that fraction of the impact speed (a particle creeping away is not held).
 //! - **fragmented** (damage on): after contact, the projectile's largest intact fragment holds
 //!   less than half of its mass (the rest failed by damage, was eroded or broke into smaller
 //!   fragments). Damage never heals, so this is certain the moment it holds.
@@ -128,6 +130,9 @@ struct Decision {
     compression_end: Option<f64>,
     /// Start of the current interval with |v_z| below the hold tolerance, s.
     calm_since: Option<f64>,
+    /// Centre-of-mass height at `calm_since`, m (for the drift test).
+    #[serde(default)]
+    calm_z: f64,
     rebound_velocity: f64,
     /// Particles of the projectile's largest fragment once it has fragmented (empty: the
     /// whole projectile, as long as nothing was eroded).
@@ -260,7 +265,8 @@ impl Impact {
         }
         let s = &self.solver;
         let v_impact = self.scene.particle.velocity;
-        let vz = self.com_velocity_z();
+        let (z, vz) = self.com_height_and_velocity();
+        let drift_tol = self.scene.numerics.stuck_drift * v_impact;
         let d = &mut self.decision;
         let touching = s.contact.active > 0 || s.last_contact_force > 0.0;
         let linked = s.alive_links() > 0;
@@ -284,9 +290,25 @@ impl Impact {
             return;
         }
         if d.compression_end.is_some() && (near || linked) && vz.abs() < 0.01 * v_impact {
-            let since = *d.calm_since.get_or_insert(s.time);
-            if s.time - since >= self.hold_time {
-                d.outcome = Some(Outcome::Stuck);
+            let since = match d.calm_since {
+                Some(t) => t,
+                None => {
+                    d.calm_since = Some(s.time);
+                    d.calm_z = z;
+                    s.time
+                }
+            };
+            let held = s.time - since;
+            if held >= self.hold_time {
+                // a projectile that creeps away (the links letting go one by one) is not held,
+                // however slowly: with a drift tolerance, its mean speed over the hold decides
+                let drift = (z - d.calm_z) / held;
+                if drift_tol == 0.0 || drift.abs() < drift_tol {
+                    d.outcome = Some(Outcome::Stuck);
+                } else {
+                    d.calm_since = Some(s.time);
+                    d.calm_z = z;
+                }
             }
         } else {
             d.calm_since = None;
@@ -297,21 +319,28 @@ impl Impact {
     /// projectile has fragmented, that of its largest fragment (of all its particles if no
     /// fragment is left).
     pub fn com_velocity_z(&self) -> f64 {
+        self.com_height_and_velocity().1
+    }
+
+    /// Centre-of-mass height (m) and normal velocity (m/s, positive away from the substrate)
+    /// of the projectile, or of its largest fragment once it has fragmented.
+    fn com_height_and_velocity(&self) -> (f64, f64) {
         let p = &self.solver.particles;
-        let (mut m, mut mv) = (0.0, 0.0);
+        let (mut m, mut mz, mut mv) = (0.0, 0.0, 0.0);
+        let mut add = |i: usize| {
+            m += p.mass[i];
+            mz += p.mass[i] * p.x[i].z;
+            mv += p.mass[i] * p.v[i].z;
+        };
         if self.decision.main_body.is_empty() {
-            for i in 0..self.solver.n_projectile {
-                m += p.mass[i];
-                mv += p.mass[i] * p.v[i].z;
-            }
+            (0..self.solver.n_projectile).for_each(&mut add);
         } else {
-            for &i in &self.decision.main_body {
-                let i = i as usize;
-                m += p.mass[i];
-                mv += p.mass[i] * p.v[i].z;
-            }
+            self.decision
+                .main_body
+                .iter()
+                .for_each(|&i| add(i as usize));
         }
-        mv / m
+        (mz / m, mv / m)
     }
 
     /// Current communication time, s.

@@ -374,6 +374,12 @@ pub struct Numerics {
     /// phase, it has stayed touching or linked with a normal speed below 1 % of the impact
     /// speed for this long. Default 6.
     pub stuck_hold: f64,
+    /// Drift tolerance of the "stuck" outcome, as a fraction of the impact speed
+    /// (dimensionless), [0, 0.01]: with it, the projectile's mean normal speed over the hold
+    /// (centre-of-mass displacement / hold time) must also stay below this fraction, so that a
+    /// particle creeping away while its last links let go is not called stuck; a window that
+    /// fails starts a new one. 0 = off (default).
+    pub stuck_drift: f64,
 }
 
 impl Default for Numerics {
@@ -389,6 +395,7 @@ impl Default for Numerics {
             viscosity_quadratic: 0.5,
             mass_scaling: 0.0,
             stuck_hold: 6.0,
+            stuck_drift: 0.0,
         }
     }
 }
@@ -796,6 +803,13 @@ impl Scene {
             "finite, in (0, 1000] (acoustic transits d/c_L)",
             n.stuck_hold > 0.0 && n.stuck_hold <= 1000.0,
         )?;
+        check(
+            "numerics.stuck_drift",
+            n.stuck_drift,
+            "",
+            "finite, in [0, 0.01] (fraction of the impact speed; 0 = off)",
+            (0.0..=0.01).contains(&n.stuck_drift),
+        )?;
         self.check_size(MAX_PARTICLES)
     }
 }
@@ -957,6 +971,8 @@ mod tests {
             ("numerics.end_time", "0", "numerics.end_time"),
             ("numerics.stuck_hold", "0", "numerics.stuck_hold"),
             ("numerics.stuck_hold", "nan", "numerics.stuck_hold"),
+            ("numerics.stuck_drift", "-1e-3", "numerics.stuck_drift"),
+            ("numerics.stuck_drift", "0.5", "numerics.stuck_drift"),
             ("numerics.end_time", "inf", "numerics.end_time"),
             ("numerics.hourglass", "-0.1", "numerics.hourglass"),
             (

@@ -178,6 +178,36 @@ fn stuck_hold_sets_when_sticking_is_decided() {
     assert!(e.contains("numerics.stuck_hold"), "{e}");
 }
 
+/// The stuck criterion's drift test (`numerics.stuck_drift`): a 7.3 µm particle at the draft
+/// preset is still creeping away (mean speed above 0.1 % of the impact speed over the hold) when
+/// the plain rule calls it stuck at ≈ 38 ns; with the drift test the decision waits until it is
+/// held (≈ 140 ns here), more than a further hold later. A rebound is untouched by the test.
+#[test]
+fn stuck_drift_waits_until_the_particle_is_held() {
+    let mut s = Scene::default_scene();
+    s.set("numerics.accuracy", "draft").unwrap();
+    s.particle.diameter = 7.3e-6;
+    let plain = Impact::new(&s).unwrap().run().unwrap();
+    s.set("numerics.stuck_drift", "1e-3").unwrap();
+    let drift = Impact::new(&s).unwrap().run().unwrap();
+    assert_eq!(plain.outcome, Outcome::Stuck, "{plain:?}");
+    assert!(
+        drift.outcome == Outcome::Rebounded
+            || drift.time > plain.time + 6.0 * s.particle.diameter / 5000.0,
+        "plain rule stuck at {:e} s, drift test {:?} at {:e} s",
+        plain.time,
+        drift.outcome,
+        drift.time
+    );
+    s.particle.diameter = 7.8e-6;
+    let mut a = Impact::new(&s).unwrap().run().unwrap();
+    s.set("numerics.stuck_drift", "0").unwrap();
+    let mut b = Impact::new(&s).unwrap().run().unwrap();
+    assert_eq!(a.outcome, Outcome::Rebounded, "{a:?}");
+    (a.wall_time, b.wall_time) = (0.0, 0.0);
+    assert_eq!(a, b);
+}
+
 /// Default scene without adhesion: Cu on an SPH Cu substrate rebounds with a coefficient of
 /// restitution between 0.01 and 0.2 (Thornton 1997 elastic-plastic estimate 0.04–0.09 at
 /// 500 m/s and Cu/Cu measurements; physics.md §5). Lagrange contact keeps the pinball
