@@ -158,8 +158,8 @@ impl std::fmt::Display for CriticalRun {
 /// Critical diameter of a scene (all its keys as given, `particle.diameter` varied) by
 /// bisection in log d between `lo` (must stick) and `hi` (must rebound, m), until the bracket's
 /// ratio is below 1 + `rel_tol`. `progress` is called after each impact with its record. An
-/// undecided impact,
-/// or ends that do not bracket (lo rebounds or hi sticks), is an error saying so.
+/// undecided impact, or ends that do not bracket (lo rebounds or hi sticks), is an error saying
+/// so.
 pub fn critical_diameter(
     base: &Scene,
     lo: f64,
