@@ -15,7 +15,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let sv = imp.solver();
         let np = sv.n_projectile;
         let p = &sv.particles;
-        let nb = &sv.neighbors;
+        let nb = sv.neighbors();
         let hg = sv.pass.hourglass;
         let eps = p.effects.plastic_strain.as_deref();
         let mut cat = [0.0f64; 4];

@@ -305,7 +305,7 @@ fn time_counts(
                 threads: pools[k].current_num_threads(),
                 particles: n,
                 steps,
-                neighbors_per_particle: state.neighbors.mean_count(),
+                neighbors_per_particle: state.neighbors().mean_count(),
                 us_per_particle_step: per(best[k]),
                 // the mean of the two middle values for an even count
                 us_median: per(0.5 * (sums[(sums.len() - 1) / 2] + sums[sums.len() / 2])),

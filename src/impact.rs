@@ -249,7 +249,7 @@ impl Impact {
             // bonds broke: the outcome follows the largest fragment from now on
             let s = &self.solver;
             let p = &s.particles;
-            let fr = s.neighbors.fragments(s.n_projectile, &p.eroded);
+            let fr = s.neighbors().fragments(s.n_projectile, &p.eroded);
             self.decision.main_body = fr
                 .largest(&p.mass)
                 .map_or_else(Vec::new, |k| fr.members[k].clone());
@@ -432,7 +432,7 @@ impl Impact {
                 rmax = rmax.max(r + ext);
             }
         }
-        let fr = s.neighbors.fragments(np, &p.eroded);
+        let fr = s.neighbors().fragments(np, &p.eroded);
         let contact_time = match (s.contact.first, s.contact.last) {
             (Some(a), Some(b)) => b - a,
             _ => 0.0,
@@ -455,7 +455,7 @@ impl Impact {
             time: s.time,
             steps: s.steps,
             particles: p.len(),
-            neighbors_per_particle: s.neighbors.mean_count(),
+            neighbors_per_particle: s.neighbors().mean_count(),
             wall_time: self.wall_time,
             fragments: fr.members.len(),
             eroded_particles: fr.free.len(),

@@ -172,7 +172,13 @@ enum Substrate {
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Solver {
     pub particles: Particles,
-    pub neighbors: Neighbors,
+    /// Private: the passes index it without bounds checks once it has been checked
+    /// ([`Neighbors::check_table`], `table_checked`); read it with [`Solver::neighbors`].
+    neighbors: Neighbors,
+    /// The particle count the neighbour table was last checked for (None after a restore:
+    /// the next step checks it).
+    #[serde(skip)]
+    table_checked: Option<usize>,
     pub bodies: Vec<BodyParams>,
     pub pass: PassParams,
     pub kernel: Kernel,
@@ -478,6 +484,7 @@ impl Solver {
             },
             particles,
             neighbors,
+            table_checked: None,
             bodies,
             pass,
             kernel: kernel_flags,
@@ -543,22 +550,43 @@ impl Solver {
         self.particles.is_empty()
     }
 
+    /// The neighbour lists (reference configuration; erosion detaches pairs).
+    pub fn neighbors(&self) -> &Neighbors {
+        &self.neighbors
+    }
+
     /// Stress pass + force pass + external forces at the current positions and velocities.
     pub fn compute_forces(&mut self, dt: f64) -> Result<(), Error> {
         let mut t = std::time::Instant::now();
+        let n = self.particles.len();
+        if self.table_checked != Some(n) {
+            // once per run (and after a restore): the passes rely on it
+            self.neighbors
+                .check_table(n)
+                .map_err(|reason| Error::Numerical {
+                    time: self.time,
+                    particle: 0,
+                    reason: format!("corrupted state: {reason}"),
+                })?;
+            self.table_checked = Some(n);
+        }
         let track_rate = self.radius_rate.len() == self.radii.len();
         if track_rate {
             self.radius_rate.copy_from_slice(&self.radii); // the radii before the pass
         }
-        let sums = tlsph::stress_pass(
-            self.kernel,
-            &mut self.particles,
-            &self.neighbors,
-            &self.bodies,
-            &self.pass,
-            &mut self.radii,
-            dt,
-        );
+        // SAFETY: the table was checked for this particle count above; only this Solver holds
+        // it (private field) and it changes only values (erosion detaches pairs), not the table.
+        let sums = unsafe {
+            tlsph::stress_pass(
+                self.kernel,
+                &mut self.particles,
+                &self.neighbors,
+                &self.bodies,
+                &self.pass,
+                &mut self.radii,
+                dt,
+            )
+        };
         if let Some((i, why)) = sums.failure {
             return Err(Error::Numerical {
                 time: self.time,
@@ -640,16 +668,25 @@ impl Solver {
     }
 
     fn force_pass(&mut self) -> tlsph::ForceSums {
-        tlsph::force_pass(
-            self.kernel,
-            &self.particles,
-            &self.neighbors,
-            &self.bodies,
-            &self.pass,
-            &mut self.f_int,
-            &mut self.f_other,
-            &mut self.pair_force,
-        )
+        assert_eq!(
+            self.table_checked,
+            Some(self.particles.len()),
+            "force pass before the neighbour table was checked"
+        );
+        // SAFETY: the table was checked for this particle count (asserted above; see
+        // `compute_forces`, the only caller after it).
+        unsafe {
+            tlsph::force_pass(
+                self.kernel,
+                &self.particles,
+                &self.neighbors,
+                &self.bodies,
+                &self.pass,
+                &mut self.f_int,
+                &mut self.f_other,
+                &mut self.pair_force,
+            )
+        }
     }
 
     /// Penalty contact, adhesion and absorbing-boundary forces, added to `f_other`.
@@ -896,31 +933,7 @@ impl Solver {
                 self.radius_rate.len()
             ));
         }
-        let nb = &self.neighbors;
-        let m = nb.index.len();
-        if nb.start.len() != n + 1
-            || nb.start.first() != Some(&0)
-            || nb.start.last().map(|&e| e as usize) != Some(m)
-            || nb.start.windows(2).any(|w| w[0] > w[1])
-        {
-            return Err("neighbors.start is not a CSR offset table of the pairs".into());
-        }
-        let per_pair = [
-            ("neighbors.grad_corr", nb.grad_corr.len()),
-            ("neighbors.grad_vol", nb.grad_vol.len()),
-            ("neighbors.w", nb.w.len()),
-            ("neighbors.dw", nb.dw.len()),
-            ("neighbors.inv_r0sq", nb.inv_r0sq.len()),
-            ("neighbors.rev", nb.rev.len()),
-        ];
-        for (name, len) in per_pair {
-            if len != m {
-                return Err(format!("{name} has {len} entries for {m} pairs"));
-            }
-        }
-        if nb.index.iter().any(|&j| j as usize >= n) || nb.rev.iter().any(|&q| q as usize >= m) {
-            return Err("a neighbour index or reverse-pair slot is out of range".into());
-        }
+        self.neighbors.check_table(n)?;
         if p.body.iter().any(|&b| b as usize >= self.bodies.len()) {
             return Err("a particle's body id is out of range".into());
         }

@@ -679,7 +679,9 @@ impl CaseStudy {
                             method_name(*m),
                             r.value,
                             res.join(", "),
-                            if r.observed {
+                            if r.observed && r.order.is_infinite() {
+                                "the three values are equal: converged to the digits run".into()
+                            } else if r.observed {
                                 format!("observed order p = {:.2}", r.order)
                             } else {
                                 "not monotone: order 1 assumed, unreliable".into()

@@ -194,7 +194,7 @@ fn damaged(model: &str, velocity: &str) -> (coldspray::Outputs, Impact) {
     let p = &sv.particles;
     // Fragment bookkeeping.
     let np = sv.n_projectile;
-    let fr = sv.neighbors.fragments(np, &p.eroded);
+    let fr = sv.neighbors().fragments(np, &p.eroded);
     assert_eq!(fr.members.len(), o.fragments);
     assert_eq!(fr.free.len(), o.eroded_particles);
     let total: f64 = p.mass[..np].iter().sum();
@@ -232,10 +232,10 @@ fn damaged(model: &str, velocity: &str) -> (coldspray::Outputs, Impact) {
     // Every erosion has one recorded cause.
     assert_eq!(sv.erosions.iter().sum::<usize>(), sv.eroded_count);
     // Erosion exposes its intact neighbours: they join the contact surface (no holes).
-    let surface = &sv.neighbors.surface;
+    let surface = &sv.neighbors().surface;
     for i in (0..p.len()).filter(|&i| p.eroded[i]) {
-        for q in sv.neighbors.range(i) {
-            let j = sv.neighbors.index[q] as usize;
+        for q in sv.neighbors().range(i) {
+            let j = sv.neighbors().index[q] as usize;
             assert!(
                 p.eroded[j] || surface[j],
                 "{set:?}: particle {j} exposed by eroded {i} is not a surface node"

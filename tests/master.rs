@@ -68,7 +68,7 @@ typedef struct {
 enum { INSTANTIATED, SETUP, INIT, STEP, TERMINATED };
 typedef struct {
     Logger logger; void (*freeMemory)(void *); void *env; char name[64];
-    int state; double time, stop, u, y, k; int n, stop_after, discarded; char label[64];
+    int state; double time, stop, u, y, k; int n, stop_after, discarded, fatal; char label[256];
 } Comp;
 #define LOG(c, st, ...) (c)->logger((c)->env, (c)->name, st, "logAll", __VA_ARGS__)
 static fmi2Status bad(Comp *c, const char *f) {
@@ -91,7 +91,12 @@ fmi2Component fmi2Instantiate(const char *name, int type, const char *guid, cons
     LOG(c, fmi2OK, "instantiated with resources %s (100%% sure)", res);
     return c;
 }
-void fmi2FreeInstance(fmi2Component p) { Comp *c = p; if (c) c->freeMemory(c); }
+void fmi2FreeInstance(fmi2Component p) {
+    Comp *c = p;
+    if (!c) return;
+    if (c->fatal) { FILE *f = fopen(c->label, "w"); if (f) fclose(f); } /* FMI 2.0: illegal */
+    c->freeMemory(c);
+}
 fmi2Status fmi2SetupExperiment(fmi2Component p, fmi2Boolean td, double tol, double t0,
                                fmi2Boolean sd, double stop) {
     Comp *c = p; (void)td; (void)tol;
@@ -136,7 +141,7 @@ fmi2Status fmi2SetString(fmi2Component p, const fmi2ValueReference *vr, size_t n
                          const char *const *v) {
     Comp *c = p; size_t i;
     for (i = 0; i < n; i++) {
-        if (vr[i] == 6 && c->state <= INIT) { strncpy(c->label, v[i], 63); c->label[63] = 0; }
+        if (vr[i] == 6 && c->state <= INIT) { strncpy(c->label, v[i], 255); c->label[255] = 0; }
         else { LOG(c, fmi2Error, "fmi2SetString: vr %u not settable", vr[i]); return fmi2Error; }
     }
     return fmi2OK;
@@ -167,6 +172,9 @@ fmi2Status fmi2DoStep(fmi2Component p, double t, double h, fmi2Boolean noSet) {
         return fmi2Error;
     }
     if (c->stop_after > 0 && c->n >= c->stop_after) { c->discarded = 1; return fmi2Discard; }
+    if (c->stop_after < 0 && c->n >= -c->stop_after) {
+        c->fatal = 1; LOG(c, fmi2Fatal, "step %d: corrupted beyond repair", c->n); return fmi2Fatal;
+    }
     c->y += c->k * c->u * h; c->time = t + h; c->n++;
     if (c->n == 3) {
         char big[3000]; memset(big, 'x', sizeof big - 1); big[sizeof big - 1] = 0;
@@ -344,6 +352,53 @@ fn master_handles_early_end_and_errors() {
     assert!(
         msg.contains("`kk`") && msg.contains("k, label, stop_after"),
         "{msg}"
+    );
+
+    // only parameters and inputs take start values
+    let msg = format!(
+        "{:#}",
+        run_cosim(
+            &fmu,
+            None,
+            None,
+            CosimOptions {
+                start_values: vec![("y".into(), 1.0)],
+                ..CosimOptions::default()
+            },
+        )
+        .unwrap_err()
+    );
+    assert!(
+        msg.contains("`y`") && msg.contains("only parameters and inputs"),
+        "{msg}"
+    );
+
+    // after fmi2Fatal the master calls nothing more, fmi2FreeInstance included (FMI 2.0
+    // §2.1.3): the test FMU creates the file named by `label` if it is freed after fmi2Fatal
+    let marker = dir.join("freed-after-fatal");
+    let _ = std::fs::remove_file(&marker);
+    let msg = format!(
+        "{:#}",
+        run_cosim(
+            &fmu,
+            None,
+            None,
+            CosimOptions {
+                step: 0.1,
+                stop_time: 1.0,
+                start_values: vec![("stop_after".into(), -2.0)],
+                start_strings: vec![("label".into(), marker.to_str().unwrap().into())],
+            },
+        )
+        .unwrap_err()
+    );
+    assert!(
+        msg.contains("fmi2Fatal") && msg.contains("corrupted beyond repair"),
+        "{msg}"
+    );
+    assert!(
+        !marker.exists(),
+        "the master freed the instance after fmi2Fatal"
     );
 
     let input = dir.join("bad.csv");

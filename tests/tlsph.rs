@@ -27,7 +27,7 @@ fn affine_field_gives_exact_deformation_gradient() {
         solver.particles.x[i] = a * solver.particles.x0[i] + b;
     }
     solver.compute_forces(1e-12).unwrap();
-    let surface = solver.neighbors.surface.iter().filter(|s| **s).count();
+    let surface = solver.neighbors().surface.iter().filter(|s| **s).count();
     assert!(
         surface > 100 && surface < n,
         "surface particles: {surface} of {n}"
@@ -37,7 +37,7 @@ fn affine_field_gives_exact_deformation_gradient() {
         assert!(
             err < 1e-10,
             "particle {i} (surface {}): |F − A| = {err:e}",
-            solver.neighbors.surface[i]
+            solver.neighbors().surface[i]
         );
     }
 }
@@ -261,4 +261,44 @@ fn stretched_surface_keeps_its_pinballs_closed_with_area_radii() {
             PinballRadius::Auto => unreachable!(),
         }
     }
+}
+
+/// The passes index the neighbour table without bounds checks, so a state whose table is not
+/// one of its particles (here read back from JSON with a neighbour index beyond the particle
+/// count, as a corrupted FMU state could be) must be refused by the next step with an error
+/// naming the table, not stepped. The untampered state steps on.
+#[test]
+fn corrupted_neighbour_table_is_refused_at_the_next_step() {
+    let mut solver = Solver::new(&free_sphere(6)).unwrap();
+    solver.advance().unwrap();
+    let text = serde_json::to_string(&solver).unwrap();
+    let mut good: Solver = serde_json::from_str(&text).unwrap();
+    good.advance().unwrap();
+
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let n = solver.len() as u64;
+    v["neighbors"]["index"][3] = serde_json::json!(n + 5);
+    let mut bad: Solver = serde_json::from_value(v).unwrap();
+    assert!(bad.check_layout().is_err());
+    let e = bad.advance().unwrap_err().to_string();
+    assert!(
+        e.contains("corrupted state") && e.contains("out of range"),
+        "{e}"
+    );
+}
+
+/// A non-finite temperature (a corrupted restored state; the solver itself never makes one)
+/// stops the run with a numerical failure naming it, instead of reading as "cold": the
+/// Johnson-Cook flow stress maps any input to a finite value, so nothing downstream would
+/// notice.
+#[test]
+fn non_finite_temperature_stops_the_run() {
+    let mut scene = free_sphere(6);
+    scene.effects.plasticity = true;
+    scene.effects.thermal = true;
+    let mut solver = Solver::new(&scene).unwrap();
+    solver.advance().unwrap();
+    solver.particles.effects.temperature.as_mut().unwrap()[7] = f64::NAN;
+    let e = solver.advance().unwrap_err().to_string();
+    assert!(e.contains("temperature is not finite"), "{e}");
 }

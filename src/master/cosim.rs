@@ -146,6 +146,23 @@ fn set_value(inst: &Instance<'_>, v: &ScalarVariable, value: f64) -> Result<()> 
     .with_context(|| format!("setting `{}` = {value}", v.name))
 }
 
+/// A start value may be given to a parameter or an input that is not a constant (FMI 2.0
+/// §2.2.7: these are the variables fmi2SetXXX accepts before initialisation); anything else
+/// is refused before the FMU is loaded.
+fn settable(v: &ScalarVariable) -> Result<()> {
+    let causal = matches!(v.causality, Causality::Parameter | Causality::Input);
+    if !causal || v.variability == "constant" {
+        bail!(
+            "start value for `{}`: it is {:?} with variability `{}`; only parameters and inputs \
+             that are not constants can be set",
+            v.name,
+            v.causality,
+            v.variability
+        );
+    }
+    Ok(())
+}
+
 fn names_of<'a>(vars: impl Iterator<Item = &'a ScalarVariable>) -> String {
     vars.map(|v| v.name.as_str()).collect::<Vec<_>>().join(", ")
 }
@@ -195,6 +212,7 @@ pub fn run_cosim(
                     names_of(md.with_causality(Causality::Input))
                 )
             })?;
+            settable(v)?;
             Ok((v, *value))
         })
         .collect::<Result<_>>()?;
@@ -216,6 +234,7 @@ pub fn run_cosim(
                         )
                     )
                 })?;
+            settable(v)?;
             Ok((v, value.as_str()))
         })
         .collect::<Result<_>>()?;
@@ -341,8 +360,14 @@ pub fn run_cosim(
         Ok((rows, steps, t, terminated_early))
     })();
     let log = inst.log();
+    let fatal = inst.is_fatal();
     drop(inst);
-    drop(lib);
+    if fatal {
+        // after fmi2Fatal no call into the FMU: keep its code loaded under the leaked instance
+        std::mem::forget(lib);
+    } else {
+        drop(lib);
+    }
     drop(dir);
     let (rows, steps, time, terminated_early) = result?;
 

@@ -5,7 +5,9 @@
 //! transmuted into Rust enums.
 
 use anyhow::{anyhow, bail, Context, Result};
+use std::cell::Cell;
 use std::ffi::{c_char, c_double, c_int, c_void, CStr, CString};
+use std::mem::ManuallyDrop;
 use std::path::Path;
 use std::sync::Mutex;
 
@@ -320,28 +322,43 @@ impl Fmi2Library {
         Ok(Instance {
             lib: self,
             c,
-            sink,
-            _callbacks: callbacks,
-            _strings: strings,
+            sink: ManuallyDrop::new(sink),
+            fatal: Cell::new(false),
+            _callbacks: ManuallyDrop::new(callbacks),
+            _strings: ManuallyDrop::new(strings),
         })
     }
 }
 
-/// A live FMU instance; `fmi2FreeInstance` on drop (fields drop after it, in order).
+/// A live FMU instance; `fmi2FreeInstance` on drop, then the callbacks, strings and log sink it
+/// was given; after fmi2Fatal none of them (the instance is leaked).
 pub struct Instance<'a> {
     lib: &'a Fmi2Library,
     c: Fmi2Component,
-    sink: Box<LogSink>,
+    sink: ManuallyDrop<Box<LogSink>>,
+    /// A call returned fmi2Fatal: FMI 2.0 §2.1.3 allows no further call into any instance of
+    /// the FMU, fmi2FreeInstance included, so drop leaks the instance instead.
+    fatal: Cell<bool>,
     /// The callbacks struct given to fmi2Instantiate (the FMU may keep its address).
-    _callbacks: Box<CallbackFunctions>,
+    _callbacks: ManuallyDrop<Box<CallbackFunctions>>,
     /// Instance name, GUID and resource URI given to fmi2Instantiate.
-    _strings: [CString; 3],
+    _strings: ManuallyDrop<[CString; 3]>,
 }
 
 impl Drop for Instance<'_> {
     fn drop(&mut self) {
+        if self.fatal.get() {
+            // leak the instance, and with it what it may still point to
+            return;
+        }
         // SAFETY: `c` came from fmi2Instantiate and is freed once.
         unsafe { (self.lib.api.free_instance)(self.c) };
+        // SAFETY: each is dropped once, here, after fmi2FreeInstance.
+        unsafe {
+            ManuallyDrop::drop(&mut self._strings);
+            ManuallyDrop::drop(&mut self._callbacks);
+            ManuallyDrop::drop(&mut self.sink);
+        }
     }
 }
 
@@ -351,24 +368,37 @@ impl Instance<'_> {
         self.sink.messages()
     }
 
+    /// Whether a call returned fmi2Fatal (the instance is then never called again).
+    pub fn is_fatal(&self) -> bool {
+        self.fatal.get()
+    }
+
+    /// The FMU's last ten log lines, one per line.
+    fn log_tail(&self) -> String {
+        let log = self.log();
+        let tail: Vec<String> = log
+            .iter()
+            .rev()
+            .take(10)
+            .rev()
+            .map(|m| m.to_string())
+            .collect();
+        tail.join("\n")
+    }
+
     /// OK and Warning pass; anything else becomes an error naming the call and quoting the
     /// FMU's last log lines. Returns the status.
     fn check(&self, call: &str, status: Fmi2Status) -> Result<Fmi2Status> {
         match status {
             FMI2_OK | FMI2_WARNING => Ok(status),
             _ => {
-                let log = self.log();
-                let tail: Vec<String> = log
-                    .iter()
-                    .rev()
-                    .take(10)
-                    .rev()
-                    .map(|m| m.to_string())
-                    .collect();
+                if status == FMI2_FATAL {
+                    self.fatal.set(true);
+                }
                 Err(anyhow!(
                     "{call} returned {} ({status}); FMU log:\n{}",
                     status_name(status),
-                    tail.join("\n")
+                    self.log_tail()
                 ))
             }
         }
@@ -489,7 +519,11 @@ impl Instance<'_> {
             if terminated != FMI2_FALSE {
                 return Ok(false);
             }
-            bail!("fmi2DoStep(t = {t:e} s, h = {h:e} s) returned fmi2Discard without terminating");
+            bail!(
+                "fmi2DoStep(t = {t:e} s, h = {h:e} s) returned fmi2Discard without terminating; \
+                 FMU log:\n{}",
+                self.log_tail()
+            );
         }
         self.check(&format!("fmi2DoStep(t = {t:e} s, h = {h:e} s)"), s)?;
         Ok(true)

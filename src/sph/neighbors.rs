@@ -297,6 +297,41 @@ impl Neighbors {
     pub fn range(&self, i: usize) -> std::ops::Range<usize> {
         self.start[i] as usize..self.start[i + 1] as usize
     }
+
+    /// Checks that the lists are a CSR table of `n` particles: offsets non-decreasing from 0 to
+    /// the pair count, every per-pair array of that count, every neighbour index below `n` and
+    /// every reverse slot below the pair count. The TLSPH passes index without bounds checks
+    /// on a table that passed it ([`crate::solver::Solver`] checks it before its first step
+    /// and after a restore); [`crate::solver::Solver::check_layout`] reports it for a state
+    /// read back from outside.
+    pub fn check_table(&self, n: usize) -> Result<(), String> {
+        let m = self.index.len();
+        if self.start.len() != n + 1
+            || self.start.first() != Some(&0)
+            || self.start.last().map(|&e| e as usize) != Some(m)
+            || self.start.windows(2).any(|w| w[0] > w[1])
+        {
+            return Err("neighbors.start is not a CSR offset table of the pairs".into());
+        }
+        let per_pair = [
+            ("neighbors.grad_corr", self.grad_corr.len()),
+            ("neighbors.grad_vol", self.grad_vol.len()),
+            ("neighbors.w", self.w.len()),
+            ("neighbors.dw", self.dw.len()),
+            ("neighbors.inv_r0sq", self.inv_r0sq.len()),
+            ("neighbors.rev", self.rev.len()),
+        ];
+        for (name, len) in per_pair {
+            if len != m {
+                return Err(format!("{name} has {len} entries for {m} pairs"));
+            }
+        }
+        if self.index.iter().any(|&j| j as usize >= n) || self.rev.iter().any(|&q| q as usize >= m)
+        {
+            return Err("a neighbour index or reverse-pair slot is out of range".into());
+        }
+        Ok(())
+    }
 }
 
 /// For each pair slot q of (i → j) in CSR lists `start`/`index` (sorted per particle and

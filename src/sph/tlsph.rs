@@ -190,6 +190,20 @@ impl<T> Slots<T> {
     }
 }
 
+/// `s[i]` without the bounds check, for the passes' pair loops (bounds checks on the half-dozen
+/// neighbour arrays read per pair cost ≈ 10 % of a step).
+///
+/// # Safety
+/// `i < s.len()`. The passes establish it before their loops: the neighbour table is checked
+/// ([`Neighbors::check_table`]: every pair slot below the pair count, every neighbour index below
+/// the particle count) and every per-particle array read this way has the particle count.
+#[inline(always)]
+unsafe fn get<T: Copy>(s: &[T], i: usize) -> T {
+    debug_assert!(i < s.len());
+    // SAFETY: the caller's.
+    unsafe { *s.get_unchecked(i) }
+}
+
 fn chunks(n: usize) -> impl IndexedParallelIterator<Item = std::ops::Range<usize>> {
     (0..n.div_ceil(CHUNK))
         .into_par_iter()
@@ -206,7 +220,11 @@ pub struct Kernel {
 }
 
 /// Runs the stress pass with the kernel variant compiled for `k`'s effects.
-pub fn stress_pass(
+///
+/// # Safety
+/// `nb.check_table(p.len())` holds: the pair loop indexes without bounds checks. (The
+/// per-particle array lengths are checked here.)
+pub unsafe fn stress_pass(
     k: Kernel,
     p: &mut Particles,
     nb: &Neighbors,
@@ -216,8 +234,10 @@ pub fn stress_pass(
     dt: f64,
 ) -> StressSums {
     let n = p.len();
+    debug_assert!(nb.check_table(n).is_ok());
     if !p.effects.matches(n, k.plasticity, k.thermal, k.damage)
         || [
+            p.x.len(),
             p.def_grad.len(),
             p.dev_stress.len(),
             p.pressure.len(),
@@ -296,8 +316,10 @@ fn stress_pass_impl<const PLAST: bool, const RATE: bool, const THERM: bool, cons
                 let xi = x[i];
                 let mut f_new = M3::zeros();
                 for q in nb.range(i) {
-                    let j = nb.index[q] as usize;
-                    f_new += (x[j] - xi) * nb.grad_corr[q].transpose();
+                    // SAFETY: q is a pair slot and j a particle (table and x checked above).
+                    let (xj, g) =
+                        unsafe { (get(x, get(&nb.index, q) as usize), get(&nb.grad_corr, q)) };
+                    f_new += (xj - xi) * g.transpose();
                 }
                 // SAFETY: slot i belongs to this chunk only.
                 let (f_old_ref, s_ref, pr_ref, pk_ref, b_ref, r_ref) = unsafe {
@@ -348,6 +370,12 @@ fn stress_pass_impl<const PLAST: bool, const RATE: bool, const THERM: bool, cons
                 if THERM {
                     // SAFETY: the thermal state exists when THERM is compiled in.
                     temp = unsafe { *t_s.at(i) };
+                    if !temp.is_finite() {
+                        if out.failure.is_none() {
+                            out.failure = Some((i, "temperature is not finite"));
+                        }
+                        continue;
+                    }
                 }
                 let mut dep = 0.0;
                 let mut ep_now = 0.0;
@@ -544,8 +572,12 @@ fn update_damage(d: f64, model: DamageModel, mat: &Material, s: DamageInput) -> 
 
 /// Runs the force pass: writes internal (stress) forces into `f_int` and hourglass + viscous
 /// forces into `f_other` (N). `pair_f` is scratch (one slot per pair, resized here).
+///
+/// # Safety
+/// `nb.check_table(p.len())` holds: the pair loops index without bounds checks and write the
+/// reverse slots through raw pointers. (The per-particle array lengths are checked here.)
 #[allow(clippy::too_many_arguments)]
-pub fn force_pass(
+pub unsafe fn force_pass(
     k: Kernel,
     p: &Particles,
     nb: &Neighbors,
@@ -592,7 +624,26 @@ fn force_pass_impl<const PLAST: bool, const DMG: bool>(
 ) -> ForceSums {
     let n = p.len();
     let m = nb.index.len();
-    assert_eq!(nb.rev.len(), m, "force pass: reverse pair index missing");
+    debug_assert!(nb.check_table(n).is_ok());
+    let lens = [
+        p.x.len(),
+        p.v.len(),
+        p.x0.len(),
+        p.def_grad.len(),
+        p.mass.len(),
+        p.vol0.len(),
+        p.pk1.len(),
+        p.pk1_kinv_t.len(),
+        p.body.len(),
+        p.inv_mass.len(),
+        p.eroded.len(),
+        f_int.len(),
+        f_other.len(),
+    ];
+    assert!(
+        lens.iter().all(|&l| l == n),
+        "force pass: particle arrays of {lens:?} entries for {n} particles"
+    );
     if pair.len() != m {
         pair.clear();
         pair.resize(m, PairSlot::default());
@@ -613,7 +664,10 @@ fn force_pass_impl<const PLAST: bool, const DMG: bool>(
                 let mut acc = p.pk1[i] * nb.sum_grad_corr[i];
                 for q in list.clone() {
                     // a detached pair has a zero gradient: nothing to skip
-                    acc += p.pk1_kinv_t[nb.index[q] as usize] * nb.grad_vol[q];
+                    // SAFETY: q is a pair slot, its index a particle (checked above).
+                    acc += unsafe {
+                        get(&p.pk1_kinv_t, get(&nb.index, q) as usize) * get(&nb.grad_vol, q)
+                    };
                 }
                 // SAFETY: slot i belongs to this chunk only.
                 unsafe { *fi_s.at(i) = p.vol0[i] * acc };
@@ -634,11 +688,30 @@ fn force_pass_impl<const PLAST: bool, const DMG: bool>(
                 let inv_rho0 = 1.0 / rho0;
                 let q1c0 = pp.q1 * c0;
                 for q in own..list.end {
-                    let j = nb.index[q] as usize;
-                    let back = nb.rev[q] as usize;
-                    let dxc = p.x[j] - xi;
+                    // SAFETY: q is a pair slot and j a particle (checked above).
+                    let (j, back, w_q, dw_q, inv_r0sq) = unsafe {
+                        (
+                            get(&nb.index, q) as usize,
+                            get(&nb.rev, q) as usize,
+                            get(&nb.w, q),
+                            get(&nb.dw, q),
+                            get(&nb.inv_r0sq, q),
+                        )
+                    };
+                    // SAFETY: as above.
+                    let (xj, vj, x0j, fj, mj, vol0j) = unsafe {
+                        (
+                            get(&p.x, j),
+                            get(&p.v, j),
+                            get(&p.x0, j),
+                            get(&p.def_grad, j),
+                            get(&p.mass, j),
+                            get(&p.vol0, j),
+                        )
+                    };
+                    let dxc = xj - xi;
                     let r_sq = dxc.norm_squared();
-                    if nb.w[q] == 0.0 || r_sq <= 1e-18 * p.spacing * p.spacing {
+                    if w_q == 0.0 || r_sq <= 1e-18 * p.spacing * p.spacing {
                         // detached by erosion, or coincident particles (no pair direction,
                         // only after failure): no force, no step limit
                         // SAFETY: the two slots of pair (i, j), i < j, are written by i's
@@ -649,7 +722,6 @@ fn force_pass_impl<const PLAST: bool, const DMG: bool>(
                         }
                         continue;
                     }
-                    let inv_r0sq = nb.inv_r0sq[q];
                     let broken = DMG && (di >= 1.0 || dmg.map_or(0.0, |d| d[j]) >= 1.0);
                     // a fully damaged pair has no stiffness and does not limit the step
                     let stretch_sq = if broken {
@@ -657,15 +729,15 @@ fn force_pass_impl<const PLAST: bool, const DMG: bool>(
                     } else {
                         r_sq * inv_r0sq
                     };
-                    let dx0 = p.x0[j] - x0i;
+                    let dx0 = x0j - x0i;
                     let r = r_sq.sqrt();
                     let inv_r = 1.0 / r;
                     let mut f_hg = V3::zeros();
                     let mut f_v = V3::zeros();
                     // Hourglass (Ganzenmüller, CMAME 2015): error of the pair vector against the
                     // mean of the two particles' affine maps, penalised along the pair.
-                    let gamma = 0.5 * (fi_mat + p.def_grad[j]) * dx0 - dxc;
-                    let dv = p.v[j] - vi;
+                    let gamma = 0.5 * (fi_mat + fj) * dx0 - dxc;
+                    let dv = vj - vi;
                     let vr = dv.dot(&dxc);
                     // h v_r / (r² + 0.01 h²), shared by the viscous forms (one division)
                     let mu = if vr < 0.0 || (PLAST && pp.hourglass_viscous_plastic) {
@@ -692,20 +764,20 @@ fn force_pass_impl<const PLAST: bool, const DMG: bool>(
                             // damage degrades it on separating pairs only (as the stress:
                             // compression kept, tension and shear degraded)
                             let sd = if vr < 0.0 { 1.0 } else { scale_dmg };
-                            f_hg += (sd * mi * p.mass[j] * mag * (-nb.dw[q]) * inv_r) * dxc;
+                            f_hg += (sd * mi * mj * mag * (-dw_q) * inv_r) * dxc;
                         }
                     } else {
                         // delta · r: the error projected on the pair
                         let delta_r = gamma.dot(&dxc);
                         // damage degrades it on pairs longer than the affine map only
                         let sd = if delta_r > 0.0 { 1.0 } else { scale_dmg };
-                        let khg = sd * hg_i * p.vol0[j] * nb.w[q] * inv_r0sq;
+                        let khg = sd * hg_i * vol0j * w_q * inv_r0sq;
                         f_hg -= (khg * delta_r * inv_r * inv_r) * dxc;
                     }
                     // Monaghan artificial viscosity on approaching pairs.
                     if vr < 0.0 {
                         let pi = (-q1c0 * mu + pp.q2 * mu * mu) * inv_rho0;
-                        f_v -= (mi * p.mass[j] * pi * (-nb.dw[q]) * inv_r) * dxc;
+                        f_v -= (mi * mj * pi * (-dw_q) * inv_r) * dxc;
                     }
                     // powers of the pair: f_ij · v_i + f_ji · v_j = f_ij · (v_i − v_j)
                     out.hourglass_power -= f_hg.dot(&dv);
