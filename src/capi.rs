@@ -153,7 +153,8 @@ pub struct CsOutputs {
     pub max_plastic_strain: f64,
     /// Time from first to last contact, s.
     pub contact_time: f64,
-    /// Largest total contact force, N.
+    /// Largest contact force, N: the sum of the contact pairs' force magnitudes, averaged over
+    /// the last 8 steps (on an SPH substrate more than the net normal force).
     pub max_contact_force: f64,
     /// Largest pinball interpenetration, m.
     pub max_penetration: f64,

@@ -90,7 +90,8 @@ typedef struct CsOutputs {
    */
   double contact_time;
   /**
-   * Largest total contact force, N.
+   * Largest contact force, N: the sum of the contact pairs' force magnitudes, averaged over
+   * the last 8 steps (on an SPH substrate more than the net normal force).
    */
   double max_contact_force;
   /**

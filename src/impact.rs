@@ -57,7 +57,11 @@ pub struct Outputs {
     pub max_plastic_strain: f64,
     /// Time from first to last contact, s.
     pub contact_time: f64,
-    /// Largest total contact force, N.
+    /// Largest contact force, N: the sum of the contact pairs' force magnitudes (multiplier
+    /// impulses over the step, or penalty forces), averaged over the last
+    /// [`crate::solver::FORCE_WINDOW`] steps. Against a rigid flat it is the normal force; on
+    /// an SPH substrate the pairs' lateral components count too, so it exceeds the net normal
+    /// force.
     pub max_contact_force: f64,
     /// Largest pinball interpenetration, m.
     pub max_penetration: f64,

@@ -140,7 +140,8 @@ pub struct ContactStats {
     pub first: Option<f64>,
     /// Time of the last contact, s.
     pub last: Option<f64>,
-    /// Largest total contact force, N.
+    /// Largest contact force, N: the sum of the pairs' force magnitudes averaged over the
+    /// last [`FORCE_WINDOW`] steps (see `Outputs::max_contact_force`).
     pub max_force: f64,
     /// Largest pinball interpenetration at the end of a step, m.
     pub max_penetration: f64,
