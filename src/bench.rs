@@ -445,6 +445,10 @@ pub struct BenchReport {
     pub scaling: Vec<ScalingPoint>,
     /// Exponent k of wall time ∝ N^k (least squares on log-log), when `--scaling` has ≥ 2 points.
     pub scaling_exponent: Option<f64>,
+    /// Exponent k of the work, particle-steps N × steps ∝ N^k (same fit): the wall time's
+    /// exponent without the timing noise (deterministic, the same on every machine); the two
+    /// differ by how the time per particle-step changes with N.
+    pub work_exponent: Option<f64>,
 }
 
 /// Iterations of the machine's reference loop ([`reference_loop_seconds`]; ≈ 30 ms on one core
@@ -530,6 +534,16 @@ pub fn bench(opts: &BenchOptions) -> Result<BenchReport, Error> {
             .collect::<Vec<_>>(),
         &scaling.iter().map(|p| p.wall_time).collect::<Vec<_>>(),
     );
+    let work_exponent = fit_exponent(
+        &scaling
+            .iter()
+            .map(|p| p.particles as f64)
+            .collect::<Vec<_>>(),
+        &scaling
+            .iter()
+            .map(|p| p.particles as f64 * p.steps as f64)
+            .collect::<Vec<_>>(),
+    );
     Ok(BenchReport {
         case: case.name().into(),
         runs,
@@ -537,6 +551,7 @@ pub fn bench(opts: &BenchOptions) -> Result<BenchReport, Error> {
         machine_speedup,
         scaling,
         scaling_exponent,
+        work_exponent,
     })
 }
 
@@ -544,7 +559,7 @@ impl BenchReport {
     /// One JSON object: the last timed run's fields at the top level (`particles`, `steps`,
     /// `neighbors_per_particle`, `threads`, `us_per_particle_step`, `wall_time`, `stage_share`),
     /// then `case`, `runs` (every thread count), `speedup` (per run, and `parallel_speedup` of
-    /// the last over the first), `scaling` and `scaling_exponent`.
+    /// the last over the first), `scaling`, `scaling_exponent` and `work_exponent`.
     pub fn to_json(&self) -> serde_json::Value {
         let last = self.runs.last();
         serde_json::json!({
@@ -562,6 +577,7 @@ impl BenchReport {
             "machine_speedup": self.machine_speedup,
             "scaling": self.scaling,
             "scaling_exponent": self.scaling_exponent,
+            "work_exponent": self.work_exponent,
         })
     }
 
@@ -623,6 +639,11 @@ impl BenchReport {
                     "wall time ∝ N^k, k = {k:.3} (least squares on log-log)\n"
                 )),
                 None => s.push_str("wall time ∝ N^k: needs two or more distinct sizes\n"),
+            }
+            if let Some(k) = self.work_exponent {
+                s.push_str(&format!(
+                    "particle-steps ∝ N^k, k = {k:.3} (the work: no timing noise)\n"
+                ));
             }
         }
         s

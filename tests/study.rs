@@ -203,6 +203,24 @@ fn bench_lammps_case_and_scaling() {
     assert!(n[0] < n[1] && n[1] < n[2], "{n:?}");
     let k = v["scaling_exponent"].as_f64().unwrap();
     assert!(k.is_finite(), "k = {k}");
+    // the work exponent is the log-log least-squares slope of N × steps against N
+    let (x, y): (Vec<f64>, Vec<f64>) = pts
+        .iter()
+        .map(|p| {
+            let n = p["particles"].as_f64().unwrap();
+            (n.ln(), (n * p["steps"].as_f64().unwrap()).ln())
+        })
+        .unzip();
+    let (mx, my) = (x.iter().sum::<f64>() / 3.0, y.iter().sum::<f64>() / 3.0);
+    let slope = x
+        .iter()
+        .zip(&y)
+        .map(|(a, b)| (a - mx) * (b - my))
+        .sum::<f64>()
+        / x.iter().map(|a| (a - mx).powi(2)).sum::<f64>();
+    let kw = v["work_exponent"].as_f64().unwrap();
+    assert!((kw - slope).abs() < 1e-9, "work exponent {kw}, slope {slope}");
+    assert!(kw >= 1.0, "the work grows at least as N: {kw}");
 }
 
 /// `effects` prints a row for every switch of the issue (baseline, rigid substrate, thermal,
