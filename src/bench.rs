@@ -713,11 +713,13 @@ pub fn effect_variants(base: &Scene) -> Vec<(String, Scene)> {
     v
 }
 
-/// Timing passes of [`effects`] (the faster per variant is kept).
-pub const EFFECT_PASSES: usize = 2;
+/// Timing passes of [`effects`] (the fastest per variant is kept). This VM's speed drifts by up
+/// to 2× over minutes; five interleaved passes give each variant several chances at a fast
+/// phase.
+pub const EFFECT_PASSES: usize = 5;
 
 /// Times every variant of [`effect_variants`] for `steps` steps from 10 steps after first
-/// contact ([`time_steps_with`]), in [`EFFECT_PASSES`] interleaved passes keeping the faster;
+/// contact ([`time_steps_with`]), in [`EFFECT_PASSES`] interleaved passes keeping the fastest;
 /// `progress(label)` after each timing.
 pub fn effects(
     base: &Scene,
@@ -725,8 +727,8 @@ pub fn effects(
     progress: &mut dyn FnMut(&str),
 ) -> Result<Vec<EffectRow>, Error> {
     let variants = effect_variants(base);
-    // Two interleaved passes, the faster of the two per variant: halves the noise of a
-    // background load that comes and goes.
+    // Interleaved passes, the fastest per variant: other load that comes and goes, or a slow
+    // phase of the host, falls on single timings rather than on one variant.
     let mut best: Vec<Option<StepBench>> = vec![None; variants.len()];
     for pass in 0..EFFECT_PASSES {
         for ((label, s), b) in variants.iter().zip(best.iter_mut()) {
@@ -755,7 +757,7 @@ pub fn effects(
 /// Markdown table of the effects rows.
 pub fn effects_markdown(rows: &[EffectRow], steps: u64, threads: usize) -> String {
     let mut s = format!(
-        "What switching an effect saves ({steps} timed steps from 10 steps after first contact, faster of {EFFECT_PASSES} passes, {threads} threads; saving = 1 − wall time per step / the baseline's):\n\n"
+        "What switching an effect saves ({steps} timed steps from 10 steps after first contact, fastest of {EFFECT_PASSES} passes, {threads} threads; saving = 1 − wall time per step / the baseline's):\n\n"
     );
     s.push_str(
         "| variant | particles | µs per particle-step | µs per step | saving vs baseline |\n",

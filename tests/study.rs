@@ -219,7 +219,10 @@ fn bench_lammps_case_and_scaling() {
         .sum::<f64>()
         / x.iter().map(|a| (a - mx).powi(2)).sum::<f64>();
     let kw = v["work_exponent"].as_f64().unwrap();
-    assert!((kw - slope).abs() < 1e-9, "work exponent {kw}, slope {slope}");
+    assert!(
+        (kw - slope).abs() < 1e-9,
+        "work exponent {kw}, slope {slope}"
+    );
     assert!(kw >= 1.0, "the work grows at least as N: {kw}");
 }
 
