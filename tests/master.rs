@@ -338,35 +338,27 @@ fn master_handles_early_end_and_errors() {
     assert!((report.time - 0.4).abs() < 1e-12, "{}", report.time);
     assert_eq!(report.output("n"), Some(4.0));
 
-    let e = run_cosim(
+    let msg = cosim_error(
         &fmu,
-        None,
         None,
         CosimOptions {
             start_values: vec![("kk".into(), 1.0)],
             ..CosimOptions::default()
         },
-    )
-    .unwrap_err();
-    let msg = format!("{e:#}");
+    );
     assert!(
         msg.contains("`kk`") && msg.contains("k, label, stop_after"),
         "{msg}"
     );
 
     // only parameters and inputs take start values
-    let msg = format!(
-        "{:#}",
-        run_cosim(
-            &fmu,
-            None,
-            None,
-            CosimOptions {
-                start_values: vec![("y".into(), 1.0)],
-                ..CosimOptions::default()
-            },
-        )
-        .unwrap_err()
+    let msg = cosim_error(
+        &fmu,
+        None,
+        CosimOptions {
+            start_values: vec![("y".into(), 1.0)],
+            ..CosimOptions::default()
+        },
     );
     assert!(
         msg.contains("`y`") && msg.contains("only parameters and inputs"),
@@ -377,20 +369,15 @@ fn master_handles_early_end_and_errors() {
     // §2.1.3): the test FMU creates the file named by `label` if it is freed after fmi2Fatal
     let marker = dir.join("freed-after-fatal");
     let _ = std::fs::remove_file(&marker);
-    let msg = format!(
-        "{:#}",
-        run_cosim(
-            &fmu,
-            None,
-            None,
-            CosimOptions {
-                step: 0.1,
-                stop_time: 1.0,
-                start_values: vec![("stop_after".into(), -2.0)],
-                start_strings: vec![("label".into(), marker.to_str().unwrap().into())],
-            },
-        )
-        .unwrap_err()
+    let msg = cosim_error(
+        &fmu,
+        None,
+        CosimOptions {
+            step: 0.1,
+            stop_time: 1.0,
+            start_values: vec![("stop_after".into(), -2.0)],
+            start_strings: vec![("label".into(), marker.to_str().unwrap().into())],
+        },
     );
     assert!(
         msg.contains("fmi2Fatal") && msg.contains("corrupted beyond repair"),
@@ -403,33 +390,30 @@ fn master_handles_early_end_and_errors() {
 
     let input = dir.join("bad.csv");
     std::fs::write(&input, "time,y\n0,1\n").unwrap();
-    let msg = format!(
-        "{:#}",
-        run_cosim(&fmu, Some(&input), None, CosimOptions::default()).unwrap_err()
-    );
+    let msg = cosim_error(&fmu, Some(&input), CosimOptions::default());
     assert!(msg.contains("column `y` is not an input"), "{msg}");
 
     let wrong = dir.join("wrong");
     std::fs::create_dir_all(&wrong).unwrap();
     let fmu_wrong = build_test_fmu(&wrong, "{another-guid}");
-    let msg = format!(
-        "{:#}",
-        run_cosim(
-            &fmu_wrong,
-            None,
-            None,
-            CosimOptions {
-                step: 0.1,
-                stop_time: 1.0,
-                ..Default::default()
-            }
-        )
-        .unwrap_err()
+    let msg = cosim_error(
+        &fmu_wrong,
+        None,
+        CosimOptions {
+            step: 0.1,
+            stop_time: 1.0,
+            ..Default::default()
+        },
     );
     assert!(
         msg.contains("fmi2Instantiate returned NULL") && msg.contains("wrong guid {another-guid}"),
         "{msg}"
     );
+}
+
+/// The error of a co-simulation run that must fail, with its causes (`{:#}`).
+fn cosim_error(fmu: &Path, input: Option<&Path>, opts: CosimOptions) -> String {
+    format!("{:#}", run_cosim(fmu, input, None, opts).unwrap_err())
 }
 
 // ---------------------------------------------------------------------------------------------
