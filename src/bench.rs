@@ -446,7 +446,7 @@ pub struct BenchReport {
     /// Exponent k of wall time ∝ N^k (least squares on log-log), when `--scaling` has ≥ 2 points.
     pub scaling_exponent: Option<f64>,
     /// Exponent k of the work, particle-steps N × steps ∝ N^k (same fit): the wall time's
-    /// exponent without the timing noise (deterministic, the same on every machine); the two
+    /// exponent without the timing noise (deterministic for a build and platform); the two
     /// differ by how the time per particle-step changes with N.
     pub work_exponent: Option<f64>,
 }

@@ -564,10 +564,9 @@ impl Solver {
             // once per run (and after a restore): the passes rely on it
             self.neighbors
                 .check_table(n)
-                .map_err(|reason| Error::Numerical {
-                    time: self.time,
-                    particle: 0,
-                    reason: format!("corrupted state: {reason}"),
+                .map_err(|reason| Error::InvalidArgument {
+                    name: "solver state".into(),
+                    reason: format!("corrupted neighbour table: {reason}"),
                 })?;
             self.table_checked = Some(n);
         }

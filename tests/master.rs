@@ -351,19 +351,16 @@ fn master_handles_early_end_and_errors() {
         "{msg}"
     );
 
-    // only parameters and inputs take start values
+    // an output the FMU computes (no initial="exact"/"approx") takes no start value
     let msg = cosim_error(
         &fmu,
         None,
         CosimOptions {
-            start_values: vec![("y".into(), 1.0)],
+            start_values: vec![("n".into(), 1.0)],
             ..CosimOptions::default()
         },
     );
-    assert!(
-        msg.contains("`y`") && msg.contains("only parameters and inputs"),
-        "{msg}"
-    );
+    assert!(msg.contains("`n`") && msg.contains("can be set"), "{msg}");
 
     // after fmi2Fatal the master calls nothing more, fmi2FreeInstance included (FMI 2.0
     // §2.1.3): the test FMU creates the file named by `label` if it is freed after fmi2Fatal
@@ -387,6 +384,27 @@ fn master_handles_early_end_and_errors() {
         !marker.exists(),
         "the master freed the instance after fmi2Fatal"
     );
+    // the instance itself refuses every call after fmi2Fatal, whoever drives it
+    {
+        use coldspray::master::fmi2::Fmi2Library;
+        let lib = Fmi2Library::load(&dir.join("Integrator.so")).unwrap();
+        let uri = format!("file://{}", dir.display());
+        let inst = lib
+            .instantiate("direct", TEST_FMU_GUID, &uri, false, false)
+            .unwrap();
+        inst.set_integer(&[7], &[-1]).unwrap(); // stop_after = -1: fatal at the second step
+        inst.setup_experiment(0.0, Some(1.0)).unwrap();
+        inst.enter_initialization_mode().unwrap();
+        inst.exit_initialization_mode().unwrap();
+        assert!(inst.do_step(0.0, 0.1).unwrap());
+        let e = format!("{:#}", inst.do_step(0.1, 0.1).unwrap_err());
+        assert!(e.contains("fmi2Fatal"), "{e}");
+        assert!(inst.is_fatal());
+        let e = format!("{:#}", inst.get_real(&[2]).unwrap_err());
+        assert!(e.contains("no further call"), "{e}");
+        drop(inst); // leaks the instance: no fmi2FreeInstance after fmi2Fatal
+        std::mem::forget(lib); // and its code stays loaded
+    }
 
     let input = dir.join("bad.csv");
     std::fs::write(&input, "time,y\n0,1\n").unwrap();

@@ -263,10 +263,11 @@ fn stretched_surface_keeps_its_pinballs_closed_with_area_radii() {
     }
 }
 
-/// The passes index the neighbour table without bounds checks, so a state whose table is not
-/// one of its particles (here read back from JSON with a neighbour index beyond the particle
-/// count, as a corrupted FMU state could be) must be refused by the next step with an error
-/// naming the table, not stepped. The untampered state steps on.
+/// The passes index the neighbour table without bounds checks and write reverse-pair slots
+/// through raw pointers, so a state whose table is not one of its particles (read back from
+/// JSON with a neighbour index beyond the particle count, an unsorted list or a reverse slot
+/// that is not the reverse pair, as a corrupted FMU state could be) must be refused by the
+/// next step with an error naming the table, not stepped. The untampered state steps on.
 #[test]
 fn corrupted_neighbour_table_is_refused_at_the_next_step() {
     let mut solver = Solver::new(&free_sphere(6)).unwrap();
@@ -275,16 +276,27 @@ fn corrupted_neighbour_table_is_refused_at_the_next_step() {
     let mut good: Solver = serde_json::from_str(&text).unwrap();
     good.advance().unwrap();
 
-    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
     let n = solver.len() as u64;
-    v["neighbors"]["index"][3] = serde_json::json!(n + 5);
-    let mut bad: Solver = serde_json::from_value(v).unwrap();
-    assert!(bad.check_layout().is_err());
-    let e = bad.advance().unwrap_err().to_string();
-    assert!(
-        e.contains("corrupted state") && e.contains("out of range"),
-        "{e}"
-    );
+    let tamper = |key: &str, q: usize, value: u64, expect: &str| {
+        let mut v = v.clone();
+        v["neighbors"][key][q] = serde_json::json!(value);
+        let mut bad: Solver = serde_json::from_value(v).unwrap();
+        assert!(bad.check_layout().is_err(), "{key}[{q}] = {value}");
+        let e = bad.advance().unwrap_err().to_string();
+        assert!(
+            e.contains("corrupted neighbour table") && e.contains(expect),
+            "{key}[{q}] = {value}: {e}"
+        );
+    };
+    // an index beyond the particles
+    tamper("index", 3, n + 5, "out of range");
+    // a list that is not sorted (its first entry repeated as the second)
+    let first = v["neighbors"]["index"][0].as_u64().unwrap();
+    tamper("index", 1, first, "not strictly increasing");
+    // a reverse slot in range that is not the reverse pair (two chunks could write one slot)
+    let r0 = v["neighbors"]["rev"][0].as_u64().unwrap();
+    tamper("rev", 0, r0 + 1, "reverse-pair slot");
 }
 
 /// A non-finite temperature (a corrupted restored state; the solver itself never makes one)
@@ -301,4 +313,21 @@ fn non_finite_temperature_stops_the_run() {
     solver.particles.effects.temperature.as_mut().unwrap()[7] = f64::NAN;
     let e = solver.advance().unwrap_err().to_string();
     assert!(e.contains("temperature is not finite"), "{e}");
+}
+
+/// The stress pass writes every per-particle stress array through raw pointers: one of them
+/// shorter than the particle count (a public field, so safe code can shorten it) stops the run
+/// with an error instead of writing past its end.
+#[test]
+fn short_stress_array_is_refused() {
+    for cut in [0, 1] {
+        let mut solver = Solver::new(&free_sphere(6)).unwrap();
+        if cut == 0 {
+            solver.particles.pk1.pop();
+        } else {
+            solver.particles.pk1_kinv_t.pop();
+        }
+        let e = solver.advance().unwrap_err().to_string();
+        assert!(e.contains("do not match"), "{e}");
+    }
 }

@@ -146,18 +146,22 @@ fn set_value(inst: &Instance<'_>, v: &ScalarVariable, value: f64) -> Result<()> 
     .with_context(|| format!("setting `{}` = {value}", v.name))
 }
 
-/// A start value may be given to a parameter or an input that is not a constant (FMI 2.0
-/// §2.2.7: these are the variables fmi2SetXXX accepts before initialisation); anything else
-/// is refused before the FMU is loaded.
+/// A start value may be given to a variable that is not a constant and is a parameter, an input
+/// or has `initial="exact"` or `"approx"`: these are the variables fmi2SetXXX accepts before
+/// initialisation (FMI 2.0 §4.2.4, the table of which functions a state allows). Anything else
+/// (an output computed by the FMU, a local) is refused before the FMU is loaded.
 fn settable(v: &ScalarVariable) -> Result<()> {
     let causal = matches!(v.causality, Causality::Parameter | Causality::Input);
-    if !causal || v.variability == "constant" {
+    let initialised = matches!(v.initial.as_deref(), Some("exact") | Some("approx"));
+    if v.variability == "constant" || !(causal || initialised) {
         bail!(
-            "start value for `{}`: it is {:?} with variability `{}`; only parameters and inputs \
-             that are not constants can be set",
+            "start value for `{}`: it is {:?} with variability `{}` and initial `{}`; only \
+             variables that are not constants and are parameters, inputs or have initial \
+             \"exact\" or \"approx\" can be set",
             v.name,
             v.causality,
-            v.variability
+            v.variability,
+            v.initial.as_deref().unwrap_or("(none)")
         );
     }
     Ok(())

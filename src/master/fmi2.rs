@@ -373,6 +373,14 @@ impl Instance<'_> {
         self.fatal.get()
     }
 
+    /// Refuses any further call into the FMU after fmi2Fatal (FMI 2.0 §2.1.3).
+    fn live(&self) -> Result<()> {
+        if self.fatal.get() {
+            bail!("the FMU returned fmi2Fatal before: no further call is allowed");
+        }
+        Ok(())
+    }
+
     /// The FMU's last ten log lines, one per line.
     fn log_tail(&self) -> String {
         let log = self.log();
@@ -405,6 +413,7 @@ impl Instance<'_> {
     }
 
     pub fn setup_experiment(&self, start: f64, stop: Option<f64>) -> Result<()> {
+        self.live()?;
         // SAFETY: live component, FMI 2.0 signature.
         let s = unsafe {
             (self.lib.api.setup_experiment)(
@@ -424,24 +433,28 @@ impl Instance<'_> {
     }
 
     pub fn enter_initialization_mode(&self) -> Result<()> {
+        self.live()?;
         // SAFETY: live component.
         let s = unsafe { (self.lib.api.enter_initialization_mode)(self.c) };
         self.check("fmi2EnterInitializationMode", s).map(drop)
     }
 
     pub fn exit_initialization_mode(&self) -> Result<()> {
+        self.live()?;
         // SAFETY: live component.
         let s = unsafe { (self.lib.api.exit_initialization_mode)(self.c) };
         self.check("fmi2ExitInitializationMode", s).map(drop)
     }
 
     pub fn terminate(&self) -> Result<()> {
+        self.live()?;
         // SAFETY: live component.
         let s = unsafe { (self.lib.api.terminate)(self.c) };
         self.check("fmi2Terminate", s).map(drop)
     }
 
     pub fn get_real(&self, vr: &[u32]) -> Result<Vec<f64>> {
+        self.live()?;
         let mut v = vec![0.0; vr.len()];
         // SAFETY: both buffers hold vr.len() elements.
         let s = unsafe { (self.lib.api.get_real)(self.c, vr.as_ptr(), vr.len(), v.as_mut_ptr()) };
@@ -450,6 +463,7 @@ impl Instance<'_> {
     }
 
     pub fn get_integer(&self, vr: &[u32]) -> Result<Vec<i32>> {
+        self.live()?;
         let mut v = vec![0; vr.len()];
         // SAFETY: both buffers hold vr.len() elements.
         let s =
@@ -459,6 +473,7 @@ impl Instance<'_> {
     }
 
     pub fn get_boolean(&self, vr: &[u32]) -> Result<Vec<bool>> {
+        self.live()?;
         let mut v = vec![0; vr.len()];
         // SAFETY: both buffers hold vr.len() elements.
         let s =
@@ -468,6 +483,7 @@ impl Instance<'_> {
     }
 
     pub fn set_real(&self, vr: &[u32], values: &[f64]) -> Result<()> {
+        self.live()?;
         assert_eq!(vr.len(), values.len());
         // SAFETY: both buffers hold vr.len() elements.
         let s = unsafe { (self.lib.api.set_real)(self.c, vr.as_ptr(), vr.len(), values.as_ptr()) };
@@ -475,6 +491,7 @@ impl Instance<'_> {
     }
 
     pub fn set_integer(&self, vr: &[u32], values: &[i32]) -> Result<()> {
+        self.live()?;
         assert_eq!(vr.len(), values.len());
         // SAFETY: both buffers hold vr.len() elements.
         let s =
@@ -483,6 +500,7 @@ impl Instance<'_> {
     }
 
     pub fn set_boolean(&self, vr: &[u32], values: &[bool]) -> Result<()> {
+        self.live()?;
         assert_eq!(vr.len(), values.len());
         let v: Vec<Fmi2Boolean> = values.iter().map(|&b| b as Fmi2Boolean).collect();
         // SAFETY: both buffers hold vr.len() elements.
@@ -491,6 +509,7 @@ impl Instance<'_> {
     }
 
     pub fn set_string(&self, vr: &[u32], values: &[&str]) -> Result<()> {
+        self.live()?;
         assert_eq!(vr.len(), values.len());
         let owned: Vec<CString> = values
             .iter()
@@ -507,6 +526,7 @@ impl Instance<'_> {
     /// `fmi2DoStep`. `Ok(true)`: step done; `Ok(false)`: fmi2Discard with
     /// `fmi2Terminated` true (the FMU ended the run); other failures are errors.
     pub fn do_step(&self, t: f64, h: f64) -> Result<bool> {
+        self.live()?;
         // SAFETY: live component.
         let s = unsafe { (self.lib.api.do_step)(self.c, t, h, FMI2_TRUE) };
         if s == FMI2_DISCARD {

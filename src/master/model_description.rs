@@ -50,6 +50,8 @@ pub struct ScalarVariable {
     /// `constant`, `fixed`, `tunable`, `discrete` or `continuous` (as written; default
     /// `continuous`).
     pub variability: String,
+    /// The `initial` attribute as written (`exact`, `approx` or `calculated`), if any.
+    pub initial: Option<String>,
     pub var_type: VarType,
     /// The `start` attribute as written, if any.
     pub start: Option<String>,
@@ -256,6 +258,7 @@ fn scalar_variable(
         variability: sv
             .remove("variability")
             .unwrap_or_else(|| "continuous".into()),
+        initial: sv.remove("initial"),
         description: sv.remove("description"),
         start: ty.remove("start"),
         unit: ty.remove("unit"),

@@ -299,8 +299,9 @@ impl Neighbors {
     }
 
     /// Checks that the lists are a CSR table of `n` particles: offsets non-decreasing from 0 to
-    /// the pair count, every per-pair array of that count, every neighbour index below `n` and
-    /// every reverse slot below the pair count. The TLSPH passes index without bounds checks
+    /// the pair count, every per-pair array of that count, every neighbour index below `n`,
+    /// every list strictly increasing without its own particle, and every reverse slot the slot
+    /// of the same pair in the other particle's list. The TLSPH passes index without bounds checks
     /// on a table that passed it ([`crate::solver::Solver`] checks it before its first step
     /// and after a restore); [`crate::solver::Solver::check_layout`] reports it for a state
     /// read back from outside.
@@ -329,6 +330,30 @@ impl Neighbors {
         if self.index.iter().any(|&j| j as usize >= n) || self.rev.iter().any(|&q| q as usize >= m)
         {
             return Err("a neighbour index or reverse-pair slot is out of range".into());
+        }
+        // The force pass evaluates pair (i, j) once, by i < j (a suffix of i's sorted list),
+        // and writes its reverse slot in j's list through a raw pointer: each list must be
+        // strictly increasing without i itself, and `rev` must pair every slot with the slot of
+        // the same pair in the other particle's list, or two chunks could write one slot.
+        for i in 0..n {
+            let list = self.range(i);
+            let idx = &self.index[list.clone()];
+            if idx.windows(2).any(|w| w[0] >= w[1]) || idx.contains(&(i as u32)) {
+                return Err(format!(
+                    "the neighbour list of particle {i} is not strictly increasing without itself"
+                ));
+            }
+            for q in list {
+                let (j, back) = (self.index[q] as usize, self.rev[q] as usize);
+                if !self.range(j).contains(&back)
+                    || self.index[back] as usize != i
+                    || self.rev[back] as usize != q
+                {
+                    return Err(format!(
+                        "reverse-pair slot {back} of pair slot {q} is not the pair ({j}, {i})"
+                    ));
+                }
+            }
         }
         Ok(())
     }

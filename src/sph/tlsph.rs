@@ -234,20 +234,24 @@ pub unsafe fn stress_pass(
     dt: f64,
 ) -> StressSums {
     let n = p.len();
-    debug_assert!(nb.check_table(n).is_ok());
     if !p.effects.matches(n, k.plasticity, k.thermal, k.damage)
         || [
             p.x.len(),
             p.def_grad.len(),
             p.dev_stress.len(),
             p.pressure.len(),
+            p.pk1.len(),
+            p.pk1_kinv_t.len(),
             radii.len(),
         ]
         .iter()
         .any(|&l| l != n)
     {
         return StressSums {
-            failure: Some((0, "particle state arrays do not match the scene's effects")),
+            failure: Some((
+                0,
+                "particle state arrays do not match the particle count or the scene's effects",
+            )),
             ..Default::default()
         };
     }
@@ -624,7 +628,6 @@ fn force_pass_impl<const PLAST: bool, const DMG: bool>(
 ) -> ForceSums {
     let n = p.len();
     let m = nb.index.len();
-    debug_assert!(nb.check_table(n).is_ok());
     let lens = [
         p.x.len(),
         p.v.len(),
