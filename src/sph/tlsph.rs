@@ -194,9 +194,10 @@ impl<T> Slots<T> {
 /// neighbour arrays read per pair cost ≈ 10 % of a step).
 ///
 /// # Safety
-/// `i < s.len()`. The passes establish it before their loops: the neighbour table is checked
+/// `i < s.len()`. The passes' precondition is a checked neighbour table
 /// ([`Neighbors::check_table`]: every pair slot below the pair count, every neighbour index below
-/// the particle count) and every per-particle array read this way has the particle count.
+/// the particle count; [`crate::solver::Solver`] checks it once), and the passes check that every
+/// per-particle array read this way has the particle count.
 #[inline(always)]
 unsafe fn get<T: Copy>(s: &[T], i: usize) -> T {
     debug_assert!(i < s.len());
@@ -320,7 +321,8 @@ fn stress_pass_impl<const PLAST: bool, const RATE: bool, const THERM: bool, cons
                 let xi = x[i];
                 let mut f_new = M3::zeros();
                 for q in nb.range(i) {
-                    // SAFETY: q is a pair slot and j a particle (table and x checked above).
+                    // SAFETY: q is a pair slot and j a particle (the table by the precondition,
+                    // the length of x above).
                     let (xj, g) =
                         unsafe { (get(x, get(&nb.index, q) as usize), get(&nb.grad_corr, q)) };
                     f_new += (xj - xi) * g.transpose();
@@ -667,7 +669,8 @@ fn force_pass_impl<const PLAST: bool, const DMG: bool>(
                 let mut acc = p.pk1[i] * nb.sum_grad_corr[i];
                 for q in list.clone() {
                     // a detached pair has a zero gradient: nothing to skip
-                    // SAFETY: q is a pair slot, its index a particle (checked above).
+                    // SAFETY: q is a pair slot, its index a particle (the precondition; the
+                    // array lengths are checked above).
                     acc += unsafe {
                         get(&p.pk1_kinv_t, get(&nb.index, q) as usize) * get(&nb.grad_vol, q)
                     };
@@ -691,7 +694,8 @@ fn force_pass_impl<const PLAST: bool, const DMG: bool>(
                 let inv_rho0 = 1.0 / rho0;
                 let q1c0 = pp.q1 * c0;
                 for q in own..list.end {
-                    // SAFETY: q is a pair slot and j a particle (checked above).
+                    // SAFETY: q is a pair slot and j a particle (the precondition; the array
+                    // lengths are checked above).
                     let (j, back, w_q, dw_q, inv_r0sq) = unsafe {
                         (
                             get(&nb.index, q) as usize,
