@@ -558,12 +558,13 @@ pub fn bench(opts: &BenchOptions) -> Result<BenchReport, Error> {
 impl BenchReport {
     /// One JSON object: the last timed run's fields at the top level (`particles`, `steps`,
     /// `neighbors_per_particle`, `threads`, `us_per_particle_step`, `wall_time`, `stage_share`),
-    /// then `case`, `runs` (every thread count), `speedup` (per run, and `parallel_speedup` of
+    /// then `case`, `kernels` (the passes' build: "x86-64 AVX2+FMA" or "baseline"), `runs` (every thread count), `speedup` (per run, and `parallel_speedup` of
     /// the last over the first), `scaling`, `scaling_exponent` and `work_exponent`.
     pub fn to_json(&self) -> serde_json::Value {
         let last = self.runs.last();
         serde_json::json!({
             "case": self.case,
+            "kernels": crate::sph::tlsph::kernel_build(),
             "particles": last.map(|r| r.particles),
             "steps": last.map(|r| r.steps),
             "neighbors_per_particle": last.map(|r| r.neighbors_per_particle),
@@ -586,6 +587,10 @@ impl BenchReport {
         let mut s = String::new();
         if let Some(r) = self.runs.first() {
             s.push_str(&format!("case                    {}\n", self.case));
+            s.push_str(&format!(
+                "kernels                 {}\n",
+                crate::sph::tlsph::kernel_build()
+            ));
             s.push_str(&format!("particles               {}\n", r.particles));
             s.push_str(&format!("steps                   {}\n", r.steps));
             s.push_str(&format!(

@@ -249,3 +249,40 @@ fn impact_reports_fragmentation_and_erosion_causes() {
     assert_eq!(v["outcome"], "fragmented");
     assert!(v["eroded_particles"].as_u64().unwrap() > 0);
 }
+
+/// The passes' AVX2 + FMA build (chosen at run time on CPUs that have both) and the baseline
+/// x86-64 build (`COLDSPRAY_KERNELS=generic`) do the same arithmetic in the same order: every
+/// output of an impact agrees to the last bit, for the kernel variants of the default scene
+/// (plasticity, strain rate, heating, adhesion) and of a damaging one (Johnson-Cook damage at
+/// 900 m/s, erosion). On a CPU without the features both runs take the baseline build and the
+/// test still holds.
+#[test]
+fn wide_and_generic_kernels_agree_to_the_bit() {
+    let run = |kernels: &str, extra: &[&str]| {
+        let mut args = vec!["impact", "--set", "numerics.resolution=6", "--json"];
+        for e in extra {
+            args.extend(["--set", e]);
+        }
+        let out = coldspray()
+            .args(&args)
+            .env("COLDSPRAY_KERNELS", kernels)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let mut v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        v.as_object_mut().unwrap().remove("wall_time");
+        v.to_string()
+    };
+    for extra in [
+        &[][..],
+        &["effects.damage=true", "particle.velocity=900"][..],
+    ] {
+        let wide = run("auto", extra);
+        let generic = run("generic", extra);
+        assert_eq!(wide, generic, "scene overrides {extra:?}");
+    }
+}

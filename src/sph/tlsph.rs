@@ -205,6 +205,32 @@ unsafe fn get<T: Copy>(s: &[T], i: usize) -> T {
     unsafe { *s.get_unchecked(i) }
 }
 
+/// Whether the passes run their AVX2 + FMA builds (`*_wide`): on x86-64 CPUs that have both
+/// (detected at run time, so one binary runs everywhere), unless the environment variable
+/// `COLDSPRAY_KERNELS=generic` asks for the baseline x86-64 build. Both builds do the same
+/// arithmetic in the same order and give bit-identical results (test
+/// `wide_and_generic_kernels_agree_to_the_bit`); the wide one saves ≈ 10–20 % of a step.
+pub fn wide_kernels() -> bool {
+    static WIDE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *WIDE.get_or_init(|| {
+        let asked = std::env::var_os("COLDSPRAY_KERNELS").is_none_or(|v| v != "generic");
+        #[cfg(target_arch = "x86_64")]
+        let has = is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma");
+        #[cfg(not(target_arch = "x86_64"))]
+        let has = false;
+        asked && has
+    })
+}
+
+/// Name of the kernel build the passes run (`bench` prints it).
+pub fn kernel_build() -> &'static str {
+    if wide_kernels() {
+        "x86-64 AVX2+FMA"
+    } else {
+        "baseline"
+    }
+}
+
 fn chunks(n: usize) -> impl IndexedParallelIterator<Item = std::ops::Range<usize>> {
     (0..n.div_ceil(CHUNK))
         .into_par_iter()
@@ -287,6 +313,255 @@ fn ddot(a: &M3, b: &M3) -> f64 {
     a.component_mul(b).sum()
 }
 
+/// What a chunk of the stress pass reads and writes (each chunk writes only its particles'
+/// slots).
+#[derive(Clone, Copy)]
+struct StressCtx<'a> {
+    dx: f64,
+    x: &'a [V3],
+    vol0: &'a [f64],
+    body: &'a [u8],
+    p_eroded: &'a [bool],
+    f_s: Slots<M3>,
+    s_s: Slots<M3>,
+    pr_s: Slots<f64>,
+    pk_s: Slots<M3>,
+    b_s: Slots<M3>,
+    r_s: Slots<f64>,
+    ep_s: Slots<f64>,
+    er_s: Slots<f64>,
+    t_s: Slots<f64>,
+    d_s: Slots<f64>,
+    nb: &'a Neighbors,
+    bodies: &'a [BodyParams],
+    pp: &'a PassParams,
+    dt: f64,
+}
+
+/// [`stress_chunk`] compiled for AVX2 + FMA (same arithmetic, bit-identical results: Rust
+/// never contracts a · b + c into an FMA on its own).
+///
+/// # Safety
+/// The CPU supports AVX2 and FMA ([`wide_kernels`]).
+#[cfg_attr(target_arch = "x86_64", target_feature(enable = "avx2,fma"))]
+unsafe fn stress_chunk_wide<
+    const PLAST: bool,
+    const RATE: bool,
+    const THERM: bool,
+    const DMG: bool,
+>(
+    ctx: &StressCtx,
+    range: std::ops::Range<usize>,
+) -> StressSums {
+    stress_chunk::<PLAST, RATE, THERM, DMG>(ctx, range)
+}
+
+/// The stress pass over one chunk of particles.
+#[inline(always)]
+fn stress_chunk<const PLAST: bool, const RATE: bool, const THERM: bool, const DMG: bool>(
+    ctx: &StressCtx,
+    range: std::ops::Range<usize>,
+) -> StressSums {
+    let StressCtx {
+        dx,
+        x,
+        vol0,
+        body,
+        p_eroded,
+        f_s,
+        s_s,
+        pr_s,
+        pk_s,
+        b_s,
+        r_s,
+        ep_s,
+        er_s,
+        t_s,
+        d_s,
+        nb,
+        bodies,
+        pp,
+        dt,
+    } = *ctx;
+    let eye = M3::identity();
+    let mut out = StressSums::default();
+    for i in range {
+        let bp = &bodies[body[i] as usize];
+        let mat = &bp.material;
+        let xi = x[i];
+        let mut f_new = M3::zeros();
+        for q in nb.range(i) {
+            // SAFETY: q is a pair slot and j a particle (the table by the precondition,
+            // the length of x above).
+            let (xj, g) = unsafe { (get(x, get(&nb.index, q) as usize), get(&nb.grad_corr, q)) };
+            f_new += (xj - xi) * g.transpose();
+        }
+        // SAFETY: slot i belongs to this chunk only.
+        let (f_old_ref, s_ref, pr_ref, pk_ref, b_ref, r_ref) = unsafe {
+            (
+                f_s.at(i),
+                s_s.at(i),
+                pr_s.at(i),
+                pk_s.at(i),
+                b_s.at(i),
+                r_s.at(i),
+            )
+        };
+        if p_eroded[i] {
+            continue;
+        }
+        let f_old = *f_old_ref;
+        let j_det = f_new.determinant();
+        if !j_det.is_finite() {
+            if out.failure.is_none() {
+                out.failure = Some((i, "deformation gradient is not finite"));
+            }
+            continue;
+        }
+        if !(J_MIN..=J_MAX).contains(&j_det) {
+            out.erode.push((i, Erosion::Distortion));
+            continue;
+        }
+        let df = f_new - f_old;
+        let f_mid = 0.5 * (f_new + f_old);
+        let (Some(f_mid_inv), Some(f_inv)) = (f_mid.try_inverse(), f_new.try_inverse()) else {
+            out.erode.push((i, Erosion::Distortion));
+            continue;
+        };
+        let l_dt = df * f_mid_inv;
+        let d_dt = 0.5 * (l_dt + l_dt.transpose());
+        let w_dt = 0.5 * (l_dt - l_dt.transpose());
+        // Hughes-Winget: Q = (I − A)⁻¹ (I + A), A = ½WΔt skew, orthogonal; in closed
+        // form (Cayley) Q = I + 2 (A + A²) / (1 + |a|²), a the axial vector of A.
+        let a_skew = 0.5 * w_dt;
+        let a_sq = a_skew[(2, 1)].powi(2) + a_skew[(0, 2)].powi(2) + a_skew[(1, 0)].powi(2);
+        let q_rot = eye + (2.0 / (1.0 + a_sq)) * (a_skew + a_skew * a_skew);
+        let tr = d_dt.trace();
+        let dev_d = d_dt - eye * (tr / 3.0);
+        let mut s = q_rot * *s_ref * q_rot.transpose() + 2.0 * bp.shear * dev_d;
+        let rho = mat.density / j_det;
+        let mut temp = bp.initial_temperature;
+        if THERM {
+            // SAFETY: the thermal state exists when THERM is compiled in.
+            temp = unsafe { *t_s.at(i) };
+            if !temp.is_finite() {
+                if out.failure.is_none() {
+                    out.failure = Some((i, "temperature is not finite"));
+                }
+                continue;
+            }
+        }
+        let mut dep = 0.0;
+        let mut ep_now = 0.0;
+        if PLAST {
+            // SAFETY: the plastic state exists when PLAST is compiled in.
+            let (ep, rate) = unsafe { (ep_s.at(i), er_s.at(i)) };
+            let q_trial = (1.5 * ddot(&s, &s)).sqrt();
+            let rr = mat.jc.radial_return_warm::<RATE, THERM>(
+                q_trial,
+                bp.shear,
+                *ep,
+                dt,
+                temp,
+                *rate * dt,
+            );
+            *rate = if dt > 0.0 { rr.delta_eps_p / dt } else { 0.0 };
+            if rr.delta_eps_p > 0.0 {
+                s *= rr.flow_stress / q_trial;
+                *ep += rr.delta_eps_p;
+                dep = rr.delta_eps_p;
+                let w_p = rr.flow_stress * rr.delta_eps_p; // J/m³ (current volume)
+                out.plastic_work += w_p * j_det * vol0[i];
+                if THERM {
+                    temp += mat.taylor_quinney * w_p / (rho * mat.specific_heat);
+                    // SAFETY: as above.
+                    unsafe { *t_s.at(i) = temp };
+                }
+            }
+            ep_now = *ep;
+        }
+        let e_th = if THERM {
+            mat.density * mat.specific_heat * (temp - bp.initial_temperature)
+        } else {
+            0.0
+        };
+        let mut pres = mat.eos.pressure(mat.density, j_det, e_th);
+        let mut s_eff = s;
+        if DMG {
+            // SAFETY: the damage state exists when DMG is compiled in.
+            let d = unsafe { d_s.at(i) };
+            let q = (1.5 * ddot(&s, &s)).sqrt();
+            let t_star = mat.jc.homologous_temperature(temp);
+            *d = update_damage(
+                *d,
+                pp.damage_model,
+                mat,
+                DamageInput {
+                    q,
+                    pressure: pres,
+                    eps_p: ep_now,
+                    delta_eps_p: dep,
+                    rate_star: if dt > 0.0 {
+                        dep / dt / mat.jc.eps_dot0
+                    } else {
+                        0.0
+                    },
+                    t_star,
+                    f: &f_new,
+                    dx,
+                },
+            );
+            let mut cause = Erosion::Damage;
+            if *d > 0.0 && j_det < 1.0 - mat.eos.compression_cap() {
+                // a damaged particle crushed beyond the range of its equation of state
+                // (the Hugoniot is only extrapolated there) has failed
+                *d = 1.0;
+                cause = Erosion::Crushed;
+            }
+            if -pres > mat.brittle.tensile_strength {
+                // spall: hydrostatic tension beyond the tensile strength fails the
+                // particle whatever the damage model (plastic-strain driven models
+                // would never fail a purely dilated particle)
+                *d = 1.0;
+                cause = Erosion::Spall;
+            }
+            if *d >= 1.0 {
+                // Failed (D = 1): the particle's bonds break. Work of this step with
+                // P_n+1 = 0 (trapezoid, as the kick uses), then erosion detaches it.
+                out.stress_work += vol0[i] * 0.5 * ddot(pk_ref, &df);
+                *f_old_ref = f_new;
+                out.erode.push((i, cause));
+                continue;
+            }
+            let keep = 1.0 - *d;
+            s_eff = s * keep;
+            if pres < 0.0 {
+                pres *= keep;
+            }
+        }
+        *s_ref = s;
+        *pr_ref = pres;
+        let sigma = s_eff - eye * pres;
+        let pk1 = j_det * sigma * f_inv.transpose();
+        out.stress_work += vol0[i] * 0.5 * ddot(&(*pk_ref + pk1), &df);
+        *pk_ref = pk1;
+        *b_ref = pk1 * nb.kinv_t[i];
+        *f_old_ref = f_new;
+        if nb.surface[i] {
+            // only surface nodes carry pinballs (the contact node sets are drawn from
+            // them): the cube root is not spent on the interior
+            let nrm = nb.normal[i];
+            *r_ref = if pp.pinball_area && nrm.norm_squared() > 0.5 {
+                // the patch's area stretch (Nanson): da/dA = J |F⁻ᵀ N|
+                0.5 * dx * (j_det * (f_inv.transpose() * nrm).norm()).sqrt()
+            } else {
+                0.5 * dx * j_det.cbrt()
+            };
+        }
+    }
+    out
+}
+
 fn stress_pass_impl<const PLAST: bool, const RATE: bool, const THERM: bool, const DMG: bool>(
     p: &mut Particles,
     nb: &Neighbors,
@@ -311,187 +586,37 @@ fn stress_pass_impl<const PLAST: bool, const RATE: bool, const THERM: bool, cons
     let er_s = Slots::opt(&mut p.effects.plastic_rate);
     let t_s = Slots::opt(&mut p.effects.temperature);
     let d_s = Slots::opt(&mut p.effects.damage);
-    let eye = M3::identity();
+    let ctx = StressCtx {
+        dx,
+        x,
+        vol0,
+        body,
+        p_eroded,
+        f_s,
+        s_s,
+        pr_s,
+        pk_s,
+        b_s,
+        r_s,
+        ep_s,
+        er_s,
+        t_s,
+        d_s,
+        nb,
+        bodies,
+        pp,
+        dt,
+    };
+    let wide = wide_kernels();
     let parts: Vec<StressSums> = chunks(n)
         .map(|range| {
-            let mut out = StressSums::default();
-            for i in range {
-                let bp = &bodies[body[i] as usize];
-                let mat = &bp.material;
-                let xi = x[i];
-                let mut f_new = M3::zeros();
-                for q in nb.range(i) {
-                    // SAFETY: q is a pair slot and j a particle (the table by the precondition,
-                    // the length of x above).
-                    let (xj, g) =
-                        unsafe { (get(x, get(&nb.index, q) as usize), get(&nb.grad_corr, q)) };
-                    f_new += (xj - xi) * g.transpose();
-                }
-                // SAFETY: slot i belongs to this chunk only.
-                let (f_old_ref, s_ref, pr_ref, pk_ref, b_ref, r_ref) = unsafe {
-                    (
-                        f_s.at(i),
-                        s_s.at(i),
-                        pr_s.at(i),
-                        pk_s.at(i),
-                        b_s.at(i),
-                        r_s.at(i),
-                    )
-                };
-                if p_eroded[i] {
-                    continue;
-                }
-                let f_old = *f_old_ref;
-                let j_det = f_new.determinant();
-                if !j_det.is_finite() {
-                    if out.failure.is_none() {
-                        out.failure = Some((i, "deformation gradient is not finite"));
-                    }
-                    continue;
-                }
-                if !(J_MIN..=J_MAX).contains(&j_det) {
-                    out.erode.push((i, Erosion::Distortion));
-                    continue;
-                }
-                let df = f_new - f_old;
-                let f_mid = 0.5 * (f_new + f_old);
-                let (Some(f_mid_inv), Some(f_inv)) = (f_mid.try_inverse(), f_new.try_inverse())
-                else {
-                    out.erode.push((i, Erosion::Distortion));
-                    continue;
-                };
-                let l_dt = df * f_mid_inv;
-                let d_dt = 0.5 * (l_dt + l_dt.transpose());
-                let w_dt = 0.5 * (l_dt - l_dt.transpose());
-                // Hughes-Winget: Q = (I − A)⁻¹ (I + A), A = ½WΔt skew, orthogonal; in closed
-                // form (Cayley) Q = I + 2 (A + A²) / (1 + |a|²), a the axial vector of A.
-                let a_skew = 0.5 * w_dt;
-                let a_sq = a_skew[(2, 1)].powi(2) + a_skew[(0, 2)].powi(2) + a_skew[(1, 0)].powi(2);
-                let q_rot = eye + (2.0 / (1.0 + a_sq)) * (a_skew + a_skew * a_skew);
-                let tr = d_dt.trace();
-                let dev_d = d_dt - eye * (tr / 3.0);
-                let mut s = q_rot * *s_ref * q_rot.transpose() + 2.0 * bp.shear * dev_d;
-                let rho = mat.density / j_det;
-                let mut temp = bp.initial_temperature;
-                if THERM {
-                    // SAFETY: the thermal state exists when THERM is compiled in.
-                    temp = unsafe { *t_s.at(i) };
-                    if !temp.is_finite() {
-                        if out.failure.is_none() {
-                            out.failure = Some((i, "temperature is not finite"));
-                        }
-                        continue;
-                    }
-                }
-                let mut dep = 0.0;
-                let mut ep_now = 0.0;
-                if PLAST {
-                    // SAFETY: the plastic state exists when PLAST is compiled in.
-                    let (ep, rate) = unsafe { (ep_s.at(i), er_s.at(i)) };
-                    let q_trial = (1.5 * ddot(&s, &s)).sqrt();
-                    let rr = mat.jc.radial_return_warm::<RATE, THERM>(
-                        q_trial,
-                        bp.shear,
-                        *ep,
-                        dt,
-                        temp,
-                        *rate * dt,
-                    );
-                    *rate = if dt > 0.0 { rr.delta_eps_p / dt } else { 0.0 };
-                    if rr.delta_eps_p > 0.0 {
-                        s *= rr.flow_stress / q_trial;
-                        *ep += rr.delta_eps_p;
-                        dep = rr.delta_eps_p;
-                        let w_p = rr.flow_stress * rr.delta_eps_p; // J/m³ (current volume)
-                        out.plastic_work += w_p * j_det * vol0[i];
-                        if THERM {
-                            temp += mat.taylor_quinney * w_p / (rho * mat.specific_heat);
-                            // SAFETY: as above.
-                            unsafe { *t_s.at(i) = temp };
-                        }
-                    }
-                    ep_now = *ep;
-                }
-                let e_th = if THERM {
-                    mat.density * mat.specific_heat * (temp - bp.initial_temperature)
-                } else {
-                    0.0
-                };
-                let mut pres = mat.eos.pressure(mat.density, j_det, e_th);
-                let mut s_eff = s;
-                if DMG {
-                    // SAFETY: the damage state exists when DMG is compiled in.
-                    let d = unsafe { d_s.at(i) };
-                    let q = (1.5 * ddot(&s, &s)).sqrt();
-                    let t_star = mat.jc.homologous_temperature(temp);
-                    *d = update_damage(
-                        *d,
-                        pp.damage_model,
-                        mat,
-                        DamageInput {
-                            q,
-                            pressure: pres,
-                            eps_p: ep_now,
-                            delta_eps_p: dep,
-                            rate_star: if dt > 0.0 {
-                                dep / dt / mat.jc.eps_dot0
-                            } else {
-                                0.0
-                            },
-                            t_star,
-                            f: &f_new,
-                            dx,
-                        },
-                    );
-                    let mut cause = Erosion::Damage;
-                    if *d > 0.0 && j_det < 1.0 - mat.eos.compression_cap() {
-                        // a damaged particle crushed beyond the range of its equation of state
-                        // (the Hugoniot is only extrapolated there) has failed
-                        *d = 1.0;
-                        cause = Erosion::Crushed;
-                    }
-                    if -pres > mat.brittle.tensile_strength {
-                        // spall: hydrostatic tension beyond the tensile strength fails the
-                        // particle whatever the damage model (plastic-strain driven models
-                        // would never fail a purely dilated particle)
-                        *d = 1.0;
-                        cause = Erosion::Spall;
-                    }
-                    if *d >= 1.0 {
-                        // Failed (D = 1): the particle's bonds break. Work of this step with
-                        // P_n+1 = 0 (trapezoid, as the kick uses), then erosion detaches it.
-                        out.stress_work += vol0[i] * 0.5 * ddot(pk_ref, &df);
-                        *f_old_ref = f_new;
-                        out.erode.push((i, cause));
-                        continue;
-                    }
-                    let keep = 1.0 - *d;
-                    s_eff = s * keep;
-                    if pres < 0.0 {
-                        pres *= keep;
-                    }
-                }
-                *s_ref = s;
-                *pr_ref = pres;
-                let sigma = s_eff - eye * pres;
-                let pk1 = j_det * sigma * f_inv.transpose();
-                out.stress_work += vol0[i] * 0.5 * ddot(&(*pk_ref + pk1), &df);
-                *pk_ref = pk1;
-                *b_ref = pk1 * nb.kinv_t[i];
-                *f_old_ref = f_new;
-                if nb.surface[i] {
-                    // only surface nodes carry pinballs (the contact node sets are drawn from
-                    // them): the cube root is not spent on the interior
-                    let nrm = nb.normal[i];
-                    *r_ref = if pp.pinball_area && nrm.norm_squared() > 0.5 {
-                        // the patch's area stretch (Nanson): da/dA = J |F⁻ᵀ N|
-                        0.5 * dx * (j_det * (f_inv.transpose() * nrm).norm()).sqrt()
-                    } else {
-                        0.5 * dx * j_det.cbrt()
-                    };
-                }
+            if wide {
+                // SAFETY: the CPU has the features (`wide_kernels`); the chunk's own
+                // preconditions are the pass's.
+                unsafe { stress_chunk_wide::<PLAST, RATE, THERM, DMG>(&ctx, range) }
+            } else {
+                stress_chunk::<PLAST, RATE, THERM, DMG>(&ctx, range)
             }
-            out
         })
         .collect();
     let mut total = StressSums::default();
@@ -603,6 +728,283 @@ pub unsafe fn force_pass(
     }
 }
 
+/// What a chunk of the force pass's first loop reads and writes.
+#[derive(Clone, Copy)]
+struct ForceCtx<'a> {
+    p: &'a Particles,
+    nb: &'a Neighbors,
+    bodies: &'a [BodyParams],
+    pp: &'a PassParams,
+    fi_s: Slots<V3>,
+    pf_s: Slots<PairSlot>,
+    dmg: Option<&'a [f64]>,
+    eps_p: Option<&'a [f64]>,
+    h: f64,
+    h2: f64,
+}
+
+/// [`force_chunk`] compiled for AVX2 + FMA (bit-identical results, see [`wide_kernels`]).
+///
+/// # Safety
+/// The CPU supports AVX2 and FMA, and [`force_chunk`]'s conditions.
+#[cfg_attr(target_arch = "x86_64", target_feature(enable = "avx2,fma"))]
+unsafe fn force_chunk_wide<const PLAST: bool, const DMG: bool>(
+    ctx: &ForceCtx,
+    range: std::ops::Range<usize>,
+) -> ForceSums {
+    // SAFETY: the caller's.
+    unsafe { force_chunk::<PLAST, DMG>(ctx, range) }
+}
+
+/// The force pass's first loop over one chunk of particles: their internal forces and the
+/// pair terms of the pairs they own.
+///
+/// # Safety
+/// The force pass's: a checked neighbour table and particle arrays of the particle count;
+/// `range` is one chunk's, and no other chunk runs over it at the same time.
+#[inline(always)]
+unsafe fn force_chunk<const PLAST: bool, const DMG: bool>(
+    ctx: &ForceCtx,
+    range: std::ops::Range<usize>,
+) -> ForceSums {
+    let ForceCtx {
+        p,
+        nb,
+        bodies,
+        pp,
+        fi_s,
+        pf_s,
+        dmg,
+        eps_p,
+        h,
+        h2,
+    } = *ctx;
+    let mut out = ForceSums::default();
+    for i in range {
+        let list = nb.range(i);
+        let mut acc = p.pk1[i] * nb.sum_grad_corr[i];
+        for q in list.clone() {
+            // a detached pair has a zero gradient: nothing to skip
+            // SAFETY: q is a pair slot, its index a particle (the precondition; the
+            // array lengths are checked above).
+            acc += unsafe { get(&p.pk1_kinv_t, get(&nb.index, q) as usize) * get(&nb.grad_vol, q) };
+        }
+        // SAFETY: slot i belongs to this chunk only.
+        unsafe { *fi_s.at(i) = p.vol0[i] * acc };
+        let own = list.start + nb.index[list.clone()].partition_point(|&j| j as usize <= i);
+        if own == list.end {
+            continue;
+        }
+        let bp = &bodies[p.body[i] as usize];
+        let rho0 = bp.material.density;
+        let c0 = bp.wave_speed;
+        let xi = p.x[i];
+        let vi = p.v[i];
+        let x0i = p.x0[i];
+        let fi_mat = p.def_grad[i];
+        let mi = p.mass[i];
+        let di = if DMG { dmg.map_or(0.0, |d| d[i]) } else { 0.0 };
+        let hg_i = pp.hourglass * bp.material.youngs_modulus * p.vol0[i];
+        let inv_rho0 = 1.0 / rho0;
+        let q1c0 = pp.q1 * c0;
+        for q in own..list.end {
+            // SAFETY: q is a pair slot and j a particle (the precondition; the array
+            // lengths are checked above).
+            let (j, back, w_q, dw_q, inv_r0sq) = unsafe {
+                (
+                    get(&nb.index, q) as usize,
+                    get(&nb.rev, q) as usize,
+                    get(&nb.w, q),
+                    get(&nb.dw, q),
+                    get(&nb.inv_r0sq, q),
+                )
+            };
+            // SAFETY: as above.
+            let (xj, vj, x0j, fj, mj, vol0j) = unsafe {
+                (
+                    get(&p.x, j),
+                    get(&p.v, j),
+                    get(&p.x0, j),
+                    get(&p.def_grad, j),
+                    get(&p.mass, j),
+                    get(&p.vol0, j),
+                )
+            };
+            let dxc = xj - xi;
+            let r_sq = dxc.norm_squared();
+            if w_q == 0.0 || r_sq <= 1e-18 * p.spacing * p.spacing {
+                // detached by erosion, or coincident particles (no pair direction,
+                // only after failure): no force, no step limit
+                // SAFETY: the two slots of pair (i, j), i < j, are written by i's
+                // chunk only (see the function docs).
+                unsafe {
+                    *pf_s.at(q) = PairSlot::default();
+                    *pf_s.at(back) = PairSlot::default();
+                }
+                continue;
+            }
+            let broken = DMG && (di >= 1.0 || dmg.map_or(0.0, |d| d[j]) >= 1.0);
+            // a fully damaged pair has no stiffness and does not limit the step
+            let stretch_sq = if broken {
+                f64::INFINITY
+            } else {
+                r_sq * inv_r0sq
+            };
+            let dx0 = x0j - x0i;
+            let r = r_sq.sqrt();
+            let inv_r = 1.0 / r;
+            let mut f_hg = V3::zeros();
+            let mut f_v = V3::zeros();
+            // Hourglass (Ganzenmüller, CMAME 2015): error of the pair vector against the
+            // mean of the two particles' affine maps, penalised along the pair.
+            let gamma = 0.5 * (fi_mat + fj) * dx0 - dxc;
+            let dv = vj - vi;
+            let vr = dv.dot(&dxc);
+            // h v_r / (r² + 0.01 h²), shared by the viscous forms (one division)
+            let mu = if vr < 0.0 || (PLAST && pp.hourglass_viscous_plastic) {
+                h * vr / (r_sq + h2)
+            } else {
+                0.0
+            };
+            let plastic_pair = PLAST
+                && pp.hourglass_viscous_plastic
+                && eps_p.is_some_and(|e| e[i].max(e[j]) > HG_PLASTIC_STRAIN);
+            let scale_dmg = if DMG {
+                let dj = dmg.map_or(0.0, |d| d[j]);
+                (1.0 - di) * (1.0 - dj)
+            } else {
+                1.0
+            };
+            if plastic_pair {
+                // Viscous form: damps the relative pair motion that grows the
+                // hourglass error, in proportion to that error (≥ 5 %).
+                let delta = gamma.dot(&dxc);
+                if vr * delta < 0.0 {
+                    let err = (gamma.norm_squared() * inv_r0sq).sqrt().max(0.05);
+                    let mag = pp.hourglass * err * c0 * mu * inv_rho0;
+                    // damage degrades it on separating pairs only (as the stress:
+                    // compression kept, tension and shear degraded)
+                    let sd = if vr < 0.0 { 1.0 } else { scale_dmg };
+                    f_hg += (sd * mi * mj * mag * (-dw_q) * inv_r) * dxc;
+                }
+            } else {
+                // delta · r: the error projected on the pair
+                let delta_r = gamma.dot(&dxc);
+                // damage degrades it on pairs longer than the affine map only
+                let sd = if delta_r > 0.0 { 1.0 } else { scale_dmg };
+                let khg = sd * hg_i * vol0j * w_q * inv_r0sq;
+                f_hg -= (khg * delta_r * inv_r * inv_r) * dxc;
+            }
+            // Monaghan artificial viscosity on approaching pairs.
+            if vr < 0.0 {
+                let pi = (-q1c0 * mu + pp.q2 * mu * mu) * inv_rho0;
+                f_v -= (mi * mj * pi * (-dw_q) * inv_r) * dxc;
+            }
+            // powers of the pair: f_ij · v_i + f_ji · v_j = f_ij · (v_i − v_j)
+            out.hourglass_power -= f_hg.dot(&dv);
+            out.viscous_power -= f_v.dot(&dv);
+            let f = f_hg + f_v;
+            // SAFETY: as above.
+            unsafe {
+                *pf_s.at(q) = PairSlot {
+                    force: f,
+                    stretch_sq,
+                };
+                *pf_s.at(back) = PairSlot {
+                    force: -f,
+                    stretch_sq,
+                };
+            }
+        }
+    }
+    out
+}
+
+type ChunkStep = ((f64, usize), Vec<(u32, f64)>);
+
+/// [`step_chunk`] compiled for AVX2 + FMA (bit-identical results, see [`wide_kernels`]).
+///
+/// # Safety
+/// The CPU supports AVX2 and FMA.
+#[cfg_attr(target_arch = "x86_64", target_feature(enable = "avx2,fma"))]
+unsafe fn step_chunk_wide(
+    p: &Particles,
+    nb: &Neighbors,
+    bodies: &[BodyParams],
+    pp: &PassParams,
+    pair: &[PairSlot],
+    c: usize,
+    out: &mut [V3],
+) -> ChunkStep {
+    step_chunk(p, nb, bodies, pp, pair, c, out)
+}
+
+/// The force pass's second loop over chunk `c` of the particles: the sum of each particle's
+/// pair slots into `out`, the smallest stable step of the chunk and, with mass scaling, the
+/// masses to raise.
+#[inline(always)]
+fn step_chunk(
+    p: &Particles,
+    nb: &Neighbors,
+    bodies: &[BodyParams],
+    pp: &PassParams,
+    pair: &[PairSlot],
+    c: usize,
+    out: &mut [V3],
+) -> ChunkStep {
+    let floor = pp.dt_floor;
+    let mut best = (f64::INFINITY, 0);
+    let mut rescale = Vec::new();
+    for (k, f) in out.iter_mut().enumerate() {
+        let i = c * CHUNK + k;
+        if p.eroded[i] {
+            // a free point mass (no pairs, no contact) neither limits the step with
+            // its frozen det F nor gets scaled mass
+            *f = V3::zeros();
+            continue;
+        }
+        let mut sum = V3::zeros();
+        let mut stretch_sq = f64::INFINITY;
+        for slot in &pair[nb.range(i)] {
+            sum += slot.force;
+            stretch_sq = stretch_sq.min(slot.stretch_sq);
+        }
+        *f = sum;
+        let bp = &bodies[p.body[i] as usize];
+        let c0 = bp.wave_speed;
+        let j_det = p.def_grad[i].determinant();
+        let c = c0 * (1.0f64).max(1.0 / j_det.max(J_MIN));
+        let lam = if stretch_sq.is_finite() {
+            stretch_sq.sqrt().min(1.0)
+        } else {
+            1.0
+        };
+        let reach = pp.cfl * p.spacing * lam;
+        let speed = p.v[i].norm();
+        let mut dt_i = reach / (c + speed);
+        if floor > 0.0 && p.inv_mass[i] > 0.0 {
+            // A mass m = s m0 lowers the wave speed to c/√s: the step of the
+            // scaled particle is reach/(c/√s + |v|); below the floor, the mass that
+            // restores it (impossible when advection alone exceeds the floor).
+            let m0 = p.vol0[i] * bp.material.density;
+            let s = p.mass[i] / m0;
+            dt_i = reach / (c / s.sqrt() + speed);
+            let room = reach / floor - speed;
+            if dt_i < floor && room > 0.0 && s < MAX_MASS_SCALE {
+                // at most MAX_MASS_SCALE × the particle's own mass (the step then
+                // stays below the floor)
+                let s_new = (c / room).powi(2).min(MAX_MASS_SCALE);
+                rescale.push((i as u32, m0 * s_new));
+                dt_i = reach / (c / s_new.sqrt() + speed);
+            }
+        }
+        if dt_i < best.0 {
+            best = (dt_i, i);
+        }
+    }
+    (best, rescale)
+}
+
 /// Plastic strain above which a pair's hourglass control switches from the elastic stiffness
 /// form to the viscous form when the scene asks for it (`numerics.hourglass_plastic =
 /// "viscous"`, as LAMMPS MACHDYN's smd/tlsph always does): a stiffness scaled with Young's
@@ -661,149 +1063,29 @@ fn force_pass_impl<const PLAST: bool, const DMG: bool>(
     let h2 = 0.01 * h * h;
     // Pass 1: internal force of every particle (all its pairs) and the pair terms of the pairs
     // it owns (j > i: a suffix of its sorted list), written to both slots of each pair.
+    let ctx = ForceCtx {
+        p,
+        nb,
+        bodies,
+        pp,
+        fi_s,
+        pf_s,
+        dmg,
+        eps_p,
+        h,
+        h2,
+    };
+    let wide = wide_kernels();
     let parts: Vec<ForceSums> = chunks(n)
         .map(|range| {
-            let mut out = ForceSums::default();
-            for i in range {
-                let list = nb.range(i);
-                let mut acc = p.pk1[i] * nb.sum_grad_corr[i];
-                for q in list.clone() {
-                    // a detached pair has a zero gradient: nothing to skip
-                    // SAFETY: q is a pair slot, its index a particle (the precondition; the
-                    // array lengths are checked above).
-                    acc += unsafe {
-                        get(&p.pk1_kinv_t, get(&nb.index, q) as usize) * get(&nb.grad_vol, q)
-                    };
-                }
-                // SAFETY: slot i belongs to this chunk only.
-                unsafe { *fi_s.at(i) = p.vol0[i] * acc };
-                let own = list.start + nb.index[list.clone()].partition_point(|&j| j as usize <= i);
-                if own == list.end {
-                    continue;
-                }
-                let bp = &bodies[p.body[i] as usize];
-                let rho0 = bp.material.density;
-                let c0 = bp.wave_speed;
-                let xi = p.x[i];
-                let vi = p.v[i];
-                let x0i = p.x0[i];
-                let fi_mat = p.def_grad[i];
-                let mi = p.mass[i];
-                let di = if DMG { dmg.map_or(0.0, |d| d[i]) } else { 0.0 };
-                let hg_i = pp.hourglass * bp.material.youngs_modulus * p.vol0[i];
-                let inv_rho0 = 1.0 / rho0;
-                let q1c0 = pp.q1 * c0;
-                for q in own..list.end {
-                    // SAFETY: q is a pair slot and j a particle (the precondition; the array
-                    // lengths are checked above).
-                    let (j, back, w_q, dw_q, inv_r0sq) = unsafe {
-                        (
-                            get(&nb.index, q) as usize,
-                            get(&nb.rev, q) as usize,
-                            get(&nb.w, q),
-                            get(&nb.dw, q),
-                            get(&nb.inv_r0sq, q),
-                        )
-                    };
-                    // SAFETY: as above.
-                    let (xj, vj, x0j, fj, mj, vol0j) = unsafe {
-                        (
-                            get(&p.x, j),
-                            get(&p.v, j),
-                            get(&p.x0, j),
-                            get(&p.def_grad, j),
-                            get(&p.mass, j),
-                            get(&p.vol0, j),
-                        )
-                    };
-                    let dxc = xj - xi;
-                    let r_sq = dxc.norm_squared();
-                    if w_q == 0.0 || r_sq <= 1e-18 * p.spacing * p.spacing {
-                        // detached by erosion, or coincident particles (no pair direction,
-                        // only after failure): no force, no step limit
-                        // SAFETY: the two slots of pair (i, j), i < j, are written by i's
-                        // chunk only (see the function docs).
-                        unsafe {
-                            *pf_s.at(q) = PairSlot::default();
-                            *pf_s.at(back) = PairSlot::default();
-                        }
-                        continue;
-                    }
-                    let broken = DMG && (di >= 1.0 || dmg.map_or(0.0, |d| d[j]) >= 1.0);
-                    // a fully damaged pair has no stiffness and does not limit the step
-                    let stretch_sq = if broken {
-                        f64::INFINITY
-                    } else {
-                        r_sq * inv_r0sq
-                    };
-                    let dx0 = x0j - x0i;
-                    let r = r_sq.sqrt();
-                    let inv_r = 1.0 / r;
-                    let mut f_hg = V3::zeros();
-                    let mut f_v = V3::zeros();
-                    // Hourglass (Ganzenmüller, CMAME 2015): error of the pair vector against the
-                    // mean of the two particles' affine maps, penalised along the pair.
-                    let gamma = 0.5 * (fi_mat + fj) * dx0 - dxc;
-                    let dv = vj - vi;
-                    let vr = dv.dot(&dxc);
-                    // h v_r / (r² + 0.01 h²), shared by the viscous forms (one division)
-                    let mu = if vr < 0.0 || (PLAST && pp.hourglass_viscous_plastic) {
-                        h * vr / (r_sq + h2)
-                    } else {
-                        0.0
-                    };
-                    let plastic_pair = PLAST
-                        && pp.hourglass_viscous_plastic
-                        && eps_p.is_some_and(|e| e[i].max(e[j]) > HG_PLASTIC_STRAIN);
-                    let scale_dmg = if DMG {
-                        let dj = dmg.map_or(0.0, |d| d[j]);
-                        (1.0 - di) * (1.0 - dj)
-                    } else {
-                        1.0
-                    };
-                    if plastic_pair {
-                        // Viscous form: damps the relative pair motion that grows the
-                        // hourglass error, in proportion to that error (≥ 5 %).
-                        let delta = gamma.dot(&dxc);
-                        if vr * delta < 0.0 {
-                            let err = (gamma.norm_squared() * inv_r0sq).sqrt().max(0.05);
-                            let mag = pp.hourglass * err * c0 * mu * inv_rho0;
-                            // damage degrades it on separating pairs only (as the stress:
-                            // compression kept, tension and shear degraded)
-                            let sd = if vr < 0.0 { 1.0 } else { scale_dmg };
-                            f_hg += (sd * mi * mj * mag * (-dw_q) * inv_r) * dxc;
-                        }
-                    } else {
-                        // delta · r: the error projected on the pair
-                        let delta_r = gamma.dot(&dxc);
-                        // damage degrades it on pairs longer than the affine map only
-                        let sd = if delta_r > 0.0 { 1.0 } else { scale_dmg };
-                        let khg = sd * hg_i * vol0j * w_q * inv_r0sq;
-                        f_hg -= (khg * delta_r * inv_r * inv_r) * dxc;
-                    }
-                    // Monaghan artificial viscosity on approaching pairs.
-                    if vr < 0.0 {
-                        let pi = (-q1c0 * mu + pp.q2 * mu * mu) * inv_rho0;
-                        f_v -= (mi * mj * pi * (-dw_q) * inv_r) * dxc;
-                    }
-                    // powers of the pair: f_ij · v_i + f_ji · v_j = f_ij · (v_i − v_j)
-                    out.hourglass_power -= f_hg.dot(&dv);
-                    out.viscous_power -= f_v.dot(&dv);
-                    let f = f_hg + f_v;
-                    // SAFETY: as above.
-                    unsafe {
-                        *pf_s.at(q) = PairSlot {
-                            force: f,
-                            stretch_sq,
-                        };
-                        *pf_s.at(back) = PairSlot {
-                            force: -f,
-                            stretch_sq,
-                        };
-                    }
-                }
+            if wide {
+                // SAFETY: the CPU has the features (`wide_kernels`); the chunk's own
+                // preconditions are the pass's.
+                unsafe { force_chunk_wide::<PLAST, DMG>(&ctx, range) }
+            } else {
+                // SAFETY: the pass's preconditions.
+                unsafe { force_chunk::<PLAST, DMG>(&ctx, range) }
             }
-            out
         })
         .collect();
     let mut total = ForceSums::default();
@@ -813,62 +1095,17 @@ fn force_pass_impl<const PLAST: bool, const DMG: bool>(
     }
     // Pass 2: per particle, the sum of its pair slots and its stable step.
     let pair: &[PairSlot] = pair;
-    let floor = pp.dt_floor;
-    type ChunkStep = ((f64, usize), Vec<(u32, f64)>);
+    let wide = wide_kernels();
     let steps: Vec<ChunkStep> = f_other
         .par_chunks_mut(CHUNK)
         .enumerate()
         .map(|(c, out)| {
-            let mut best = (f64::INFINITY, 0);
-            let mut rescale = Vec::new();
-            for (k, f) in out.iter_mut().enumerate() {
-                let i = c * CHUNK + k;
-                if p.eroded[i] {
-                    // a free point mass (no pairs, no contact) neither limits the step with
-                    // its frozen det F nor gets scaled mass
-                    *f = V3::zeros();
-                    continue;
-                }
-                let mut sum = V3::zeros();
-                let mut stretch_sq = f64::INFINITY;
-                for slot in &pair[nb.range(i)] {
-                    sum += slot.force;
-                    stretch_sq = stretch_sq.min(slot.stretch_sq);
-                }
-                *f = sum;
-                let bp = &bodies[p.body[i] as usize];
-                let c0 = bp.wave_speed;
-                let j_det = p.def_grad[i].determinant();
-                let c = c0 * (1.0f64).max(1.0 / j_det.max(J_MIN));
-                let lam = if stretch_sq.is_finite() {
-                    stretch_sq.sqrt().min(1.0)
-                } else {
-                    1.0
-                };
-                let reach = pp.cfl * p.spacing * lam;
-                let speed = p.v[i].norm();
-                let mut dt_i = reach / (c + speed);
-                if floor > 0.0 && p.inv_mass[i] > 0.0 {
-                    // A mass m = s m0 lowers the wave speed to c/√s: the step of the
-                    // scaled particle is reach/(c/√s + |v|); below the floor, the mass that
-                    // restores it (impossible when advection alone exceeds the floor).
-                    let m0 = p.vol0[i] * bp.material.density;
-                    let s = p.mass[i] / m0;
-                    dt_i = reach / (c / s.sqrt() + speed);
-                    let room = reach / floor - speed;
-                    if dt_i < floor && room > 0.0 && s < MAX_MASS_SCALE {
-                        // at most MAX_MASS_SCALE × the particle's own mass (the step then
-                        // stays below the floor)
-                        let s_new = (c / room).powi(2).min(MAX_MASS_SCALE);
-                        rescale.push((i as u32, m0 * s_new));
-                        dt_i = reach / (c / s_new.sqrt() + speed);
-                    }
-                }
-                if dt_i < best.0 {
-                    best = (dt_i, i);
-                }
+            if wide {
+                // SAFETY: the CPU has the features (`wide_kernels`).
+                unsafe { step_chunk_wide(p, nb, bodies, pp, pair, c, out) }
+            } else {
+                step_chunk(p, nb, bodies, pp, pair, c, out)
             }
-            (best, rescale)
         })
         .collect();
     total.dt_limit = f64::INFINITY;
