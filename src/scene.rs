@@ -293,7 +293,9 @@ impl Default for AdhesionSpec {
 pub enum Accuracy {
     /// Coarse and fast: parameter sweeps that only need the outcome.
     Draft,
-    /// The default trade-off: design studies.
+    /// The default trade-off: design studies. Courant number 0.45: the study's runs at 0.15,
+    /// 0.3 and 0.45 differ by < 0.5 % in every output at resolutions 12 and 16, so the larger
+    /// step buys the same answer in two thirds of the time.
     Standard,
     /// Validation runs.
     Fine,
@@ -307,7 +309,7 @@ impl Accuracy {
     pub fn numerics(self) -> (u32, f64) {
         match self {
             Accuracy::Draft => (8, 0.5),
-            Accuracy::Standard => (16, 0.3),
+            Accuracy::Standard => (16, 0.45),
             Accuracy::Fine => (24, 0.3),
         }
     }

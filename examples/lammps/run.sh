@@ -67,27 +67,34 @@ lammps_us() {
         -var res "$res" -var nsteps "$steps" 2>/dev/null |
         awk '/^Loop time of/ {t = $4; n = $9; a = $12} END {printf "%.4f\n", 1e6 * t / (n * a)}'
 }
-echo "res $res, $steps timed steps, fastest of $repeat runs (µs per particle-step)"
+
 cs_us() {
-    "$cs" bench --case lammps --set numerics.resolution="$res" --steps "$steps" --threads "$1" \
+    "$cs" bench --case lammps --set numerics.resolution="$res" --steps "$steps" --threads "$1" --repeat 1 \
         --json 2>/dev/null | python3 -c 'import json, sys; print(json.load(sys.stdin)["us_per_particle_step"])'
 }
-# the four timings take turns, so that a slower spell of the machine does not fall on one only
-l1=inf l2=inf c1=inf c2=inf
-min() { python3 -c "import sys; print(min(float(sys.argv[1]), float(sys.argv[2])))" "$1" "$2"; }
+# one timing of the same steps each (coldspray: --repeat 1, as LAMMPS runs them once)
+# the four timings take turns, so that a slower spell of the machine does not fall on one only;
+# the ratios are taken within each round (the machine's speed drifts between rounds)
+rounds=()
 for k in $(seq "$repeat"); do
-    l1=$(min "$l1" "$(lammps_us 1)")
-    l2=$(min "$l2" "$(lammps_us 2)")
-    c1=$(min "$c1" "$(cs_us 1)")
-    c2=$(min "$c2" "$(cs_us 2)")
-    echo "round $k of $repeat: LAMMPS $l1 / $l2, coldspray $c1 / $c2" >&2
+    row="$(lammps_us 1) $(lammps_us 2) $(cs_us 1) $(cs_us 2)"
+    echo "round $k of $repeat: LAMMPS 1 / 2, coldspray 1 / 2 = $row" >&2
+    rounds+=("$row")
 done
-python3 - "$l1" "$l2" "$c1" "$c2" <<'PY'
-import sys
-l1, l2, c1, c2 = map(float, sys.argv[1:])
-print(f"| code | 1 | 2 | speed-up |")
-print(f"|---|---|---|---|")
-print(f"| LAMMPS MACHDYN smd/tlsph (MPI ranks) | {l1:.2f} | {l2:.2f} | {l1 / l2:.2f}x |")
-print(f"| coldspray (threads) | {c1:.2f} | {c2:.2f} | {c1 / c2:.2f}x |")
-print(f"coldspray is {l2 / c2:.2f}x faster than LAMMPS on 2 (issue 5's bound, 0.5 against LAMMPS' 2.0-2.3: 4.0-4.6x)")
+python3 - "$res" "$steps" "${rounds[@]}" <<'PY'
+import statistics, sys
+res, steps = sys.argv[1], sys.argv[2]
+rows = [tuple(map(float, r.split())) for r in sys.argv[3:]]
+print(f"lammps case, resolution {res}, {steps} timed steps, {len(rows)} rounds; µs per particle-step")
+print("| round | LAMMPS 1 rank | LAMMPS 2 ranks | coldspray 1 thread | coldspray 2 threads | ratio at 1 | ratio at 2 |")
+print("|---|---|---|---|---|---|---|")
+for k, (l1, l2, c1, c2) in enumerate(rows, 1):
+    print(f"| {k} | {l1:.2f} | {l2:.2f} | {c1:.2f} | {c2:.2f} | {l1 / c1:.2f}x | {l2 / c2:.2f}x |")
+r1 = [l1 / c1 for l1, _, c1, _ in rows]
+r2 = [l2 / c2 for _, l2, _, c2 in rows]
+print(f"coldspray over LAMMPS: {min(r1):.2f}-{max(r1):.2f}x on 1 (median {statistics.median(r1):.2f}), "
+      f"{min(r2):.2f}-{max(r2):.2f}x on 2 (median {statistics.median(r2):.2f}); "
+      "issue 5's bound, 0.5 against LAMMPS' 2.0-2.3 on 2, is 4.0-4.6x")
+print("speed-up 1 -> 2: LAMMPS " + ", ".join(f"{l1 / l2:.2f}" for l1, l2, _, _ in rows)
+      + "; coldspray " + ", ".join(f"{c1 / c2:.2f}" for _, _, c1, c2 in rows))
 PY
