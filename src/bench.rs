@@ -342,6 +342,8 @@ pub struct ScalingPoint {
     pub particles: usize,
     /// Steps of the full impact.
     pub steps: u64,
+    /// Simulated time at which the impact was decided (or the end time), s.
+    pub time: f64,
     /// Wall time of the full impact, s.
     pub wall_time: f64,
     /// Outcome.
@@ -360,6 +362,7 @@ pub fn scaling(scene: &Scene, resolutions: &[u32]) -> Result<Vec<ScalingPoint>, 
                 resolution: r,
                 particles: o.particles,
                 steps: o.steps,
+                time: o.time,
                 wall_time: o.wall_time,
                 outcome: o.outcome.as_str().to_string(),
             })
@@ -635,8 +638,13 @@ impl BenchReport {
             s.push_str("  resolution  particles   steps  wall time (s)  outcome\n");
             for p in &self.scaling {
                 s.push_str(&format!(
-                    "  {:>10}  {:>9}  {:>6}  {:>13.3}  {}\n",
-                    p.resolution, p.particles, p.steps, p.wall_time, p.outcome
+                    "  {:>10}  {:>9}  {:>6}  {:>13.3}  {} at {:.2} ns\n",
+                    p.resolution,
+                    p.particles,
+                    p.steps,
+                    p.wall_time,
+                    p.outcome,
+                    p.time * 1e9
                 ));
             }
             match self.scaling_exponent {

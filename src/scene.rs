@@ -293,9 +293,11 @@ impl Default for AdhesionSpec {
 pub enum Accuracy {
     /// Coarse and fast: parameter sweeps that only need the outcome.
     Draft,
-    /// The default trade-off: design studies. Courant number 0.45: the study's runs at 0.15,
-    /// 0.3 and 0.45 differ by < 0.5 % in every output at resolutions 12 and 16, so the larger
-    /// step buys the same answer in two thirds of the time.
+    /// The default trade-off: design studies. Courant number 0.45: in the study's runs at
+    /// 0.15, 0.3 and 0.45 (resolutions 12 and 16) the rebound velocity, flattening, plastic
+    /// strain and contact time differ by < 0.25 % (the averaged peak contact force by 1–2 %
+    /// from 0.3 to 0.45), so the larger step buys nearly the same answer in two thirds of the
+    /// steps.
     Standard,
     /// Validation runs.
     Fine,

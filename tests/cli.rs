@@ -253,11 +253,41 @@ fn impact_reports_fragmentation_and_erosion_causes() {
 /// The passes' AVX2 + FMA build (chosen at run time on CPUs that have both) and the baseline
 /// x86-64 build (`COLDSPRAY_KERNELS=generic`) do the same arithmetic in the same order: every
 /// output of an impact agrees to the last bit, for the kernel variants of the default scene
-/// (plasticity, strain rate, heating, adhesion) and of a damaging one (Johnson-Cook damage at
-/// 900 m/s, erosion). On a CPU without the features both runs take the baseline build and the
-/// test still holds.
+/// (plasticity, strain rate, heating, adhesion), of a damaging one (Johnson-Cook damage at
+/// 900 m/s, with erosion), with selective mass scaling (the step pass's rescale branch) and with
+/// the viscous hourglass form on plastic pairs. The bench reports which build ran: the baseline
+/// when asked for, the wide one whenever this CPU has the features (so on such a CPU the two
+/// runs compared really take different code).
 #[test]
 fn wide_and_generic_kernels_agree_to_the_bit() {
+    let kernels = |env: &str| {
+        let out = coldspray()
+            .args(["bench", "--steps", "1", "--repeat", "1", "--json"])
+            .args(["--set", "numerics.resolution=4"])
+            .env("COLDSPRAY_KERNELS", env)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        v["kernels"].as_str().unwrap().to_string()
+    };
+    assert_eq!(kernels("generic"), "baseline");
+    #[cfg(target_arch = "x86_64")]
+    let has_wide = is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma");
+    #[cfg(not(target_arch = "x86_64"))]
+    let has_wide = false;
+    assert_eq!(
+        kernels("auto"),
+        if has_wide {
+            "x86-64 AVX2+FMA"
+        } else {
+            "baseline"
+        }
+    );
     let run = |kernels: &str, extra: &[&str]| {
         let mut args = vec!["impact", "--set", "numerics.resolution=6", "--json"];
         for e in extra {
@@ -275,14 +305,27 @@ fn wide_and_generic_kernels_agree_to_the_bit() {
         );
         let mut v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
         v.as_object_mut().unwrap().remove("wall_time");
-        v.to_string()
+        v
     };
     for extra in [
         &[][..],
         &["effects.damage=true", "particle.velocity=900"][..],
+        &["numerics.mass_scaling=0.5"][..],
+        &["numerics.hourglass_plastic=viscous"][..],
     ] {
         let wide = run("auto", extra);
         let generic = run("generic", extra);
-        assert_eq!(wide, generic, "scene overrides {extra:?}");
+        assert_eq!(
+            wide.to_string(),
+            generic.to_string(),
+            "scene overrides {extra:?}"
+        );
+        // each variant really takes the branch it is here for
+        if extra.contains(&"effects.damage=true") {
+            assert!(wide["eroded_particles"].as_u64().unwrap() > 0);
+        }
+        if extra.contains(&"numerics.mass_scaling=0.5") {
+            assert!(wide["added_mass"].as_f64().unwrap() > 0.0);
+        }
     }
 }

@@ -209,7 +209,8 @@ unsafe fn get<T: Copy>(s: &[T], i: usize) -> T {
 /// (detected at run time, so one binary runs everywhere), unless the environment variable
 /// `COLDSPRAY_KERNELS=generic` asks for the baseline x86-64 build. Both builds do the same
 /// arithmetic in the same order and give bit-identical results (test
-/// `wide_and_generic_kernels_agree_to_the_bit`); the wide one saves ≈ 10–20 % of a step.
+/// `wide_and_generic_kernels_agree_to_the_bit`); the wide one needs ≈ 13 % fewer instructions
+/// per step (the three-operand AVX forms save register copies).
 pub fn wide_kernels() -> bool {
     static WIDE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
     *WIDE.get_or_init(|| {
@@ -342,7 +343,7 @@ struct StressCtx<'a> {
 /// never contracts a · b + c into an FMA on its own).
 ///
 /// # Safety
-/// The CPU supports AVX2 and FMA ([`wide_kernels`]).
+/// The CPU supports AVX2 and FMA ([`wide_kernels`]), and [`stress_chunk`]'s conditions.
 #[cfg_attr(target_arch = "x86_64", target_feature(enable = "avx2,fma"))]
 unsafe fn stress_chunk_wide<
     const PLAST: bool,
@@ -353,12 +354,19 @@ unsafe fn stress_chunk_wide<
     ctx: &StressCtx,
     range: std::ops::Range<usize>,
 ) -> StressSums {
-    stress_chunk::<PLAST, RATE, THERM, DMG>(ctx, range)
+    // SAFETY: the caller's.
+    unsafe { stress_chunk::<PLAST, RATE, THERM, DMG>(ctx, range) }
 }
 
 /// The stress pass over one chunk of particles.
+///
+/// # Safety
+/// The stress pass's: a checked neighbour table, particle arrays of the particle count (checked
+/// by [`stress_pass`]), the effect state of every effect compiled in; `range` is one chunk's,
+/// and no other chunk runs over it at the same time (the slots of `ctx` are written for the
+/// particles of `range` only).
 #[inline(always)]
-fn stress_chunk<const PLAST: bool, const RATE: bool, const THERM: bool, const DMG: bool>(
+unsafe fn stress_chunk<const PLAST: bool, const RATE: bool, const THERM: bool, const DMG: bool>(
     ctx: &StressCtx,
     range: std::ops::Range<usize>,
 ) -> StressSums {
@@ -615,7 +623,8 @@ fn stress_pass_impl<const PLAST: bool, const RATE: bool, const THERM: bool, cons
                 // preconditions are the pass's.
                 unsafe { stress_chunk_wide::<PLAST, RATE, THERM, DMG>(&ctx, range) }
             } else {
-                stress_chunk::<PLAST, RATE, THERM, DMG>(&ctx, range)
+                // SAFETY: the pass's preconditions; the chunks' ranges are disjoint.
+                unsafe { stress_chunk::<PLAST, RATE, THERM, DMG>(&ctx, range) }
             }
         })
         .collect();
