@@ -260,11 +260,11 @@ fn impact_reports_fragmentation_and_erosion_causes() {
 /// runs compared really take different code).
 #[test]
 fn wide_and_generic_kernels_agree_to_the_bit() {
-    let kernels = |env: &str| {
+    // the JSON a successful run prints with COLDSPRAY_KERNELS=`kernels`
+    let json = |kernels: &str, args: &[&str]| -> serde_json::Value {
         let out = coldspray()
-            .args(["bench", "--steps", "1", "--repeat", "1", "--json"])
-            .args(["--set", "numerics.resolution=4"])
-            .env("COLDSPRAY_KERNELS", env)
+            .args(args)
+            .env("COLDSPRAY_KERNELS", kernels)
             .output()
             .unwrap();
         assert!(
@@ -272,8 +272,20 @@ fn wide_and_generic_kernels_agree_to_the_bit() {
             "{}",
             String::from_utf8_lossy(&out.stderr)
         );
-        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-        v["kernels"].as_str().unwrap().to_string()
+        serde_json::from_slice(&out.stdout).unwrap()
+    };
+    let kernels = |env: &str| {
+        let args = [
+            "bench",
+            "--steps",
+            "1",
+            "--repeat",
+            "1",
+            "--json",
+            "--set",
+            "numerics.resolution=4",
+        ];
+        json(env, &args)["kernels"].as_str().unwrap().to_string()
     };
     assert_eq!(kernels("generic"), "baseline");
     #[cfg(target_arch = "x86_64")]
@@ -293,17 +305,7 @@ fn wide_and_generic_kernels_agree_to_the_bit() {
         for e in extra {
             args.extend(["--set", e]);
         }
-        let out = coldspray()
-            .args(&args)
-            .env("COLDSPRAY_KERNELS", kernels)
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        let mut v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        let mut v = json(kernels, &args);
         v.as_object_mut().unwrap().remove("wall_time");
         v
     };

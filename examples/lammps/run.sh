@@ -50,8 +50,10 @@ if [ "$mode" = scaling ]; then
             -var res "$r" -var t_end "$t_end" "${eos_var[@]}" >"$log.$r" 2>>"$log"; then
             row=$(awk '/^Loop time of/ {t += $4; n += $9; a = $12} END {if (n > 0) print n, a, t}' "$log.$r")
             [ -n "$row" ] || fail "no LAMMPS timing at resolution $r"
-            echo "LAMMPS res $r to $t_end s: steps, atoms, wall s = $row" >&2
-            rows+=("$r $row")
+            # particles LAMMPS deleted because det F left its stable range
+            deleted=$(grep -c '^deleting particle' "$log.$r" || true)
+            echo "LAMMPS res $r to $t_end s: steps, atoms, wall s = $row; $deleted deleted" >&2
+            rows+=("$r $row $deleted")
         else
             # a run that LAMMPS aborts is reported, not timed
             echo "LAMMPS res $r FAILED: $(grep -c '^deleting particle' "$log.$r") particles deleted" \
@@ -71,16 +73,16 @@ def fit(x, y):
     mx, my = sum(lx) / len(lx), sum(ly) / len(ly)
     return sum((a - mx) * (b - my) for a, b in zip(lx, ly)) / sum((a - mx) ** 2 for a in lx)
 end = {p["resolution"]: p["time"] for p in cs}
-print("| code | res | particles | simulated, ns | steps | wall time, s (2 ranks / threads) |")
-print("|---|---|---|---|---|---|")
-for r, n, a, t in lm:
-    print(f"| LAMMPS MACHDYN | {int(r)} | {int(a)} | {end[int(r)] * 1e9:.1f} | {int(n)} | {t:.1f} |")
+print("| code | res | particles | simulated, ns | steps | wall time, s (2 ranks / threads) | particles deleted |")
+print("|---|---|---|---|---|---|---|")
+for r, n, a, t, dl in lm:
+    print(f"| LAMMPS MACHDYN | {int(r)} | {int(a)} | {end[int(r)] * 1e9:.1f} | {int(n)} | {t:.1f} | {int(dl)} |")
 for p in cs:
-    print(f"| coldspray | {p['resolution']} | {p['particles']} | {p['time'] * 1e9:.1f} | {p['steps']} | {p['wall_time']:.1f} |")
+    print(f"| coldspray | {p['resolution']} | {p['particles']} | {p['time'] * 1e9:.1f} | {p['steps']} | {p['wall_time']:.1f} | — |")
 for r in failed:
-    print(f"| LAMMPS MACHDYN | {r} | — | {end[r] * 1e9:.1f} | failed (see run.sh's stderr) | — |")
+    print(f"| LAMMPS MACHDYN | {r} | — | {end[r] * 1e9:.1f} | failed (see run.sh's stderr) | — | — |")
 for name, pts in (("LAMMPS" + (f" (resolutions {sorted(done)} only)" if failed else ""),
-                   [(a, n, t) for _, n, a, t in lm]),
+                   [(a, n, t) for _, n, a, t, _ in lm]),
                   ("coldspray", [(p["particles"], p["steps"], p["wall_time"]) for p in cs])):
     n = [p[0] for p in pts]
     print(f"{name}: particle-steps ∝ N^{fit(n, [p[0] * p[1] for p in pts]):.2f}, "

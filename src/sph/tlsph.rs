@@ -579,37 +579,22 @@ fn stress_pass_impl<const PLAST: bool, const RATE: bool, const THERM: bool, cons
     dt: f64,
 ) -> StressSums {
     let n = p.len();
-    let dx = p.spacing;
-    let x = &p.x;
-    let vol0 = &p.vol0;
-    let body = &p.body;
-    let p_eroded = &p.eroded;
-    let f_s = Slots::new(&mut p.def_grad);
-    let s_s = Slots::new(&mut p.dev_stress);
-    let pr_s = Slots::new(&mut p.pressure);
-    let pk_s = Slots::new(&mut p.pk1);
-    let b_s = Slots::new(&mut p.pk1_kinv_t);
-    let r_s = Slots::new(radii);
-    let ep_s = Slots::opt(&mut p.effects.plastic_strain);
-    let er_s = Slots::opt(&mut p.effects.plastic_rate);
-    let t_s = Slots::opt(&mut p.effects.temperature);
-    let d_s = Slots::opt(&mut p.effects.damage);
     let ctx = StressCtx {
-        dx,
-        x,
-        vol0,
-        body,
-        p_eroded,
-        f_s,
-        s_s,
-        pr_s,
-        pk_s,
-        b_s,
-        r_s,
-        ep_s,
-        er_s,
-        t_s,
-        d_s,
+        dx: p.spacing,
+        x: &p.x,
+        vol0: &p.vol0,
+        body: &p.body,
+        p_eroded: &p.eroded,
+        f_s: Slots::new(&mut p.def_grad),
+        s_s: Slots::new(&mut p.dev_stress),
+        pr_s: Slots::new(&mut p.pressure),
+        pk_s: Slots::new(&mut p.pk1),
+        b_s: Slots::new(&mut p.pk1_kinv_t),
+        r_s: Slots::new(radii),
+        ep_s: Slots::opt(&mut p.effects.plastic_strain),
+        er_s: Slots::opt(&mut p.effects.plastic_rate),
+        t_s: Slots::opt(&mut p.effects.temperature),
+        d_s: Slots::opt(&mut p.effects.damage),
         nb,
         bodies,
         pp,
@@ -746,10 +731,6 @@ struct ForceCtx<'a> {
     pp: &'a PassParams,
     fi_s: Slots<V3>,
     pf_s: Slots<PairSlot>,
-    dmg: Option<&'a [f64]>,
-    eps_p: Option<&'a [f64]>,
-    h: f64,
-    h2: f64,
 }
 
 /// [`force_chunk`] compiled for AVX2 + FMA (bit-identical results, see [`wide_kernels`]).
@@ -783,11 +764,11 @@ unsafe fn force_chunk<const PLAST: bool, const DMG: bool>(
         pp,
         fi_s,
         pf_s,
-        dmg,
-        eps_p,
-        h,
-        h2,
     } = *ctx;
+    let dmg = p.effects.damage.as_deref();
+    let eps_p = p.effects.plastic_strain.as_deref();
+    let h = pp.h;
+    let h2 = 0.01 * h * h;
     let mut out = ForceSums::default();
     for i in range {
         let list = nb.range(i);
@@ -1064,12 +1045,6 @@ fn force_pass_impl<const PLAST: bool, const DMG: bool>(
         pair.clear();
         pair.resize(m, PairSlot::default());
     }
-    let fi_s = Slots::new(f_int);
-    let pf_s = Slots::new(pair);
-    let dmg = p.effects.damage.as_deref();
-    let eps_p = p.effects.plastic_strain.as_deref();
-    let h = pp.h;
-    let h2 = 0.01 * h * h;
     // Pass 1: internal force of every particle (all its pairs) and the pair terms of the pairs
     // it owns (j > i: a suffix of its sorted list), written to both slots of each pair.
     let ctx = ForceCtx {
@@ -1077,12 +1052,8 @@ fn force_pass_impl<const PLAST: bool, const DMG: bool>(
         nb,
         bodies,
         pp,
-        fi_s,
-        pf_s,
-        dmg,
-        eps_p,
-        h,
-        h2,
+        fi_s: Slots::new(f_int),
+        pf_s: Slots::new(pair),
     };
     let wide = wide_kernels();
     let parts: Vec<ForceSums> = chunks(n)
@@ -1104,7 +1075,6 @@ fn force_pass_impl<const PLAST: bool, const DMG: bool>(
     }
     // Pass 2: per particle, the sum of its pair slots and its stable step.
     let pair: &[PairSlot] = pair;
-    let wide = wide_kernels();
     let steps: Vec<ChunkStep> = f_other
         .par_chunks_mut(CHUNK)
         .enumerate()
