@@ -700,7 +700,7 @@ fn update_damage(d: f64, model: DamageModel, mat: &Material, s: DamageInput) -> 
 ///
 /// # Safety
 /// `nb.check_table(p.len())` holds: the pair loops index without bounds checks and write the
-/// reverse slots through raw pointers. (The per-particle array lengths are checked here.)
+/// pair slots through raw pointers. (The per-particle array lengths are checked here.)
 #[allow(clippy::too_many_arguments)]
 pub unsafe fn force_pass(
     k: Kernel,
@@ -800,10 +800,9 @@ unsafe fn force_chunk<const PLAST: bool, const DMG: bool>(
         for q in own..list.end {
             // SAFETY: q is a pair slot and j a particle (the precondition; the array
             // lengths are checked above).
-            let (j, back, w_q, dw_q, inv_r0sq) = unsafe {
+            let (j, w_q, dw_q, inv_r0sq) = unsafe {
                 (
                     get(&nb.index, q) as usize,
-                    get(&nb.rev, q) as usize,
                     get(&nb.w, q),
                     get(&nb.dw, q),
                     get(&nb.inv_r0sq, q),
@@ -825,12 +824,9 @@ unsafe fn force_chunk<const PLAST: bool, const DMG: bool>(
             if w_q == 0.0 || r_sq <= 1e-18 * p.spacing * p.spacing {
                 // detached by erosion, or coincident particles (no pair direction,
                 // only after failure): no force, no step limit
-                // SAFETY: the two slots of pair (i, j), i < j, are written by i's
+                // SAFETY: the owner slot of pair (i, j), i < j, is written by i's
                 // chunk only (see the function docs).
-                unsafe {
-                    *pf_s.at(q) = PairSlot::default();
-                    *pf_s.at(back) = PairSlot::default();
-                }
+                unsafe { *pf_s.at(q) = PairSlot::default() };
                 continue;
             }
             let broken = DMG && (di >= 1.0 || dmg.map_or(0.0, |d| d[j]) >= 1.0);
@@ -899,12 +895,8 @@ unsafe fn force_chunk<const PLAST: bool, const DMG: bool>(
                 *pf_s.at(q) = PairSlot {
                     force: f,
                     stretch_sq,
-                };
-                *pf_s.at(back) = PairSlot {
-                    force: -f,
-                    stretch_sq,
-                };
-            }
+                }
+            };
         }
     }
     out
@@ -955,7 +947,15 @@ fn step_chunk(
         }
         let mut sum = V3::zeros();
         let mut stretch_sq = f64::INFINITY;
-        for slot in &pair[nb.range(i)] {
+        let list = nb.range(i);
+        let own = list.start + nb.index[list.clone()].partition_point(|&j| j as usize <= i);
+        // pairs with j < i: the owner j's slot holds f_ji = −f_ij (the reverse slot)
+        for &back in &nb.rev[list.start..own] {
+            let slot = &pair[back as usize];
+            sum += -slot.force;
+            stretch_sq = stretch_sq.min(slot.stretch_sq);
+        }
+        for slot in &pair[own..list.end] {
             sum += slot.force;
             stretch_sq = stretch_sq.min(slot.stretch_sq);
         }
@@ -1007,10 +1007,13 @@ pub const HG_PLASTIC_STRAIN: f64 = 1e-3;
 /// body share the material, and every factor (masses, volumes, kernel values, the hourglass
 /// error γ_ij = ½(F_i + F_j)(X_j − X_i) − (x_j − x_i) = −γ_ji, the damage scale) is symmetric.
 /// So each pair is evaluated once, by its lower-index particle, which writes f_ij into its own
-/// slot and −f_ij into the reverse slot (`Neighbors::rev`, in the other particle's range; no
-/// other pair writes there); a second pass sums the slots per particle. The internal force
-/// and the time-step limit stay per particle. Linear momentum of the pair forces is conserved
-/// exactly (the two slots are negatives of one value).
+/// slot only (no other pair writes there); a second pass sums per particle its own slots and,
+/// for the pairs it does not own, the negated slot of the owner (`Neighbors::rev`, in the
+/// other particle's range) — in slot order, the sum the particle's range would give if the
+/// reverse slots held −f_ij (which the pass wrote until it was found that the scattered
+/// writes cost more than the reads through `rev`). The internal force and the time-step limit
+/// stay per particle. Linear momentum of the pair forces is conserved exactly (the two
+/// particles get one value and its negative).
 fn force_pass_impl<const PLAST: bool, const DMG: bool>(
     p: &Particles,
     nb: &Neighbors,
@@ -1046,7 +1049,7 @@ fn force_pass_impl<const PLAST: bool, const DMG: bool>(
         pair.resize(m, PairSlot::default());
     }
     // Pass 1: internal force of every particle (all its pairs) and the pair terms of the pairs
-    // it owns (j > i: a suffix of its sorted list), written to both slots of each pair.
+    // it owns (j > i: a suffix of its sorted list), written to the owner's slot.
     let ctx = ForceCtx {
         p,
         nb,
