@@ -316,6 +316,12 @@ impl Solver {
         for s in &mut sites {
             s.z += lift;
         }
+        // memory order along a Z-curve, each body on its own (the projectile stays first)
+        let order = lattice::locality_order(&sites, dx);
+        let mut sites: Vec<V3> = order.iter().map(|&i| sites[i]).collect();
+        if !shell.is_empty() {
+            shell = order.iter().map(|&i| shell[i]).collect();
+        }
         let n_projectile = sites.len();
         let mut body = vec![0u8; n_projectile];
         let mut bodies = vec![BodyParams::new(pmat.clone(), scene.particle.temperature)];
@@ -337,6 +343,10 @@ impl Solver {
             e_star_inv += (1.0 - smat.poisson_ratio.powi(2)) / smat.youngs_modulus;
             let (w, depth) = scene.substrate_size();
             let block = lattice::block(w, depth, dx);
+            let block: Vec<V3> = lattice::locality_order(&block, dx)
+                .into_iter()
+                .map(|i| block[i])
+                .collect();
             body.extend(std::iter::repeat_n(1u8, block.len()));
             sites.extend(block);
             bodies.push(BodyParams::new(smat, scene.substrate.temperature));

@@ -89,6 +89,38 @@ pub fn block(w: f64, depth: f64, dx: f64) -> Vec<V3> {
     out
 }
 
+/// A memory order for lattice sites: the permutation that sorts them along a Morton
+/// (Z-order) curve of their lattice cells, so that particles close in space are close in
+/// memory. In row order (x fastest, then y, then z) a particle's ≈ 28 neighbours reach two
+/// whole z-layers either side of it, and the data a pass gathers from them spans ≈ 4 layers
+/// (≈ 0.5 MiB at 7824 particles) — more than stays in a core's L2 cache beside the pair data
+/// streaming through; along the Z-curve most neighbours lie in the same or an adjacent block
+/// of 4³–8³ cells. Sites are binned to cells of `dx` (m) from their smallest coordinates
+/// (sites moved by less than dx, like a conformed shell, keep their lattice cell or the one
+/// beside it); equal keys keep their given order.
+pub fn locality_order(sites: &[V3], dx: f64) -> Vec<usize> {
+    let lo = sites.iter().fold(V3::repeat(f64::INFINITY), |a, p| a.inf(p));
+    // spread the low 21 bits of v to every third bit
+    fn spread(v: u64) -> u64 {
+        let mut x = v & 0x1f_ffff;
+        x = (x | (x << 32)) & 0x1f_0000_0000_ffff;
+        x = (x | (x << 16)) & 0x1f_0000_ff00_00ff;
+        x = (x | (x << 8)) & 0x100f_00f0_0f00_f00f;
+        x = (x | (x << 4)) & 0x10c3_0c30_c30c_30c3;
+        x = (x | (x << 2)) & 0x1249_2492_4924_9249;
+        x
+    }
+    let key = |p: &V3| {
+        let c = (p - lo) / dx;
+        let cell = |t: f64| t.round().max(0.0) as u64;
+        spread(cell(c.x)) | (spread(cell(c.y)) << 1) | (spread(cell(c.z)) << 2)
+    };
+    let keys: Vec<u64> = sites.iter().map(key).collect();
+    let mut order: Vec<usize> = (0..sites.len()).collect();
+    order.sort_by_key(|&i| keys[i]);
+    order
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -101,5 +133,42 @@ mod tests {
         let n = sphere(d, dx).len() as f64;
         let v = std::f64::consts::PI / 6.0;
         assert!(((n * dx * dx * dx) - v).abs() / v < 0.03);
+    }
+    /// The Z-order is a permutation, puts the 8 sites of a 2×2×2 cell block next to each other,
+    /// and keeps most neighbours of a block's sites closer in memory than row order does.
+    #[test]
+    fn locality_order_is_a_permutation_of_blocks() {
+        let dx = 1.0;
+        let sites = block(8.0, 8.0, dx);
+        let order = locality_order(&sites, dx);
+        let mut seen = order.clone();
+        seen.sort_unstable();
+        assert_eq!(seen, (0..sites.len()).collect::<Vec<_>>());
+        // the first 8 sites of the order span one cell in each direction
+        let first: Vec<V3> = order[..8].iter().map(|&i| sites[i]).collect();
+        for a in &first {
+            for b in &first {
+                assert!((a - b).amax() <= 1.0 + 1e-12);
+            }
+        }
+        // mean index distance to the neighbours within 2.2 dx: Z-order below row order
+        let pos: Vec<usize> = {
+            let mut p = vec![0; sites.len()];
+            for (k, &i) in order.iter().enumerate() {
+                p[i] = k;
+            }
+            p
+        };
+        let (mut row, mut z, mut pairs) = (0.0, 0.0, 0.0);
+        for i in 0..sites.len() {
+            for j in 0..sites.len() {
+                if i != j && (sites[i] - sites[j]).norm() < 2.2 * dx {
+                    row += (i as f64 - j as f64).abs();
+                    z += (pos[i] as f64 - pos[j] as f64).abs();
+                    pairs += 1.0;
+                }
+            }
+        }
+        assert!(z / pairs < 0.8 * row / pairs, "z-order {} vs row {}", z / pairs, row / pairs);
     }
 }
