@@ -853,16 +853,12 @@ impl Solver {
                 if p.eroded[j] {
                     continue;
                 }
-                let mut f = M3::zeros();
-                let mut intact = 0;
-                for q in self.neighbors.range(j) {
-                    if self.neighbors.w[q] != 0.0 {
-                        intact += 1;
-                    }
-                    let k = self.neighbors.index[q] as usize;
-                    f += (p.x[k] - p.x[j]) * self.neighbors.grad_corr[q].transpose();
-                }
-                p.def_grad[j] = f;
+                let intact = self
+                    .neighbors
+                    .range(j)
+                    .filter(|&q| self.neighbors.w[q] != 0.0)
+                    .count();
+                p.def_grad[j] = self.neighbors.def_grad(j, &p.x);
                 // P K⁻ᵀ with the re-corrected K (the force pass reads it before the next
                 // stress pass)
                 p.pk1_kinv_t[j] = p.pk1[j] * self.neighbors.kinv_t[j];

@@ -30,10 +30,13 @@ pub struct Neighbors {
     pub start: Vec<u32>,
     /// Neighbour indices.
     pub index: Vec<u32>,
-    /// V0_j K_i⁻ᵀ g_ij per pair (1/m · m³ → m²): F_i = Σ (x_j − x_i) ⊗ `grad_corr`.
-    pub grad_corr: Vec<V3>,
-    /// V0_j g_ij per pair, m².
+    /// V0_j g_ij per pair, m², rounded to single precision: F_i = (Σ (x_j − x_i) ⊗
+    /// `grad_vol`) K_i⁻¹ ([`Neighbors::def_grad`]). Every use (K, the passes, the normals)
+    /// takes these rounded values, so the correction stays exact — F of an affine motion is
+    /// its matrix to round-off — and the passes stream `grad32`, half the bytes.
     pub grad_vol: Vec<V3>,
+    /// `grad_vol` in single precision (the same values), m²: what the passes read.
+    pub grad32: Vec<[f32; 3]>,
     /// W(|X_j − X_i|) per pair, 1/m³.
     pub w: Vec<f64>,
     /// W'(|X_j − X_i|) per pair, 1/m⁴ (≤ 0).
@@ -115,6 +118,7 @@ impl Neighbors {
         }
         let m = index.len();
         let mut grad_vol = vec![V3::zeros(); m];
+        let mut grad32 = vec![[0.0f32; 3]; m];
         let mut w = vec![0.0; m];
         let mut dw = vec![0.0; m];
         let mut inv_r0sq = vec![0.0; m];
@@ -128,23 +132,20 @@ impl Neighbors {
                 let r = d.norm();
                 let wd = kernel.derivative(r);
                 let g = d * (wd / r);
-                grad_vol[p] = g * vol0[j];
+                let gv = g * vol0[j];
+                let g32 = [gv.x as f32, gv.y as f32, gv.z as f32];
+                let gv = V3::new(g32[0] as f64, g32[1] as f64, g32[2] as f64);
+                grad_vol[p] = gv;
+                grad32[p] = g32;
                 w[p] = kernel.value(r);
                 dw[p] = wd;
                 inv_r0sq[p] = 1.0 / d.norm_squared();
-                k += vol0[j] * d * g.transpose();
-                sum_grad_vol[i] += g * vol0[j];
+                k += d * gv.transpose();
+                sum_grad_vol[i] += gv;
             }
             kinv_t[i] = robust_inverse(&k).transpose();
         }
-        let mut grad_corr = vec![V3::zeros(); m];
-        let mut sum_grad_corr = vec![V3::zeros(); n];
-        for i in 0..n {
-            for p in start[i] as usize..start[i + 1] as usize {
-                grad_corr[p] = kinv_t[i] * grad_vol[p];
-            }
-            sum_grad_corr[i] = kinv_t[i] * sum_grad_vol[i];
-        }
+        let sum_grad_corr: Vec<V3> = (0..n).map(|i| kinv_t[i] * sum_grad_vol[i]).collect();
         // Surface particles: on the cubic lattice, a particle is on the boundary when any of
         // its 26 nearest sites (distance ≤ √3 dx) is missing — its kernel support is cut.
         let mut surface = vec![false; n];
@@ -162,8 +163,8 @@ impl Neighbors {
         Neighbors {
             start,
             index,
-            grad_corr,
             grad_vol,
+            grad32,
             w,
             dw,
             inv_r0sq,
@@ -208,9 +209,6 @@ impl Neighbors {
             }
             let kinv_t = robust_inverse(&kmat).transpose();
             self.kinv_t[j] = kinv_t;
-            for q in self.range(j) {
-                self.grad_corr[q] = kinv_t * self.grad_vol[q];
-            }
             self.sum_grad_corr[j] = kinv_t * sum;
         }
     }
@@ -276,10 +274,20 @@ impl Neighbors {
     }
 
     fn zero_pair(&mut self, q: usize) {
-        self.grad_corr[q] = V3::zeros();
         self.grad_vol[q] = V3::zeros();
+        self.grad32[q] = [0.0; 3];
         self.w[q] = 0.0;
         self.dw[q] = 0.0;
+    }
+
+    /// The deformation gradient of particle `i` at positions `x` (m): (Σ_j (x_j − x_i) ⊗ V0_j
+    /// g_ij) K_i⁻¹, the stress pass's formula in the same order.
+    pub fn def_grad(&self, i: usize, x: &[V3]) -> M3 {
+        let mut f = M3::zeros();
+        for q in self.range(i) {
+            f += (x[self.index[q] as usize] - x[i]) * self.grad_vol[q].transpose();
+        }
+        f * self.kinv_t[i].transpose()
     }
 
     /// Mean neighbours per particle.
@@ -315,8 +323,8 @@ impl Neighbors {
             return Err("neighbors.start is not a CSR offset table of the pairs".into());
         }
         let per_pair = [
-            ("neighbors.grad_corr", self.grad_corr.len()),
             ("neighbors.grad_vol", self.grad_vol.len()),
+            ("neighbors.grad32", self.grad32.len()),
             ("neighbors.w", self.w.len()),
             ("neighbors.dw", self.dw.len()),
             ("neighbors.inv_r0sq", self.inv_r0sq.len()),
@@ -458,8 +466,8 @@ mod tests {
         Neighbors {
             start,
             index,
-            grad_corr: vec![V3::zeros(); m],
             grad_vol: vec![V3::zeros(); m],
+            grad32: vec![[0.0; 3]; m],
             w,
             dw: vec![0.0; m],
             inv_r0sq: vec![1.0; m],

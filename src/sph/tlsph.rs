@@ -128,20 +128,51 @@ impl Erosion {
 /// the particle's inertia.
 pub const MAX_MASS_SCALE: f64 = 4.0;
 
-/// What a pair leaves for each of its two particles in the force pass.
+/// What a pair leaves for its other particle in the force pass, in single precision: the
+/// scratch between the pair loop and the summing loop is the pass's largest memory stream
+/// (one slot per pair, written by one loop and read back by the next long after it left the
+/// cache), and halving it is worth more than the digits it drops. The force is rounded once,
+/// to a relative 6e-8 of a correction term (hourglass + viscosity), and both particles apply
+/// the same rounded value with opposite signs, so linear momentum stays exact; the stretch
+/// only picks the time step.
 #[derive(Clone, Copy, Debug)]
 pub struct PairSlot {
-    /// Hourglass + viscous force of the pair on the slot's particle, N.
-    pub force: V3,
+    /// Hourglass + viscous force of the pair on its owner (the other particle: the
+    /// negative), N.
+    pub force: [f32; 3],
     /// (r/r0)² of the pair (∞: the pair does not limit the step).
-    pub stretch_sq: f64,
+    pub stretch_sq: f32,
+}
+
+impl PairSlot {
+    /// The slot of force `f` (N) and squared stretch `stretch_sq`, rounded to single
+    /// precision, and the force as the slot holds it (the value both particles apply).
+    #[inline(always)]
+    fn new(f: V3, stretch_sq: f64) -> (PairSlot, V3) {
+        let force = [f.x as f32, f.y as f32, f.z as f32];
+        let slot = PairSlot {
+            force,
+            stretch_sq: stretch_sq as f32,
+        };
+        (slot, slot.force())
+    }
+
+    /// The force, N.
+    #[inline(always)]
+    pub fn force(&self) -> V3 {
+        V3::new(
+            self.force[0] as f64,
+            self.force[1] as f64,
+            self.force[2] as f64,
+        )
+    }
 }
 
 impl Default for PairSlot {
     fn default() -> Self {
         PairSlot {
-            force: V3::zeros(),
-            stretch_sq: f64::INFINITY,
+            force: [0.0; 3],
+            stretch_sq: f32::INFINITY,
         }
     }
 }
@@ -397,13 +428,16 @@ unsafe fn stress_chunk<const PLAST: bool, const RATE: bool, const THERM: bool, c
         let bp = &bodies[body[i] as usize];
         let mat = &bp.material;
         let xi = x[i];
-        let mut f_new = M3::zeros();
+        let mut f_sum = M3::zeros();
         for q in nb.range(i) {
             // SAFETY: q is a pair slot and j a particle (the table by the precondition,
             // the length of x above).
-            let (xj, g) = unsafe { (get(x, get(&nb.index, q) as usize), get(&nb.grad_corr, q)) };
-            f_new += (xj - xi) * g.transpose();
+            let (xj, g) = unsafe { (get(x, get(&nb.index, q) as usize), get(&nb.grad32, q)) };
+            let g = V3::new(g[0] as f64, g[1] as f64, g[2] as f64);
+            f_sum += (xj - xi) * g.transpose();
         }
+        // as Neighbors::def_grad
+        let f_new = f_sum * nb.kinv_t[i].transpose();
         // SAFETY: slot i belongs to this chunk only.
         let (f_old_ref, s_ref, pr_ref, pk_ref, b_ref, r_ref) = unsafe {
             (
@@ -777,7 +811,8 @@ unsafe fn force_chunk<const PLAST: bool, const DMG: bool>(
             // a detached pair has a zero gradient: nothing to skip
             // SAFETY: q is a pair slot, its index a particle (the precondition; the
             // array lengths are checked above).
-            acc += unsafe { get(&p.pk1_kinv_t, get(&nb.index, q) as usize) * get(&nb.grad_vol, q) };
+            let (a, g) = unsafe { (get(&p.pk1_kinv_t, get(&nb.index, q) as usize), get(&nb.grad32, q)) };
+            acc += a * V3::new(g[0] as f64, g[1] as f64, g[2] as f64);
         }
         // SAFETY: slot i belongs to this chunk only.
         unsafe { *fi_s.at(i) = p.vol0[i] * acc };
@@ -889,14 +924,9 @@ unsafe fn force_chunk<const PLAST: bool, const DMG: bool>(
             // powers of the pair: f_ij · v_i + f_ji · v_j = f_ij · (v_i − v_j)
             out.hourglass_power -= f_hg.dot(&dv);
             out.viscous_power -= f_v.dot(&dv);
-            let f = f_hg + f_v;
+            let (slot, _) = PairSlot::new(f_hg + f_v, stretch_sq);
             // SAFETY: as above.
-            unsafe {
-                *pf_s.at(q) = PairSlot {
-                    force: f,
-                    stretch_sq,
-                }
-            };
+            unsafe { *pf_s.at(q) = slot };
         }
     }
     out
@@ -952,12 +982,12 @@ fn step_chunk(
         // pairs with j < i: the owner j's slot holds f_ji = −f_ij (the reverse slot)
         for &back in &nb.rev[list.start..own] {
             let slot = &pair[back as usize];
-            sum += -slot.force;
-            stretch_sq = stretch_sq.min(slot.stretch_sq);
+            sum -= slot.force();
+            stretch_sq = stretch_sq.min(slot.stretch_sq as f64);
         }
         for slot in &pair[own..list.end] {
-            sum += slot.force;
-            stretch_sq = stretch_sq.min(slot.stretch_sq);
+            sum += slot.force();
+            stretch_sq = stretch_sq.min(slot.stretch_sq as f64);
         }
         *f = sum;
         let bp = &bodies[p.body[i] as usize];
