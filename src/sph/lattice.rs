@@ -99,7 +99,9 @@ pub fn block(w: f64, depth: f64, dx: f64) -> Vec<V3> {
 /// (sites moved by less than dx, like a conformed shell, keep their lattice cell or the one
 /// beside it); equal keys keep their given order.
 pub fn locality_order(sites: &[V3], dx: f64) -> Vec<usize> {
-    let lo = sites.iter().fold(V3::repeat(f64::INFINITY), |a, p| a.inf(p));
+    let lo = sites
+        .iter()
+        .fold(V3::repeat(f64::INFINITY), |a, p| a.inf(p));
     // spread the low 21 bits of v to every third bit
     fn spread(v: u64) -> u64 {
         let mut x = v & 0x1f_ffff;
@@ -135,11 +137,12 @@ mod tests {
         assert!(((n * dx * dx * dx) - v).abs() / v < 0.03);
     }
     /// The Z-order is a permutation, puts the 8 sites of a 2×2×2 cell block next to each other,
-    /// and keeps most neighbours of a block's sites closer in memory than row order does.
+    /// and brings a site's kernel neighbours (within 2.2 dx) closer in memory: on a 16×16×8
+    /// block the median index distance is 240 in row order and 18 along the Z-curve.
     #[test]
     fn locality_order_is_a_permutation_of_blocks() {
         let dx = 1.0;
-        let sites = block(8.0, 8.0, dx);
+        let sites = block(16.0, 8.0, dx);
         let order = locality_order(&sites, dx);
         let mut seen = order.clone();
         seen.sort_unstable();
@@ -151,24 +154,26 @@ mod tests {
                 assert!((a - b).amax() <= 1.0 + 1e-12);
             }
         }
-        // mean index distance to the neighbours within 2.2 dx: Z-order below row order
-        let pos: Vec<usize> = {
-            let mut p = vec![0; sites.len()];
-            for (k, &i) in order.iter().enumerate() {
-                p[i] = k;
-            }
-            p
-        };
-        let (mut row, mut z, mut pairs) = (0.0, 0.0, 0.0);
+        let mut pos = vec![0; sites.len()];
+        for (k, &i) in order.iter().enumerate() {
+            pos[i] = k;
+        }
+        let (mut row, mut z) = (Vec::new(), Vec::new());
         for i in 0..sites.len() {
             for j in 0..sites.len() {
                 if i != j && (sites[i] - sites[j]).norm() < 2.2 * dx {
-                    row += (i as f64 - j as f64).abs();
-                    z += (pos[i] as f64 - pos[j] as f64).abs();
-                    pairs += 1.0;
+                    row.push(i.abs_diff(j));
+                    z.push(pos[i].abs_diff(pos[j]));
                 }
             }
         }
-        assert!(z / pairs < 0.8 * row / pairs, "z-order {} vs row {}", z / pairs, row / pairs);
+        row.sort_unstable();
+        z.sort_unstable();
+        let (row_med, z_med) = (row[row.len() / 2], z[z.len() / 2]);
+        assert_eq!(row_med, 240);
+        assert!(
+            z_med <= 20,
+            "median index distance along the Z-curve {z_med}"
+        );
     }
 }

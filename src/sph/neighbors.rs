@@ -37,12 +37,12 @@ pub struct Neighbors {
     pub grad_vol: Vec<V3>,
     /// `grad_vol` in single precision (the same values), m²: what the passes read.
     pub grad32: Vec<[f32; 3]>,
-    /// W(|X_j − X_i|) per pair, 1/m³.
+    /// W(|X_j − X_i|) per pair, 1/m³ (zero: the pair is detached).
     pub w: Vec<f64>,
-    /// W'(|X_j − X_i|) per pair, 1/m⁴ (≤ 0).
-    pub dw: Vec<f64>,
-    /// 1/|X_j − X_i|² per pair, 1/m² (reference configuration: fixed for the run).
-    pub inv_r0sq: Vec<f64>,
+    /// Per pair, in single precision, what the force pass's pair terms read: [W(|X_j − X_i|)
+    /// (1/m³), W'(|X_j − X_i|) (1/m⁴, ≤ 0), 1/|X_j − X_i|² (1/m², reference configuration:
+    /// fixed for the run)]. W and W' are zero for a detached pair.
+    pub pair_coef: Vec<[f32; 3]>,
     /// Reverse pair: for pair slot q of (i → j), the slot of (j → i) in j's list.
     pub rev: Vec<u32>,
     /// K_i⁻ᵀ Σ_j V0_j g_ij per particle, 1/m (zero in the interior).
@@ -120,8 +120,7 @@ impl Neighbors {
         let mut grad_vol = vec![V3::zeros(); m];
         let mut grad32 = vec![[0.0f32; 3]; m];
         let mut w = vec![0.0; m];
-        let mut dw = vec![0.0; m];
-        let mut inv_r0sq = vec![0.0; m];
+        let mut pair_coef = vec![[0.0f32; 3]; m];
         let mut kinv_t = vec![M3::zeros(); n];
         let mut sum_grad_vol = vec![V3::zeros(); n];
         for i in 0..n {
@@ -138,8 +137,7 @@ impl Neighbors {
                 grad_vol[p] = gv;
                 grad32[p] = g32;
                 w[p] = kernel.value(r);
-                dw[p] = wd;
-                inv_r0sq[p] = 1.0 / d.norm_squared();
+                pair_coef[p] = [w[p] as f32, wd as f32, (1.0 / d.norm_squared()) as f32];
                 k += d * gv.transpose();
                 sum_grad_vol[i] += gv;
             }
@@ -166,8 +164,7 @@ impl Neighbors {
             grad_vol,
             grad32,
             w,
-            dw,
-            inv_r0sq,
+            pair_coef,
             rev,
             sum_grad_corr,
             kinv_t,
@@ -277,7 +274,8 @@ impl Neighbors {
         self.grad_vol[q] = V3::zeros();
         self.grad32[q] = [0.0; 3];
         self.w[q] = 0.0;
-        self.dw[q] = 0.0;
+        self.pair_coef[q][0] = 0.0;
+        self.pair_coef[q][1] = 0.0;
     }
 
     /// The deformation gradient of particle `i` at positions `x` (m): (Σ_j (x_j − x_i) ⊗ V0_j
@@ -326,8 +324,7 @@ impl Neighbors {
             ("neighbors.grad_vol", self.grad_vol.len()),
             ("neighbors.grad32", self.grad32.len()),
             ("neighbors.w", self.w.len()),
-            ("neighbors.dw", self.dw.len()),
-            ("neighbors.inv_r0sq", self.inv_r0sq.len()),
+            ("neighbors.pair_coef", self.pair_coef.len()),
             ("neighbors.rev", self.rev.len()),
         ];
         for (name, len) in per_pair {
@@ -463,14 +460,14 @@ mod tests {
         }
         let m = index.len();
         let rev = super::reverse_pairs(&start, &index);
+        let pair_coef = w.iter().map(|&w| [w as f32, 0.0, 1.0]).collect();
         Neighbors {
             start,
             index,
             grad_vol: vec![V3::zeros(); m],
             grad32: vec![[0.0; 3]; m],
             w,
-            dw: vec![0.0; m],
-            inv_r0sq: vec![1.0; m],
+            pair_coef,
             rev,
             sum_grad_corr: vec![V3::zeros(); n],
             kinv_t: vec![M3::zeros(); n],

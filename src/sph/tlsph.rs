@@ -811,7 +811,12 @@ unsafe fn force_chunk<const PLAST: bool, const DMG: bool>(
             // a detached pair has a zero gradient: nothing to skip
             // SAFETY: q is a pair slot, its index a particle (the precondition; the
             // array lengths are checked above).
-            let (a, g) = unsafe { (get(&p.pk1_kinv_t, get(&nb.index, q) as usize), get(&nb.grad32, q)) };
+            let (a, g) = unsafe {
+                (
+                    get(&p.pk1_kinv_t, get(&nb.index, q) as usize),
+                    get(&nb.grad32, q),
+                )
+            };
             acc += a * V3::new(g[0] as f64, g[1] as f64, g[2] as f64);
         }
         // SAFETY: slot i belongs to this chunk only.
@@ -835,14 +840,9 @@ unsafe fn force_chunk<const PLAST: bool, const DMG: bool>(
         for q in own..list.end {
             // SAFETY: q is a pair slot and j a particle (the precondition; the array
             // lengths are checked above).
-            let (j, w_q, dw_q, inv_r0sq) = unsafe {
-                (
-                    get(&nb.index, q) as usize,
-                    get(&nb.w, q),
-                    get(&nb.dw, q),
-                    get(&nb.inv_r0sq, q),
-                )
-            };
+            let (j, [w_q, dw_q, inv_r0sq]) =
+                unsafe { (get(&nb.index, q) as usize, get(&nb.pair_coef, q)) };
+            let (w_q, dw_q, inv_r0sq) = (w_q as f64, dw_q as f64, inv_r0sq as f64);
             // SAFETY: as above.
             let (xj, vj, x0j, fj, mj, vol0j) = unsafe {
                 (
