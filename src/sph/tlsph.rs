@@ -146,15 +146,13 @@ pub struct PairSlot {
 
 impl PairSlot {
     /// The slot of force `f` (N) and squared stretch `stretch_sq`, rounded to single
-    /// precision, and the force as the slot holds it (the value both particles apply).
+    /// precision.
     #[inline(always)]
-    fn new(f: V3, stretch_sq: f64) -> (PairSlot, V3) {
-        let force = [f.x as f32, f.y as f32, f.z as f32];
-        let slot = PairSlot {
-            force,
+    fn new(f: V3, stretch_sq: f64) -> PairSlot {
+        PairSlot {
+            force: [f.x as f32, f.y as f32, f.z as f32],
             stretch_sq: stretch_sq as f32,
-        };
-        (slot, slot.force())
+        }
     }
 
     /// The force, N.
@@ -924,7 +922,7 @@ unsafe fn force_chunk<const PLAST: bool, const DMG: bool>(
             // powers of the pair: f_ij · v_i + f_ji · v_j = f_ij · (v_i − v_j)
             out.hourglass_power -= f_hg.dot(&dv);
             out.viscous_power -= f_v.dot(&dv);
-            let (slot, _) = PairSlot::new(f_hg + f_v, stretch_sq);
+            let slot = PairSlot::new(f_hg + f_v, stretch_sq);
             // SAFETY: as above.
             unsafe { *pf_s.at(q) = slot };
         }
