@@ -729,8 +729,9 @@ impl Scene {
             "particle.diameter",
             p.diameter,
             "m",
-            "finite, in (0, 0.1] m",
-            p.diameter > 0.0 && p.diameter <= 0.1,
+            "finite, in [1e-7, 0.1] m (below 0.1 µm neither the continuum model nor the \
+             single-precision pair data of the passes hold)",
+            (1e-7..=0.1).contains(&p.diameter),
         )?;
         check(
             "particle.velocity",
@@ -1005,6 +1006,7 @@ mod tests {
             ("particle.shape", "cylinder", "particle.length"),
             ("substrate.width", "0", "substrate.width"),
             ("substrate.depth", "-1", "substrate.depth"),
+            ("particle.diameter", "5e-8", "particle.diameter"),
             ("numerics.resolution", "3", "numerics.resolution"),
             ("numerics.resolution", "201", "numerics.resolution"),
             ("numerics.cfl", "0", "numerics.cfl"),

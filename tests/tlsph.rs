@@ -263,8 +263,8 @@ fn stretched_surface_keeps_its_pinballs_closed_with_area_radii() {
     }
 }
 
-/// The passes index the neighbour table without bounds checks and write reverse-pair slots
-/// through raw pointers, so a state whose table is not one of its particles (read back from
+/// The passes index the neighbour table without bounds checks and write pair slots through
+/// raw pointers (and read the owner's slot of a pair through `rev`), so a state whose table is not one of its particles (read back from
 /// JSON with a neighbour index beyond the particle count, an unsorted list or a reverse slot
 /// that is not the reverse pair, as a corrupted FMU state could be) must be refused by the
 /// next step with an error naming the table, not stepped. The untampered state steps on.
@@ -294,7 +294,8 @@ fn corrupted_neighbour_table_is_refused_at_the_next_step() {
     // a list that is not sorted (its first entry repeated as the second)
     let first = v["neighbors"]["index"][0].as_u64().unwrap();
     tamper("index", 1, first, "not strictly increasing");
-    // a reverse slot in range that is not the reverse pair (two chunks could write one slot)
+    // a reverse slot in range that is not the reverse pair (a particle would take another
+    // pair's force)
     let r0 = v["neighbors"]["rev"][0].as_u64().unwrap();
     tamper("rev", 0, r0 + 1, "reverse-pair slot");
 }

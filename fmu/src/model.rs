@@ -13,7 +13,7 @@ pub const INPUT_CHANGE_TOL: f64 = 1e-9;
 pub struct ParticleInputs {
     /// Impact speed normal to the substrate, towards it, m/s (> 0).
     pub velocity: f64,
-    /// Particle diameter, m (> 0).
+    /// Particle diameter, m (1e-7 to 0.1, checked with the scene).
     pub diameter: f64,
     /// Particle temperature, K (> 0 and below the particle material's melting point).
     pub temperature: f64,

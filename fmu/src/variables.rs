@@ -214,7 +214,7 @@ pub static VARIABLES: &[Variable] = &[
             set: Some(|d, v| { set_input("particle_velocity", v)?; d.inputs.velocity = v; Ok(()) }),
         }),
     var!(2, "particle_diameter", INPUT, Some("m"), Some(Start::Real(20e-6)), None,
-        "Particle diameter, m (> 0); latched when an impact starts",
+        "Particle diameter, m (1e-7 to 0.1); latched when an impact starts",
         Access::Real {
             get: |d| d.inputs.diameter,
             set: Some(|d, v| { set_input("particle_diameter", v)?; d.inputs.diameter = v; Ok(()) }),

@@ -30,12 +30,12 @@ pub struct Neighbors {
     pub start: Vec<u32>,
     /// Neighbour indices.
     pub index: Vec<u32>,
-    /// V0_j g_ij per pair, m², rounded to single precision: F_i = (Σ (x_j − x_i) ⊗
+    /// V0_j g_ij per pair, 1/m (m³ · 1/m⁴), rounded to single precision: F_i = (Σ (x_j − x_i) ⊗
     /// `grad_vol`) K_i⁻¹ ([`Neighbors::def_grad`]). Every use (K, the passes, the normals)
     /// takes these rounded values, so the correction stays exact — F of an affine motion is
     /// its matrix to round-off — and the passes stream `grad32`, half the bytes.
     pub grad_vol: Vec<V3>,
-    /// `grad_vol` in single precision (the same values), m²: what the passes read.
+    /// `grad_vol` in single precision (the same values), 1/m: what the passes read.
     pub grad32: Vec<[f32; 3]>,
     /// W(|X_j − X_i|) per pair, 1/m³ (zero: the pair is detached).
     pub w: Vec<f64>,
@@ -337,9 +337,10 @@ impl Neighbors {
             return Err("a neighbour index or reverse-pair slot is out of range".into());
         }
         // The force pass evaluates pair (i, j) once, by i < j (a suffix of i's sorted list),
-        // and writes its reverse slot in j's list through a raw pointer: each list must be
-        // strictly increasing without i itself, and `rev` must pair every slot with the slot of
-        // the same pair in the other particle's list, or two chunks could write one slot.
+        // and writes the owner's slot through a raw pointer; the summing pass reads it for j
+        // through `rev`: each list must be strictly increasing without i itself (or two chunks
+        // could own one slot), and `rev` must pair every slot with the slot of the same pair
+        // in the other particle's list (or j would take another pair's force).
         for i in 0..n {
             let list = self.range(i);
             let idx = &self.index[list.clone()];
