@@ -15,3 +15,10 @@ pub use particles::{EffectState, Particles};
 pub type V3 = nalgebra::Vector3<f64>;
 /// 3×3 matrix of f64.
 pub type M3 = nalgebra::Matrix3<f64>;
+
+/// A vector stored in single precision (the per-pair data the passes stream), widened to
+/// double precision (exactly).
+#[inline(always)]
+pub fn widen(v: [f32; 3]) -> V3 {
+    V3::new(v[0] as f64, v[1] as f64, v[2] as f64)
+}

@@ -8,7 +8,7 @@
 //! nodes: their K_i differs from the interior −I and is inverted per particle, by SVD
 //! pseudo-inverse when ill-conditioned).
 
-use super::{Wendland, M3, V3};
+use super::{widen, Wendland, M3, V3};
 use serde::{Deserialize, Serialize};
 
 /// Unit outward normal of a boundary particle from Σ_j V_j g_ij over its pairs (zero if that
@@ -30,12 +30,11 @@ pub struct Neighbors {
     pub start: Vec<u32>,
     /// Neighbour indices.
     pub index: Vec<u32>,
-    /// V0_j g_ij per pair, 1/m (m³ · 1/m⁴), rounded to single precision: F_i = (Σ (x_j − x_i) ⊗
-    /// `grad_vol`) K_i⁻¹ ([`Neighbors::def_grad`]). Every use (K, the passes, the normals)
-    /// takes these rounded values, so the correction stays exact — F of an affine motion is
-    /// its matrix to round-off — and the passes stream `grad32`, half the bytes.
-    pub grad_vol: Vec<V3>,
-    /// `grad_vol` in single precision (the same values), 1/m: what the passes read.
+    /// V0_j g_ij per pair, 1/m (m³ · 1/m⁴), stored in single precision (the passes stream it:
+    /// half the bytes): F_i = (Σ (x_j − x_i) ⊗ V0_j g_ij) K_i⁻¹ ([`Neighbors::def_grad`]).
+    /// Every use (K, the passes, the normals) takes these rounded values
+    /// ([`Neighbors::grad`]), so the correction stays exact — F of an affine motion is its
+    /// matrix to round-off.
     pub grad32: Vec<[f32; 3]>,
     /// W(|X_j − X_i|) per pair, 1/m³ (zero: the pair is detached).
     pub w: Vec<f64>,
@@ -117,7 +116,6 @@ impl Neighbors {
             start.push(index.len() as u32);
         }
         let m = index.len();
-        let mut grad_vol = vec![V3::zeros(); m];
         let mut grad32 = vec![[0.0f32; 3]; m];
         let mut w = vec![0.0; m];
         let mut pair_coef = vec![[0.0f32; 3]; m];
@@ -132,10 +130,8 @@ impl Neighbors {
                 let wd = kernel.derivative(r);
                 let g = d * (wd / r);
                 let gv = g * vol0[j];
-                let g32 = [gv.x as f32, gv.y as f32, gv.z as f32];
-                let gv = V3::new(g32[0] as f64, g32[1] as f64, g32[2] as f64);
-                grad_vol[p] = gv;
-                grad32[p] = g32;
+                grad32[p] = [gv.x as f32, gv.y as f32, gv.z as f32];
+                let gv = widen(grad32[p]);
                 w[p] = kernel.value(r);
                 pair_coef[p] = [w[p] as f32, wd as f32, (1.0 / d.norm_squared()) as f32];
                 k += d * gv.transpose();
@@ -161,7 +157,6 @@ impl Neighbors {
         Neighbors {
             start,
             index,
-            grad_vol,
             grad32,
             w,
             pair_coef,
@@ -176,7 +171,7 @@ impl Neighbors {
     /// Makes particle `i` a surface particle (an erosion exposed it), with the outward normal of
     /// its remaining (not detached) support, as [`Neighbors::build`] gives it.
     pub fn expose(&mut self, i: usize) {
-        let sum: V3 = self.range(i).map(|q| self.grad_vol[q]).sum();
+        let sum: V3 = self.range(i).map(|q| self.grad(q)).sum();
         self.surface[i] = true;
         self.normal[i] = outward_normal(sum);
     }
@@ -201,8 +196,8 @@ impl Neighbors {
             let mut sum = V3::zeros();
             for q in self.range(j) {
                 let d = x0[self.index[q] as usize] - x0[j];
-                kmat += d * self.grad_vol[q].transpose();
-                sum += self.grad_vol[q];
+                kmat += d * self.grad(q).transpose();
+                sum += self.grad(q);
             }
             let kinv_t = robust_inverse(&kmat).transpose();
             self.kinv_t[j] = kinv_t;
@@ -271,11 +266,24 @@ impl Neighbors {
     }
 
     fn zero_pair(&mut self, q: usize) {
-        self.grad_vol[q] = V3::zeros();
         self.grad32[q] = [0.0; 3];
         self.w[q] = 0.0;
         self.pair_coef[q][0] = 0.0;
         self.pair_coef[q][1] = 0.0;
+    }
+
+    /// V0_j g_ij of pair slot `q`, 1/m (the stored single-precision value).
+    #[inline]
+    pub fn grad(&self, q: usize) -> V3 {
+        widen(self.grad32[q])
+    }
+
+    /// The first of particle i's pair slots that it owns (j > i: its sorted list's suffix);
+    /// the force pass evaluates those pairs, the summing pass reads the others' owner slots.
+    #[inline]
+    pub fn owned_start(&self, i: usize) -> usize {
+        let list = self.range(i);
+        list.start + self.index[list.clone()].partition_point(|&j| j as usize <= i)
     }
 
     /// The deformation gradient of particle `i` at positions `x` (m): (Σ_j (x_j − x_i) ⊗ V0_j
@@ -283,7 +291,7 @@ impl Neighbors {
     pub fn def_grad(&self, i: usize, x: &[V3]) -> M3 {
         let mut f = M3::zeros();
         for q in self.range(i) {
-            f += (x[self.index[q] as usize] - x[i]) * self.grad_vol[q].transpose();
+            f += (x[self.index[q] as usize] - x[i]) * self.grad(q).transpose();
         }
         f * self.kinv_t[i].transpose()
     }
@@ -321,7 +329,6 @@ impl Neighbors {
             return Err("neighbors.start is not a CSR offset table of the pairs".into());
         }
         let per_pair = [
-            ("neighbors.grad_vol", self.grad_vol.len()),
             ("neighbors.grad32", self.grad32.len()),
             ("neighbors.w", self.w.len()),
             ("neighbors.pair_coef", self.pair_coef.len()),
@@ -465,7 +472,6 @@ mod tests {
         Neighbors {
             start,
             index,
-            grad_vol: vec![V3::zeros(); m],
             grad32: vec![[0.0; 3]; m],
             w,
             pair_coef,

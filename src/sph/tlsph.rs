@@ -13,7 +13,7 @@
 //! The effect switches are const generics: a kernel compiled for `PLAST = false` contains no
 //! plasticity code at all, so an effect the scene turns off costs nothing in the loop.
 
-use super::{Neighbors, Particles, M3, V3};
+use super::{widen, Neighbors, Particles, M3, V3};
 use crate::material::Material;
 use crate::scene::DamageModel;
 use rayon::prelude::*;
@@ -158,11 +158,7 @@ impl PairSlot {
     /// The force, N.
     #[inline(always)]
     pub fn force(&self) -> V3 {
-        V3::new(
-            self.force[0] as f64,
-            self.force[1] as f64,
-            self.force[2] as f64,
-        )
+        widen(self.force)
     }
 }
 
@@ -431,8 +427,7 @@ unsafe fn stress_chunk<const PLAST: bool, const RATE: bool, const THERM: bool, c
             // SAFETY: q is a pair slot and j a particle (the table by the precondition,
             // the length of x above).
             let (xj, g) = unsafe { (get(x, get(&nb.index, q) as usize), get(&nb.grad32, q)) };
-            let g = V3::new(g[0] as f64, g[1] as f64, g[2] as f64);
-            f_sum += (xj - xi) * g.transpose();
+            f_sum += (xj - xi) * widen(g).transpose();
         }
         // as Neighbors::def_grad
         let f_new = f_sum * nb.kinv_t[i].transpose();
@@ -815,11 +810,11 @@ unsafe fn force_chunk<const PLAST: bool, const DMG: bool>(
                     get(&nb.grad32, q),
                 )
             };
-            acc += a * V3::new(g[0] as f64, g[1] as f64, g[2] as f64);
+            acc += a * widen(g);
         }
         // SAFETY: slot i belongs to this chunk only.
         unsafe { *fi_s.at(i) = p.vol0[i] * acc };
-        let own = list.start + nb.index[list.clone()].partition_point(|&j| j as usize <= i);
+        let own = nb.owned_start(i);
         if own == list.end {
             continue;
         }
@@ -976,7 +971,7 @@ fn step_chunk(
         let mut sum = V3::zeros();
         let mut stretch_sq = f64::INFINITY;
         let list = nb.range(i);
-        let own = list.start + nb.index[list.clone()].partition_point(|&j| j as usize <= i);
+        let own = nb.owned_start(i);
         // pairs with j < i: the owner j's slot holds f_ji = −f_ij (the reverse slot)
         for &back in &nb.rev[list.start..own] {
             let slot = &pair[back as usize];
