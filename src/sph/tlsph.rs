@@ -13,6 +13,7 @@
 //! The effect switches are const generics: a kernel compiled for `PLAST = false` contains no
 //! plasticity code at all, so an effect the scene turns off costs nothing in the loop.
 
+use super::lanes::{Scalar, F4, LANES};
 use super::{widen, Neighbors, Particles, M3, V3};
 use crate::material::Material;
 use crate::scene::DamageModel;
@@ -23,6 +24,13 @@ use rayon::prelude::*;
 pub const J_MIN: f64 = 0.2;
 /// Upper end of the admissible det F range.
 pub const J_MAX: f64 = 5.0;
+
+/// The lanes of the wide kernels' pair loop: AVX registers on x86-64 (the wide kernels run
+/// only where the CPU has AVX2), arrays elsewhere.
+#[cfg(target_arch = "x86_64")]
+type WideLanes = super::lanes::Avx;
+#[cfg(not(target_arch = "x86_64"))]
+type WideLanes = Scalar;
 
 /// Particles per parallel work item.
 pub const CHUNK: usize = 256;
@@ -770,7 +778,7 @@ unsafe fn force_chunk_wide<const PLAST: bool, const DMG: bool>(
     range: std::ops::Range<usize>,
 ) -> ForceSums {
     // SAFETY: the caller's.
-    unsafe { force_chunk::<PLAST, DMG>(ctx, range) }
+    unsafe { force_chunk::<WideLanes, PLAST, DMG>(ctx, range) }
 }
 
 /// The force pass's first loop over one chunk of particles: their internal forces and the
@@ -780,7 +788,7 @@ unsafe fn force_chunk_wide<const PLAST: bool, const DMG: bool>(
 /// The force pass's: a checked neighbour table and particle arrays of the particle count;
 /// `range` is one chunk's, and no other chunk runs over it at the same time.
 #[inline(always)]
-unsafe fn force_chunk<const PLAST: bool, const DMG: bool>(
+unsafe fn force_chunk<T: F4, const PLAST: bool, const DMG: bool>(
     ctx: &ForceCtx,
     range: std::ops::Range<usize>,
 ) -> ForceSums {
@@ -821,108 +829,188 @@ unsafe fn force_chunk<const PLAST: bool, const DMG: bool>(
         let bp = &bodies[p.body[i] as usize];
         let rho0 = bp.material.density;
         let c0 = bp.wave_speed;
-        let xi = p.x[i];
-        let vi = p.v[i];
-        let x0i = p.x0[i];
-        let fi_mat = p.def_grad[i];
-        let mi = p.mass[i];
-        let di = if DMG { dmg.map_or(0.0, |d| d[i]) } else { 0.0 };
-        let hg_i = pp.hourglass * bp.material.youngs_modulus * p.vol0[i];
-        let inv_rho0 = 1.0 / rho0;
-        let q1c0 = pp.q1 * c0;
-        for q in own..list.end {
-            // SAFETY: q is a pair slot and j a particle (the precondition; the array
-            // lengths are checked above).
-            let (j, [w_q, dw_q, inv_r0sq]) =
-                unsafe { (get(&nb.index, q) as usize, get(&nb.pair_coef, q)) };
-            let (w_q, dw_q, inv_r0sq) = (w_q as f64, dw_q as f64, inv_r0sq as f64);
-            // SAFETY: as above.
-            let (xj, vj, x0j, fj, mj, vol0j) = unsafe {
-                (
-                    get(&p.x, j),
-                    get(&p.v, j),
-                    get(&p.x0, j),
-                    get(&p.def_grad, j),
-                    get(&p.mass, j),
-                    get(&p.vol0, j),
-                )
-            };
-            let dxc = xj - xi;
-            let r_sq = dxc.norm_squared();
-            if w_q == 0.0 || r_sq <= 1e-18 * p.spacing * p.spacing {
-                // detached by erosion, or coincident particles (no pair direction,
-                // only after failure): no force, no step limit
-                // SAFETY: the owner slot of pair (i, j), i < j, is written by i's
-                // chunk only (see the function docs).
-                unsafe { *pf_s.at(q) = PairSlot::default() };
-                continue;
-            }
-            let broken = DMG && (di >= 1.0 || dmg.map_or(0.0, |d| d[j]) >= 1.0);
-            // a fully damaged pair has no stiffness and does not limit the step
-            let stretch_sq = if broken {
-                f64::INFINITY
-            } else {
-                r_sq * inv_r0sq
-            };
-            let dx0 = x0j - x0i;
-            let r = r_sq.sqrt();
-            let inv_r = 1.0 / r;
-            let mut f_hg = V3::zeros();
-            let mut f_v = V3::zeros();
-            // Hourglass (Ganzenmüller, CMAME 2015): error of the pair vector against the
-            // mean of the two particles' affine maps, penalised along the pair.
-            let gamma = 0.5 * (fi_mat + fj) * dx0 - dxc;
-            let dv = vj - vi;
-            let vr = dv.dot(&dxc);
-            // h v_r / (r² + 0.01 h²), shared by the viscous forms (one division)
-            let mu = if vr < 0.0 || (PLAST && pp.hourglass_viscous_plastic) {
-                h * vr / (r_sq + h2)
+        let owner = PairOwner {
+            xi: p.x[i],
+            vi: p.v[i],
+            x0i: p.x0[i],
+            fi: p.def_grad[i],
+            mi: p.mass[i],
+            di: if DMG { dmg.map_or(0.0, |d| d[i]) } else { 0.0 },
+            eps_i: if PLAST {
+                eps_p.map_or(0.0, |e| e[i])
             } else {
                 0.0
-            };
-            let plastic_pair = PLAST
-                && pp.hourglass_viscous_plastic
-                && eps_p.is_some_and(|e| e[i].max(e[j]) > HG_PLASTIC_STRAIN);
-            let scale_dmg = if DMG {
-                let dj = dmg.map_or(0.0, |d| d[j]);
-                (1.0 - di) * (1.0 - dj)
-            } else {
-                1.0
-            };
-            if plastic_pair {
-                // Viscous form: damps the relative pair motion that grows the
-                // hourglass error, in proportion to that error (≥ 5 %).
-                let delta = gamma.dot(&dxc);
-                if vr * delta < 0.0 {
-                    let err = (gamma.norm_squared() * inv_r0sq).sqrt().max(0.05);
-                    let mag = pp.hourglass * err * c0 * mu * inv_rho0;
-                    // damage degrades it on separating pairs only (as the stress:
-                    // compression kept, tension and shear degraded)
-                    let sd = if vr < 0.0 { 1.0 } else { scale_dmg };
-                    f_hg += (sd * mi * mj * mag * (-dw_q) * inv_r) * dxc;
-                }
-            } else {
-                // delta · r: the error projected on the pair
-                let delta_r = gamma.dot(&dxc);
-                // damage degrades it on pairs longer than the affine map only
-                let sd = if delta_r > 0.0 { 1.0 } else { scale_dmg };
-                let khg = sd * hg_i * vol0j * w_q * inv_r0sq;
-                f_hg -= (khg * delta_r * inv_r * inv_r) * dxc;
-            }
-            // Monaghan artificial viscosity on approaching pairs.
-            if vr < 0.0 {
-                let pi = (-q1c0 * mu + pp.q2 * mu * mu) * inv_rho0;
-                f_v -= (mi * mj * pi * (-dw_q) * inv_r) * dxc;
-            }
-            // powers of the pair: f_ij · v_i + f_ji · v_j = f_ij · (v_i − v_j)
-            out.hourglass_power -= f_hg.dot(&dv);
-            out.viscous_power -= f_v.dot(&dv);
-            let slot = PairSlot::new(f_hg + f_v, stretch_sq);
-            // SAFETY: as above.
-            unsafe { *pf_s.at(q) = slot };
+            },
+            hg_i: pp.hourglass * bp.material.youngs_modulus * p.vol0[i],
+            inv_rho0: 1.0 / rho0,
+            c0,
+            q1c0: pp.q1 * c0,
+            h,
+            h2,
+            near_sq: 1e-18 * p.spacing * p.spacing,
+        };
+        for q in (own..list.end).step_by(LANES) {
+            let count = (list.end - q).min(LANES);
+            // SAFETY: the pairs q..q + count are i's owned pairs (the caller's).
+            unsafe { pair_block::<T, PLAST, DMG>(p, nb, pp, &owner, q, count, pf_s, &mut out) };
         }
     }
     out
+}
+
+/// What the pair terms read of the owner particle i.
+struct PairOwner {
+    /// Position, m.
+    xi: V3,
+    /// Velocity, m/s.
+    vi: V3,
+    /// Reference position, m.
+    x0i: V3,
+    /// Deformation gradient.
+    fi: M3,
+    /// Mass, kg.
+    mi: f64,
+    /// Damage (0 without the effect).
+    di: f64,
+    /// Plastic strain (0 without the effect).
+    eps_i: f64,
+    /// Hourglass stiffness scale: coefficient × Young's modulus × V0_i, N·m.
+    hg_i: f64,
+    /// 1 / ρ0, m³/kg.
+    inv_rho0: f64,
+    /// Wave speed, m/s.
+    c0: f64,
+    /// Q1 × c0, m/s.
+    q1c0: f64,
+    /// Smoothing length, m.
+    h: f64,
+    /// 0.01 h², m².
+    h2: f64,
+    /// Squared distance below which a pair has no direction (coincident particles), m².
+    near_sq: f64,
+}
+
+/// The hourglass and viscous terms of `count` (1 to 4) owned pairs `q0..q0 + count` of one
+/// particle, evaluated together in the lanes of `T`, written to their (owner) slots; their
+/// powers are added to `out` in pair order. Lanes past `count` repeat pair `q0` and are
+/// dropped, so every pair gets the same arithmetic wherever it sits in the list.
+///
+/// Hourglass (Ganzenmüller, CMAME 2015): the error γ = ½(F_i + F_j)(X_j − X_i) − (x_j − x_i)
+/// of the pair vector against the mean of the two particles' affine maps, penalised along the
+/// pair — an elastic stiffness, or on plastic pairs with `hourglass_viscous_plastic` a damping
+/// of the relative motion that grows the error, in proportion to the error (≥ 5 %). Monaghan
+/// artificial viscosity on approaching pairs. Damage degrades the hourglass term on pairs
+/// longer than the affine map (elastic form) or separating (viscous form) only, as the
+/// stress: compression kept. A pair detached by erosion, or of coincident particles (no
+/// direction, only after failure), gets no force and no step limit; a fully damaged one no
+/// step limit. Every lane computes every term and keeps what its pair needs (selects, not
+/// branches).
+///
+/// # Safety
+/// `q0..q0 + count` are owned pair slots of the checked neighbour table, written by this
+/// chunk only, and the particle arrays have the particle count (the force pass's
+/// conditions); `1 <= count <= LANES`.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+unsafe fn pair_block<T: F4, const PLAST: bool, const DMG: bool>(
+    p: &Particles,
+    nb: &Neighbors,
+    pp: &PassParams,
+    o: &PairOwner,
+    q0: usize,
+    count: usize,
+    pf_s: Slots<PairSlot>,
+    out: &mut ForceSums,
+) {
+    debug_assert!((1..=LANES).contains(&count));
+    let dmg = p.effects.damage.as_deref();
+    let eps_p = p.effects.plastic_strain.as_deref();
+    let viscous_form = PLAST && pp.hourglass_viscous_plastic && eps_p.is_some();
+    let q = |l: usize| if l < count { q0 + l } else { q0 };
+    // SAFETY (all gathers): q(l) is a pair slot and its index a particle (the caller's).
+    let jl: [usize; LANES] = std::array::from_fn(|l| unsafe { get(&nb.index, q(l)) } as usize);
+    let coef: [[f32; 3]; LANES] = std::array::from_fn(|l| unsafe { get(&nb.pair_coef, q(l)) });
+    let xj: [V3; LANES] = std::array::from_fn(|l| unsafe { get(&p.x, jl[l]) });
+    let x0j: [V3; LANES] = std::array::from_fn(|l| unsafe { get(&p.x0, jl[l]) });
+    let vj: [V3; LANES] = std::array::from_fn(|l| unsafe { get(&p.v, jl[l]) });
+    let w = T::new(|l| coef[l][0] as f64);
+    let dw = T::new(|l| coef[l][1] as f64);
+    let inv_r0sq = T::new(|l| coef[l][2] as f64);
+    let dxc: [T; 3] = std::array::from_fn(|k| T::new(|l| xj[l][k]) - T::splat(o.xi[k]));
+    let dx0: [T; 3] = std::array::from_fn(|k| T::new(|l| x0j[l][k]) - T::splat(o.x0i[k]));
+    let dv: [T; 3] = std::array::from_fn(|k| T::new(|l| vj[l][k]) - T::splat(o.vi[k]));
+    // ½(F_i + F_j), column-major: entry (r, c) at r + 3c
+    let fm: [T; 9] = std::array::from_fn(|k| {
+        T::splat(0.5) * (T::splat(o.fi[k]) + T::new(|l| unsafe { get(&p.def_grad, jl[l]) }[k]))
+    });
+    let mj = T::new(|l| unsafe { get(&p.mass, jl[l]) });
+    let vol0j = T::new(|l| unsafe { get(&p.vol0, jl[l]) });
+    let dj: [f64; LANES] = if DMG {
+        std::array::from_fn(|l| dmg.map_or(0.0, |d| unsafe { get(d, jl[l]) }))
+    } else {
+        [0.0; LANES]
+    };
+    let dot = |a: &[T; 3], b: &[T; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+    let r_sq = dot(&dxc, &dxc);
+    let inv_r = T::splat(1.0) / r_sq.sqrt();
+    // γ = ½(F_i + F_j) dx0 − dx
+    let gamma: [T; 3] =
+        std::array::from_fn(|r| fm[r] * dx0[0] + fm[r + 3] * dx0[1] + fm[r + 6] * dx0[2] - dxc[r]);
+    let vr = dot(&dv, &dxc);
+    // γ · dx: the error projected on the pair
+    let delta = dot(&gamma, &dxc);
+    // h v_r / (r² + 0.01 h²), shared by the viscous forms (one division; used only on
+    // approaching pairs and by the viscous hourglass form)
+    let mu = T::splat(o.h) * vr / (r_sq + T::splat(o.h2));
+    let zero = T::splat(0.0);
+    let one = T::splat(1.0);
+    let scale_dmg = if DMG {
+        T::splat(1.0 - o.di) * (one - T::new(|l| dj[l]))
+    } else {
+        one
+    };
+    // hourglass, elastic form: the factor of dx in the pair force
+    let sd = T::select_gt(delta, zero, one, scale_dmg);
+    let khg = sd * T::splat(o.hg_i) * vol0j * w * inv_r0sq;
+    let elastic = -(khg * delta * inv_r * inv_r);
+    let s_hg = if viscous_form {
+        let e_max = T::new(|l| o.eps_i.max(eps_p.map_or(0.0, |e| unsafe { get(e, jl[l]) })));
+        let err = (dot(&gamma, &gamma) * inv_r0sq).sqrt().max(T::splat(0.05));
+        let mag = T::splat(pp.hourglass) * err * T::splat(o.c0) * mu * T::splat(o.inv_rho0);
+        let sd = T::select_lt(vr, zero, one, scale_dmg);
+        let viscous = sd * T::splat(o.mi) * mj * mag * (-dw) * inv_r;
+        let viscous = T::select_lt(vr * delta, zero, viscous, zero);
+        T::select_gt(e_max, T::splat(HG_PLASTIC_STRAIN), viscous, elastic)
+    } else {
+        elastic
+    };
+    // Monaghan viscosity on approaching pairs: the factor of dx
+    let pi = (T::splat(-o.q1c0) * mu + T::splat(pp.q2) * mu * mu) * T::splat(o.inv_rho0);
+    let s_v = -(T::splat(o.mi) * mj * pi * (-dw) * inv_r);
+    let s_v = T::select_lt(vr, zero, s_v, zero);
+    // powers of the pair: f_ij · v_i + f_ji · v_j = f_ij · (v_i − v_j) = s v_r
+    let p_hg = (s_hg * vr).to_array();
+    let p_v = (s_v * vr).to_array();
+    let s = s_hg + s_v;
+    let f: [[f64; LANES]; 3] = std::array::from_fn(|k| (s * dxc[k]).to_array());
+    let stretch_sq = (r_sq * inv_r0sq).to_array();
+    let (w, r_sq) = (w.to_array(), r_sq.to_array());
+    for l in 0..count {
+        let live = w[l] != 0.0 && r_sq[l] > o.near_sq;
+        let slot = if live {
+            out.hourglass_power -= p_hg[l];
+            out.viscous_power -= p_v[l];
+            // a fully damaged pair has no stiffness and does not limit the step
+            let broken = DMG && (o.di >= 1.0 || dj[l] >= 1.0);
+            let stretch = if broken { f64::INFINITY } else { stretch_sq[l] };
+            PairSlot::new(V3::new(f[0][l], f[1][l], f[2][l]), stretch)
+        } else {
+            PairSlot::default()
+        };
+        // SAFETY: the owner slot of pair (i, j), i < j, is written by i's chunk only (the
+        // caller's).
+        unsafe { *pf_s.at(q0 + l) = slot };
+    }
 }
 
 type ChunkStep = ((f64, usize), Vec<(u32, f64)>);
@@ -1090,7 +1178,7 @@ fn force_pass_impl<const PLAST: bool, const DMG: bool>(
                 unsafe { force_chunk_wide::<PLAST, DMG>(&ctx, range) }
             } else {
                 // SAFETY: the pass's preconditions.
-                unsafe { force_chunk::<PLAST, DMG>(&ctx, range) }
+                unsafe { force_chunk::<Scalar, PLAST, DMG>(&ctx, range) }
             }
         })
         .collect();

@@ -1,0 +1,285 @@
+//! Four f64 lanes for the force pass's pair loop: four pairs go through the same arithmetic at
+//! once. Two builds of the same operations: [`Avx`] (AVX vector registers, for the passes'
+//! AVX2 + FMA kernels) and [`Scalar`] (plain arrays, for the baseline kernels). Each lane does
+//! the IEEE operation its scalar code would (no fused multiply-add, selects instead of
+//! branches, the same NaN rule for max), so both builds give bit-identical results.
+
+use std::ops::{Add, Div, Mul, Neg, Sub};
+
+/// Number of lanes.
+pub const LANES: usize = 4;
+
+/// Four f64 lanes.
+pub trait F4:
+    Copy
+    + Add<Output = Self>
+    + Sub<Output = Self>
+    + Mul<Output = Self>
+    + Div<Output = Self>
+    + Neg<Output = Self>
+{
+    /// Lane l = `f(l)`.
+    fn new(f: impl FnMut(usize) -> f64) -> Self;
+    /// Every lane = `x`.
+    fn splat(x: f64) -> Self;
+    /// The lanes.
+    fn to_array(self) -> [f64; LANES];
+    /// Square root per lane.
+    fn sqrt(self) -> Self;
+    /// Per lane `if self > o { self } else { o }` (so `o` when either is NaN).
+    fn max(self, o: Self) -> Self;
+    /// Per lane `if a < b { x } else { y }` (`y` when either is NaN).
+    fn select_lt(a: Self, b: Self, x: Self, y: Self) -> Self;
+    /// Per lane `if a > b { x } else { y }` (`y` when either is NaN).
+    fn select_gt(a: Self, b: Self, x: Self, y: Self) -> Self;
+}
+
+/// Lanes as a plain array (any CPU).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Scalar(pub [f64; LANES]);
+
+macro_rules! scalar_op {
+    ($tr:ident, $f:ident, $op:tt) => {
+        impl $tr for Scalar {
+            type Output = Scalar;
+            #[inline(always)]
+            fn $f(self, o: Scalar) -> Scalar {
+                Scalar(std::array::from_fn(|l| self.0[l] $op o.0[l]))
+            }
+        }
+    };
+}
+scalar_op!(Add, add, +);
+scalar_op!(Sub, sub, -);
+scalar_op!(Mul, mul, *);
+scalar_op!(Div, div, /);
+
+impl Neg for Scalar {
+    type Output = Scalar;
+    #[inline(always)]
+    fn neg(self) -> Scalar {
+        Scalar(self.0.map(|x| -x))
+    }
+}
+
+impl F4 for Scalar {
+    #[inline(always)]
+    fn new(f: impl FnMut(usize) -> f64) -> Self {
+        Scalar(std::array::from_fn(f))
+    }
+    #[inline(always)]
+    fn splat(x: f64) -> Self {
+        Scalar([x; LANES])
+    }
+    #[inline(always)]
+    fn to_array(self) -> [f64; LANES] {
+        self.0
+    }
+    #[inline(always)]
+    fn sqrt(self) -> Self {
+        Scalar(self.0.map(f64::sqrt))
+    }
+    #[inline(always)]
+    fn max(self, o: Self) -> Self {
+        Scalar(std::array::from_fn(|l| {
+            if self.0[l] > o.0[l] {
+                self.0[l]
+            } else {
+                o.0[l]
+            }
+        }))
+    }
+    #[inline(always)]
+    fn select_lt(a: Self, b: Self, x: Self, y: Self) -> Self {
+        Scalar(std::array::from_fn(|l| {
+            if a.0[l] < b.0[l] {
+                x.0[l]
+            } else {
+                y.0[l]
+            }
+        }))
+    }
+    #[inline(always)]
+    fn select_gt(a: Self, b: Self, x: Self, y: Self) -> Self {
+        Scalar(std::array::from_fn(|l| {
+            if a.0[l] > b.0[l] {
+                x.0[l]
+            } else {
+                y.0[l]
+            }
+        }))
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+pub use avx::Avx;
+
+#[cfg(target_arch = "x86_64")]
+mod avx {
+    use super::{F4, LANES};
+    use std::arch::x86_64::*;
+    use std::ops::{Add, Div, Mul, Neg, Sub};
+
+    /// Lanes in an AVX register.
+    ///
+    /// A value of this type is only ever made by code that runs on a CPU with AVX2 (the
+    /// passes' `*_wide` kernels, entered only when [`crate::sph::tlsph::wide_kernels`] found
+    /// the features): that is what makes the intrinsics below sound. The operations are
+    /// `#[inline(always)]` and inline into those kernels, which are compiled with the features.
+    #[derive(Clone, Copy, Debug)]
+    pub struct Avx(__m256d);
+
+    macro_rules! avx_op {
+        ($tr:ident, $f:ident, $intr:ident) => {
+            impl $tr for Avx {
+                type Output = Avx;
+                #[inline(always)]
+                fn $f(self, o: Avx) -> Avx {
+                    // SAFETY: the CPU has AVX (see the type's docs).
+                    Avx(unsafe { $intr(self.0, o.0) })
+                }
+            }
+        };
+    }
+    avx_op!(Add, add, _mm256_add_pd);
+    avx_op!(Sub, sub, _mm256_sub_pd);
+    avx_op!(Mul, mul, _mm256_mul_pd);
+    avx_op!(Div, div, _mm256_div_pd);
+
+    impl Neg for Avx {
+        type Output = Avx;
+        #[inline(always)]
+        fn neg(self) -> Avx {
+            // SAFETY: as above; flips the sign bit, as scalar negation does.
+            Avx(unsafe { _mm256_xor_pd(self.0, _mm256_set1_pd(-0.0)) })
+        }
+    }
+
+    impl F4 for Avx {
+        #[inline(always)]
+        fn new(mut f: impl FnMut(usize) -> f64) -> Self {
+            let (a, b, c, d) = (f(0), f(1), f(2), f(3));
+            // SAFETY: as above.
+            Avx(unsafe { _mm256_set_pd(d, c, b, a) })
+        }
+        #[inline(always)]
+        fn splat(x: f64) -> Self {
+            // SAFETY: as above.
+            Avx(unsafe { _mm256_set1_pd(x) })
+        }
+        #[inline(always)]
+        fn to_array(self) -> [f64; LANES] {
+            let mut out = [0.0; LANES];
+            // SAFETY: as above; `out` holds four f64.
+            unsafe { _mm256_storeu_pd(out.as_mut_ptr(), self.0) };
+            out
+        }
+        #[inline(always)]
+        fn sqrt(self) -> Self {
+            // SAFETY: as above.
+            Avx(unsafe { _mm256_sqrt_pd(self.0) })
+        }
+        #[inline(always)]
+        fn max(self, o: Self) -> Self {
+            // SAFETY: as above. maxpd returns its second operand when the lanes are
+            // unordered or equal: `if self > o { self } else { o }`.
+            Avx(unsafe { _mm256_max_pd(self.0, o.0) })
+        }
+        #[inline(always)]
+        fn select_lt(a: Self, b: Self, x: Self, y: Self) -> Self {
+            // SAFETY: as above. Ordered, quiet: false on NaN.
+            Avx(unsafe { _mm256_blendv_pd(y.0, x.0, _mm256_cmp_pd::<_CMP_LT_OQ>(a.0, b.0)) })
+        }
+        #[inline(always)]
+        fn select_gt(a: Self, b: Self, x: Self, y: Self) -> Self {
+            // SAFETY: as above.
+            Avx(unsafe { _mm256_blendv_pd(y.0, x.0, _mm256_cmp_pd::<_CMP_GT_OQ>(a.0, b.0)) })
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The operations of both builds, lane by lane, on values that include the edge cases
+    /// of the pair loop (zeros of both signs, infinities, NaN).
+    fn ops<T: F4>(a: [f64; 4], b: [f64; 4]) -> Vec<[f64; 4]> {
+        let (x, y) = (T::new(|l| a[l]), T::new(|l| b[l]));
+        vec![
+            (x + y).to_array(),
+            (x - y).to_array(),
+            (x * y).to_array(),
+            (x / y).to_array(),
+            (-x).to_array(),
+            x.sqrt().to_array(),
+            x.max(y).to_array(),
+            T::select_lt(x, y, x * y, x + y).to_array(),
+            T::select_gt(x, y, x * y, x + y).to_array(),
+            T::splat(a[2]).to_array(),
+        ]
+    }
+
+    #[test]
+    fn scalar_lanes_do_the_scalar_operations() {
+        let a = [1.5, -0.0, f64::NAN, 3.0];
+        let b = [0.25, 0.0, 2.0, f64::INFINITY];
+        let r = ops::<Scalar>(a, b);
+        assert_eq!(r[0][0], 1.75);
+        assert_eq!(r[3][3], 0.0);
+        assert_eq!(r[4][1].to_bits(), 0.0f64.to_bits(), "-(-0) is +0");
+        // max: the second operand when unordered or equal
+        assert_eq!(r[6][2], 2.0);
+        assert_eq!(r[6][1].to_bits(), 0.0f64.to_bits());
+        // selects: the second value when unordered
+        assert!(r[7][2].is_nan(), "NaN < 2 is false: x + y");
+        assert_eq!(r[7][0], 1.5 + 0.25);
+        assert_eq!(r[8][0], 1.5 * 0.25);
+        assert!(r[9].iter().all(|x| x.is_nan()));
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn avx_and_scalar_lanes_agree_to_the_bit() {
+        if !std::arch::is_x86_feature_detected!("avx2") {
+            return;
+        }
+        let vals = [
+            0.0,
+            -0.0,
+            1.0,
+            -2.5,
+            1e-300,
+            3.7e12,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+            0.1,
+            -7.3e-5,
+            2.0f64.sqrt(),
+        ];
+        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        let mut pick = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            vals[(seed % vals.len() as u64) as usize]
+        };
+        for _ in 0..500 {
+            let a: [f64; 4] = std::array::from_fn(|_| pick());
+            let b: [f64; 4] = std::array::from_fn(|_| pick());
+            let s = ops::<Scalar>(a, b);
+            let v = ops::<Avx>(a, b);
+            for (k, (x, y)) in s.iter().zip(&v).enumerate() {
+                for l in 0..4 {
+                    assert!(
+                        x[l].to_bits() == y[l].to_bits() || (x[l].is_nan() && y[l].is_nan()),
+                        "operation {k}, lane {l}: {} vs {} for {a:?}, {b:?}",
+                        x[l],
+                        y[l]
+                    );
+                }
+            }
+        }
+    }
+}
