@@ -22,6 +22,8 @@ pub trait F4:
     fn new(f: impl FnMut(usize) -> f64) -> Self;
     /// Every lane = `x`.
     fn splat(x: f64) -> Self;
+    /// Lanes 0–2 = `v`, lane 3 = 0 (a 3-vector or a matrix column, one element per lane).
+    fn load3(v: &[f64; 3]) -> Self;
     /// The lanes.
     fn to_array(self) -> [f64; LANES];
     /// Square root per lane.
@@ -70,6 +72,10 @@ impl F4 for Scalar {
     #[inline(always)]
     fn splat(x: f64) -> Self {
         Scalar([x; LANES])
+    }
+    #[inline(always)]
+    fn load3(v: &[f64; 3]) -> Self {
+        Scalar([v[0], v[1], v[2], 0.0])
     }
     #[inline(always)]
     fn to_array(self) -> [f64; LANES] {
@@ -168,6 +174,12 @@ mod avx {
             Avx(unsafe { _mm256_set1_pd(x) })
         }
         #[inline(always)]
+        fn load3(v: &[f64; 3]) -> Self {
+            // SAFETY: as above; the masked load reads the three elements only (the fourth
+            // lane is zeroed, its address never touched).
+            Avx(unsafe { _mm256_maskload_pd(v.as_ptr(), _mm256_set_epi64x(0, -1, -1, -1)) })
+        }
+        #[inline(always)]
         fn to_array(self) -> [f64; LANES] {
             let mut out = [0.0; LANES];
             // SAFETY: as above; `out` holds four f64.
@@ -217,6 +229,7 @@ mod tests {
             T::select_lt(x, y, x * y, x + y).to_array(),
             T::select_gt(x, y, x * y, x + y).to_array(),
             T::splat(a[2]).to_array(),
+            T::load3(&[b[0], a[1], b[3]]).to_array(),
         ]
     }
 
@@ -236,6 +249,7 @@ mod tests {
         assert_eq!(r[7][0], 1.5 + 0.25);
         assert_eq!(r[8][0], 1.5 * 0.25);
         assert!(r[9].iter().all(|x| x.is_nan()));
+        assert_eq!(r[10], [0.25, -0.0, f64::INFINITY, 0.0]);
     }
 
     #[cfg(target_arch = "x86_64")]

@@ -388,7 +388,7 @@ unsafe fn stress_chunk_wide<
     range: std::ops::Range<usize>,
 ) -> StressSums {
     // SAFETY: the caller's.
-    unsafe { stress_chunk::<PLAST, RATE, THERM, DMG>(ctx, range) }
+    unsafe { stress_chunk::<WideLanes, PLAST, RATE, THERM, DMG>(ctx, range) }
 }
 
 /// The stress pass over one chunk of particles.
@@ -399,7 +399,13 @@ unsafe fn stress_chunk_wide<
 /// and no other chunk runs over it at the same time (the slots of `ctx` are written for the
 /// particles of `range` only).
 #[inline(always)]
-unsafe fn stress_chunk<const PLAST: bool, const RATE: bool, const THERM: bool, const DMG: bool>(
+unsafe fn stress_chunk<
+    T: F4,
+    const PLAST: bool,
+    const RATE: bool,
+    const THERM: bool,
+    const DMG: bool,
+>(
     ctx: &StressCtx,
     range: std::ops::Range<usize>,
 ) -> StressSums {
@@ -430,13 +436,20 @@ unsafe fn stress_chunk<const PLAST: bool, const RATE: bool, const THERM: bool, c
         let bp = &bodies[body[i] as usize];
         let mat = &bp.material;
         let xi = x[i];
-        let mut f_sum = M3::zeros();
+        // Σ (x_j − x_i) ⊗ g_ij, one column per g component, the rows in the lanes of T
+        let xi4 = T::load3(xi.as_ref());
+        let mut cols = [T::splat(0.0); 3];
         for q in nb.range(i) {
             // SAFETY: q is a pair slot and j a particle (the table by the precondition,
             // the length of x above).
             let (xj, g) = unsafe { (get(x, get(&nb.index, q) as usize), get(&nb.grad32, q)) };
-            f_sum += (xj - xi) * widen(g).transpose();
+            let d = T::load3(xj.as_ref()) - xi4;
+            for c in 0..3 {
+                cols[c] = cols[c] + d * T::splat(g[c] as f64);
+            }
         }
+        let cols = cols.map(T::to_array);
+        let f_sum = M3::from_fn(|r, c| cols[c][r]);
         // as Neighbors::def_grad
         let f_new = f_sum * nb.kinv_t[i].transpose();
         // SAFETY: slot i belongs to this chunk only.
@@ -644,7 +657,7 @@ fn stress_pass_impl<const PLAST: bool, const RATE: bool, const THERM: bool, cons
                 unsafe { stress_chunk_wide::<PLAST, RATE, THERM, DMG>(&ctx, range) }
             } else {
                 // SAFETY: the pass's preconditions; the chunks' ranges are disjoint.
-                unsafe { stress_chunk::<PLAST, RATE, THERM, DMG>(&ctx, range) }
+                unsafe { stress_chunk::<Scalar, PLAST, RATE, THERM, DMG>(&ctx, range) }
             }
         })
         .collect();
@@ -807,19 +820,26 @@ unsafe fn force_chunk<T: F4, const PLAST: bool, const DMG: bool>(
     let mut out = ForceSums::default();
     for i in range {
         let list = nb.range(i);
-        let mut acc = p.pk1[i] * nb.sum_grad_corr[i];
+        // acc = P_i (Σ_j g_ij K_i⁻ᵀ-corrected) + Σ_j (P_j K_j⁻ᵀ) g_ij, the rows in the lanes
+        // of T
+        let mut acc = T::load3((p.pk1[i] * nb.sum_grad_corr[i]).as_ref());
         for q in list.clone() {
             // a detached pair has a zero gradient: nothing to skip
             // SAFETY: q is a pair slot, its index a particle (the precondition; the
             // array lengths are checked above).
             let (a, g) = unsafe {
                 (
-                    get(&p.pk1_kinv_t, get(&nb.index, q) as usize),
+                    &p.pk1_kinv_t.get_unchecked(get(&nb.index, q) as usize).data.0,
                     get(&nb.grad32, q),
                 )
             };
-            acc += a * widen(g);
+            let ag = T::load3(&a[0]) * T::splat(g[0] as f64)
+                + T::load3(&a[1]) * T::splat(g[1] as f64)
+                + T::load3(&a[2]) * T::splat(g[2] as f64);
+            acc = acc + ag;
         }
+        let acc = acc.to_array();
+        let acc = V3::new(acc[0], acc[1], acc[2]);
         // SAFETY: slot i belongs to this chunk only.
         unsafe { *fi_s.at(i) = p.vol0[i] * acc };
         let own = nb.owned_start(i);
