@@ -301,13 +301,29 @@ impl JohnsonCook {
         let lz0 = if RATE { (self.eps_dot0 * dt).ln() } else { 0.0 };
         let n = self.n;
         let (c1, c2, c3) = (0.5 * (n - 1.0), (n - 2.0) / 3.0, 0.25 * (n - 3.0));
+        let series = |u: f64| 1.0 + n * u * (1.0 + c1 * u * (1.0 + c2 * u * (1.0 + c3 * u)));
+        // The last power computed in this call, (e, e^n): an iterate within SERIES_MAX_U · e of
+        // it takes the same series about e (Newton's last steps are small), not another power.
+        let anchor = std::cell::Cell::new((0.0f64, 0.0f64));
         let eval = |x: f64, z: f64| -> (f64, f64, f64) {
             let (h, dh) = if eps0 > 0.0 && x <= SERIES_MAX_U * eps0 {
-                let u = x / eps0;
-                let en = en0 * (1.0 + n * u * (1.0 + c1 * u * (1.0 + c2 * u * (1.0 + c3 * u))));
+                let en = en0 * series(x / eps0);
                 (self.a + self.b * en, self.b * n * en / (eps0 + x))
             } else {
-                self.hardening(eps0 + x)
+                let e = eps0 + x;
+                let (b, bn) = anchor.get();
+                if b > 0.0 && e <= EPS_P_MAX && (e - b).abs() <= SERIES_MAX_U * b {
+                    // |e − b| ≤ 1e-3 b: the difference is exact (Sterbenz)
+                    let en = bn * series((e - b) / b);
+                    (self.a + self.b * en, self.b * n * en / e)
+                } else if e > 0.0 && e <= EPS_P_MAX {
+                    // as `hardening`, keeping e^n
+                    let en = e.powf(n);
+                    anchor.set((e, en));
+                    (self.a + self.b * en, self.b * n * en / e)
+                } else {
+                    self.hardening(e)
+                }
             };
             // rate factor 1 + C ln max(ε̇/ε̇0, 1) and x dr/dx (as rate_factor, in z)
             let (r, x_dr) = if RATE && z > lz0 {

@@ -829,7 +829,10 @@ unsafe fn force_chunk<T: F4, const PLAST: bool, const DMG: bool>(
             // array lengths are checked above).
             let (a, g) = unsafe {
                 (
-                    &p.pk1_kinv_t.get_unchecked(get(&nb.index, q) as usize).data.0,
+                    &p.pk1_kinv_t
+                        .get_unchecked(get(&nb.index, q) as usize)
+                        .data
+                        .0,
                     get(&nb.grad32, q),
                 )
             };
