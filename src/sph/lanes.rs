@@ -26,6 +26,13 @@ pub trait F4:
     fn load3(v: &[f64; 3]) -> Self;
     /// The lanes.
     fn to_array(self) -> [f64; LANES];
+    /// The four single-precision values widened (exactly), one per lane.
+    fn widen4(v: &[f32; 4]) -> Self;
+    /// Four records of single-precision values (rounded to nearest): record l holds lane l of
+    /// `a`, `b`, `c`, `d`.
+    fn round4(a: Self, b: Self, c: Self, d: Self) -> [[f32; 4]; LANES];
+    /// Per lane `if self < o { self } else { o }` (so `o` when either is NaN).
+    fn min(self, o: Self) -> Self;
     /// Square root per lane.
     fn sqrt(self) -> Self;
     /// Per lane `if self > o { self } else { o }` (so `o` when either is NaN).
@@ -80,6 +87,24 @@ impl F4 for Scalar {
     #[inline(always)]
     fn to_array(self) -> [f64; LANES] {
         self.0
+    }
+    #[inline(always)]
+    fn widen4(v: &[f32; 4]) -> Self {
+        Scalar(v.map(|x| x as f64))
+    }
+    #[inline(always)]
+    fn round4(a: Self, b: Self, c: Self, d: Self) -> [[f32; 4]; LANES] {
+        std::array::from_fn(|l| [a.0[l] as f32, b.0[l] as f32, c.0[l] as f32, d.0[l] as f32])
+    }
+    #[inline(always)]
+    fn min(self, o: Self) -> Self {
+        Scalar(std::array::from_fn(|l| {
+            if self.0[l] < o.0[l] {
+                self.0[l]
+            } else {
+                o.0[l]
+            }
+        }))
     }
     #[inline(always)]
     fn sqrt(self) -> Self {
@@ -187,6 +212,37 @@ mod avx {
             out
         }
         #[inline(always)]
+        fn widen4(v: &[f32; 4]) -> Self {
+            // SAFETY: as above; `v` holds four f32.
+            Avx(unsafe { _mm256_cvtps_pd(_mm_loadu_ps(v.as_ptr())) })
+        }
+        #[inline(always)]
+        fn round4(a: Self, b: Self, c: Self, d: Self) -> [[f32; 4]; LANES] {
+            let mut out = [[0.0f32; 4]; LANES];
+            // SAFETY: as above; `out` holds sixteen f32. The conversions round to nearest
+            // (the default MXCSR mode, as `as f32`); then a 4 × 4 transpose.
+            unsafe {
+                let (a, b) = (_mm256_cvtpd_ps(a.0), _mm256_cvtpd_ps(b.0));
+                let (c, d) = (_mm256_cvtpd_ps(c.0), _mm256_cvtpd_ps(d.0));
+                let ab_lo = _mm_unpacklo_ps(a, b); // a0 b0 a1 b1
+                let ab_hi = _mm_unpackhi_ps(a, b); // a2 b2 a3 b3
+                let cd_lo = _mm_unpacklo_ps(c, d);
+                let cd_hi = _mm_unpackhi_ps(c, d);
+                let o = out.as_mut_ptr() as *mut f32;
+                _mm_storeu_ps(o, _mm_movelh_ps(ab_lo, cd_lo));
+                _mm_storeu_ps(o.add(4), _mm_movehl_ps(cd_lo, ab_lo));
+                _mm_storeu_ps(o.add(8), _mm_movelh_ps(ab_hi, cd_hi));
+                _mm_storeu_ps(o.add(12), _mm_movehl_ps(cd_hi, ab_hi));
+            }
+            out
+        }
+        #[inline(always)]
+        fn min(self, o: Self) -> Self {
+            // SAFETY: as above. minpd returns its second operand when the lanes are
+            // unordered or equal.
+            Avx(unsafe { _mm256_min_pd(self.0, o.0) })
+        }
+        #[inline(always)]
         fn sqrt(self) -> Self {
             // SAFETY: as above.
             Avx(unsafe { _mm256_sqrt_pd(self.0) })
@@ -218,7 +274,7 @@ mod tests {
     /// of the pair loop (zeros of both signs, infinities, NaN).
     fn ops<T: F4>(a: [f64; 4], b: [f64; 4]) -> Vec<[f64; 4]> {
         let (x, y) = (T::new(|l| a[l]), T::new(|l| b[l]));
-        vec![
+        let mut out = vec![
             (x + y).to_array(),
             (x - y).to_array(),
             (x * y).to_array(),
@@ -230,7 +286,11 @@ mod tests {
             T::select_gt(x, y, x * y, x + y).to_array(),
             T::splat(a[2]).to_array(),
             T::load3(&[b[0], a[1], b[3]]).to_array(),
-        ]
+            x.min(y).to_array(),
+            T::widen4(&a.map(|v| v as f32)).to_array(),
+        ];
+        out.extend(T::round4(x, y, x * y, x - y).map(|r| r.map(|v| v as f64)));
+        out
     }
 
     #[test]
@@ -250,6 +310,17 @@ mod tests {
         assert_eq!(r[8][0], 1.5 * 0.25);
         assert!(r[9].iter().all(|x| x.is_nan()));
         assert_eq!(r[10], [0.25, -0.0, f64::INFINITY, 0.0]);
+        // min: the second operand when unordered or equal
+        assert_eq!(r[11][0], 0.25);
+        assert_eq!(r[11][2], 2.0);
+        assert_eq!(r[11][1].to_bits(), 0.0f64.to_bits());
+        assert_eq!(r[12][0], 1.5);
+        // round4: record l holds lane l of the four inputs
+        assert_eq!(r[13], [1.5, 0.25, 0.375, 1.25]);
+        assert_eq!(
+            r[16],
+            [3.0, f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY]
+        );
     }
 
     #[cfg(target_arch = "x86_64")]

@@ -144,6 +144,7 @@ pub const MAX_MASS_SCALE: f64 = 4.0;
 /// the same rounded value with opposite signs, so linear momentum stays exact; the stretch
 /// only picks the time step.
 #[derive(Clone, Copy, Debug)]
+#[repr(C)]
 pub struct PairSlot {
     /// Hourglass + viscous force of the pair on its owner (the other particle: the
     /// negative), N.
@@ -153,20 +154,27 @@ pub struct PairSlot {
 }
 
 impl PairSlot {
-    /// The slot of force `f` (N) and squared stretch `stretch_sq`, rounded to single
-    /// precision.
-    #[inline(always)]
-    fn new(f: V3, stretch_sq: f64) -> PairSlot {
-        PairSlot {
-            force: [f.x as f32, f.y as f32, f.z as f32],
-            stretch_sq: stretch_sq as f32,
-        }
-    }
-
     /// The force, N.
     #[inline(always)]
     pub fn force(&self) -> V3 {
         widen(self.force)
+    }
+
+    /// The slot as four values: force (N), then the squared stretch.
+    #[inline(always)]
+    fn as_array(&self) -> &[f32; 4] {
+        // SAFETY: `repr(C)` of four f32 fields' worth: [f32; 3] then f32, no padding, the
+        // alignment of f32.
+        unsafe { &*(self as *const PairSlot as *const [f32; 4]) }
+    }
+
+    /// The slot of four values: force (N), then the squared stretch.
+    #[inline(always)]
+    fn from_array(a: [f32; 4]) -> PairSlot {
+        PairSlot {
+            force: [a[0], a[1], a[2]],
+            stretch_sq: a[3],
+        }
     }
 }
 
@@ -1011,28 +1019,45 @@ unsafe fn pair_block<T: F4, const PLAST: bool, const DMG: bool>(
     let pi = (T::splat(-o.q1c0) * mu + T::splat(pp.q2) * mu * mu) * T::splat(o.inv_rho0);
     let s_v = -(T::splat(o.mi) * mj * pi * (-dw) * inv_r);
     let s_v = T::select_lt(vr, zero, s_v, zero);
+    // A pair detached by erosion (W = 0) or of coincident particles has no force and no
+    // step limit; a fully damaged one no step limit.
+    let live = |x: T, dead: T| {
+        T::select_gt(
+            w,
+            zero,
+            T::select_gt(r_sq, T::splat(o.near_sq), x, dead),
+            dead,
+        )
+    };
     // powers of the pair: f_ij · v_i + f_ji · v_j = f_ij · (v_i − v_j) = s v_r
-    let p_hg = (s_hg * vr).to_array();
-    let p_v = (s_v * vr).to_array();
+    let p_hg = live(s_hg * vr, zero).to_array();
+    let p_v = live(s_v * vr, zero).to_array();
     let s = s_hg + s_v;
-    let f: [[f64; LANES]; 3] = std::array::from_fn(|k| (s * dxc[k]).to_array());
-    let stretch_sq = (r_sq * inv_r0sq).to_array();
-    let (w, r_sq) = (w.to_array(), r_sq.to_array());
+    let inf = T::splat(f64::INFINITY);
+    let stretch_sq = if DMG {
+        let broken = T::new(|l| {
+            if o.di >= 1.0 || dj[l] >= 1.0 {
+                1.0
+            } else {
+                0.0
+            }
+        });
+        T::select_gt(broken, zero, inf, r_sq * inv_r0sq)
+    } else {
+        r_sq * inv_r0sq
+    };
+    let slots = T::round4(
+        live(s * dxc[0], zero),
+        live(s * dxc[1], zero),
+        live(s * dxc[2], zero),
+        live(stretch_sq, inf),
+    );
     for l in 0..count {
-        let live = w[l] != 0.0 && r_sq[l] > o.near_sq;
-        let slot = if live {
-            out.hourglass_power -= p_hg[l];
-            out.viscous_power -= p_v[l];
-            // a fully damaged pair has no stiffness and does not limit the step
-            let broken = DMG && (o.di >= 1.0 || dj[l] >= 1.0);
-            let stretch = if broken { f64::INFINITY } else { stretch_sq[l] };
-            PairSlot::new(V3::new(f[0][l], f[1][l], f[2][l]), stretch)
-        } else {
-            PairSlot::default()
-        };
+        out.hourglass_power -= p_hg[l];
+        out.viscous_power -= p_v[l];
         // SAFETY: the owner slot of pair (i, j), i < j, is written by i's chunk only (the
         // caller's).
-        unsafe { *pf_s.at(q0 + l) = slot };
+        unsafe { *pf_s.at(q0 + l) = PairSlot::from_array(slots[l]) };
     }
 }
 
@@ -1052,14 +1077,14 @@ unsafe fn step_chunk_wide(
     c: usize,
     out: &mut [V3],
 ) -> ChunkStep {
-    step_chunk(p, nb, bodies, pp, pair, c, out)
+    step_chunk::<WideLanes>(p, nb, bodies, pp, pair, c, out)
 }
 
 /// The force pass's second loop over chunk `c` of the particles: the sum of each particle's
 /// pair slots into `out`, the smallest stable step of the chunk and, with mass scaling, the
 /// masses to raise.
 #[inline(always)]
-fn step_chunk(
+fn step_chunk<T: F4>(
     p: &Particles,
     nb: &Neighbors,
     bodies: &[BodyParams],
@@ -1079,21 +1104,26 @@ fn step_chunk(
             *f = V3::zeros();
             continue;
         }
-        let mut sum = V3::zeros();
-        let mut stretch_sq = f64::INFINITY;
+        // lanes 0-2: the force sum, lane 3: the smallest squared stretch (the other lanes
+        // of each are dropped)
+        let mut sum = T::splat(0.0);
+        let mut least = T::splat(f64::INFINITY);
         let list = nb.range(i);
         let own = nb.owned_start(i);
         // pairs with j < i: the owner j's slot holds f_ji = −f_ij (the reverse slot)
         for &back in &nb.rev[list.start..own] {
-            let slot = &pair[back as usize];
-            sum -= slot.force();
-            stretch_sq = stretch_sq.min(slot.stretch_sq as f64);
+            let slot = T::widen4(pair[back as usize].as_array());
+            sum = sum - slot;
+            least = least.min(slot);
         }
         for slot in &pair[own..list.end] {
-            sum += slot.force();
-            stretch_sq = stretch_sq.min(slot.stretch_sq as f64);
+            let slot = T::widen4(slot.as_array());
+            sum = sum + slot;
+            least = least.min(slot);
         }
-        *f = sum;
+        let sum = sum.to_array();
+        *f = V3::new(sum[0], sum[1], sum[2]);
+        let stretch_sq = least.to_array()[3];
         let bp = &bodies[p.body[i] as usize];
         let c0 = bp.wave_speed;
         let j_det = p.def_grad[i].determinant();
@@ -1220,7 +1250,7 @@ fn force_pass_impl<const PLAST: bool, const DMG: bool>(
                 // SAFETY: the CPU has the features (`wide_kernels`).
                 unsafe { step_chunk_wide(p, nb, bodies, pp, pair, c, out) }
             } else {
-                step_chunk(p, nb, bodies, pp, pair, c, out)
+                step_chunk::<Scalar>(p, nb, bodies, pp, pair, c, out)
             }
         })
         .collect();
