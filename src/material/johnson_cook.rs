@@ -297,7 +297,9 @@ impl JohnsonCook {
         // The residual is evaluated at x with z = ln x carried along, so that the rate factor
         // needs no logarithm (ln(x/(ε̇0 dt)) = z − ln(ε̇0 dt)), and the hardening needs no power
         // while x ≤ 1e-3 ε0 (the usual increment of a flowing point): (ε0 + x)^n =
-        // ε0^n (1 + u)^n, u = x/ε0, by its binomial series to u⁴ (truncation ≤ u⁵ ≤ 1e-15).
+        // ε0^n (1 + u)^n, u = x/ε0, by its binomial series to u⁴ (truncation ≤ u⁵ ≤ 1e-15);
+        // beyond that, the same series about the last power computed in this call when the
+        // iterate lies within 1e-3 of it (Newton's last steps), a power otherwise.
         let lz0 = if RATE { (self.eps_dot0 * dt).ln() } else { 0.0 };
         let n = self.n;
         let (c1, c2, c3) = (0.5 * (n - 1.0), (n - 2.0) / 3.0, 0.25 * (n - 3.0));

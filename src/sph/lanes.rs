@@ -1,8 +1,9 @@
-//! Four f64 lanes for the force pass's pair loop: four pairs go through the same arithmetic at
-//! once. Two builds of the same operations: [`Avx`] (AVX vector registers, for the passes'
+//! Four f64 lanes for the passes' pair loops: four pairs of the force pass go through the same
+//! arithmetic at once, and the 3-vector sums (F, the internal force, a particle's pair slots)
+//! keep their three components in one register. Two builds of the same operations: [`Avx`] (AVX vector registers, for the passes'
 //! AVX2 + FMA kernels) and [`Scalar`] (plain arrays, for the baseline kernels). Each lane does
 //! the IEEE operation its scalar code would (no fused multiply-add, selects instead of
-//! branches, the same NaN rule for max), so both builds give bit-identical results.
+//! branches, the same NaN rules for max, min and the selects), so both builds give bit-identical results.
 
 use std::ops::{Add, Div, Mul, Neg, Sub};
 
@@ -41,6 +42,8 @@ pub trait F4:
     fn select_lt(a: Self, b: Self, x: Self, y: Self) -> Self;
     /// Per lane `if a > b { x } else { y }` (`y` when either is NaN).
     fn select_gt(a: Self, b: Self, x: Self, y: Self) -> Self;
+    /// Per lane `if a <= b { x } else { y }` (`y` when either is NaN).
+    fn select_le(a: Self, b: Self, x: Self, y: Self) -> Self;
 }
 
 /// Lanes as a plain array (any CPU).
@@ -134,6 +137,16 @@ impl F4 for Scalar {
     fn select_gt(a: Self, b: Self, x: Self, y: Self) -> Self {
         Scalar(std::array::from_fn(|l| {
             if a.0[l] > b.0[l] {
+                x.0[l]
+            } else {
+                y.0[l]
+            }
+        }))
+    }
+    #[inline(always)]
+    fn select_le(a: Self, b: Self, x: Self, y: Self) -> Self {
+        Scalar(std::array::from_fn(|l| {
+            if a.0[l] <= b.0[l] {
                 x.0[l]
             } else {
                 y.0[l]
@@ -263,6 +276,11 @@ mod avx {
             // SAFETY: as above.
             Avx(unsafe { _mm256_blendv_pd(y.0, x.0, _mm256_cmp_pd::<_CMP_GT_OQ>(a.0, b.0)) })
         }
+        #[inline(always)]
+        fn select_le(a: Self, b: Self, x: Self, y: Self) -> Self {
+            // SAFETY: as above.
+            Avx(unsafe { _mm256_blendv_pd(y.0, x.0, _mm256_cmp_pd::<_CMP_LE_OQ>(a.0, b.0)) })
+        }
     }
 }
 
@@ -284,6 +302,7 @@ mod tests {
             x.max(y).to_array(),
             T::select_lt(x, y, x * y, x + y).to_array(),
             T::select_gt(x, y, x * y, x + y).to_array(),
+            T::select_le(x, y, x * y, x + y).to_array(),
             T::splat(a[2]).to_array(),
             T::load3(&[b[0], a[1], b[3]]).to_array(),
             x.min(y).to_array(),
@@ -308,17 +327,20 @@ mod tests {
         assert!(r[7][2].is_nan(), "NaN < 2 is false: x + y");
         assert_eq!(r[7][0], 1.5 + 0.25);
         assert_eq!(r[8][0], 1.5 * 0.25);
-        assert!(r[9].iter().all(|x| x.is_nan()));
-        assert_eq!(r[10], [0.25, -0.0, f64::INFINITY, 0.0]);
+        assert_eq!(r[9][0], 1.5 + 0.25);
+        assert_eq!(r[9][3], f64::INFINITY, "3 <= inf: x · y");
+        assert!(r[9][2].is_nan(), "NaN <= 2 is false: x + y, NaN");
+        assert!(r[10].iter().all(|x| x.is_nan()));
+        assert_eq!(r[11], [0.25, -0.0, f64::INFINITY, 0.0]);
         // min: the second operand when unordered or equal
-        assert_eq!(r[11][0], 0.25);
-        assert_eq!(r[11][2], 2.0);
-        assert_eq!(r[11][1].to_bits(), 0.0f64.to_bits());
-        assert_eq!(r[12][0], 1.5);
+        assert_eq!(r[12][0], 0.25);
+        assert_eq!(r[12][2], 2.0);
+        assert_eq!(r[12][1].to_bits(), 0.0f64.to_bits());
+        assert_eq!(r[13][0], 1.5);
         // round4: record l holds lane l of the four inputs
-        assert_eq!(r[13], [1.5, 0.25, 0.375, 1.25]);
+        assert_eq!(r[14], [1.5, 0.25, 0.375, 1.25]);
         assert_eq!(
-            r[16],
+            r[17],
             [3.0, f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY]
         );
     }

@@ -2,7 +2,7 @@
 //! lists with corrected kernel gradients, and the stress and force passes.
 
 pub mod kernel;
-pub mod lanes;
+pub(crate) mod lanes;
 pub mod lattice;
 pub mod neighbors;
 pub mod particles;

@@ -160,11 +160,17 @@ impl PairSlot {
         widen(self.force)
     }
 
+    /// The layout `as_array` relies on, checked at compile time.
+    const LAYOUT: () =
+        assert!(std::mem::size_of::<PairSlot>() == 16 && std::mem::align_of::<PairSlot>() == 4);
+
     /// The slot as four values: force (N), then the squared stretch.
     #[inline(always)]
     fn as_array(&self) -> &[f32; 4] {
-        // SAFETY: `repr(C)` of four f32 fields' worth: [f32; 3] then f32, no padding, the
-        // alignment of f32.
+        #[allow(clippy::let_unit_value)]
+        let () = Self::LAYOUT;
+        // SAFETY: `repr(C)` of [f32; 3] then f32: 16 bytes, no padding, the alignment of f32
+        // (LAYOUT).
         unsafe { &*(self as *const PairSlot as *const [f32; 4]) }
     }
 
@@ -246,12 +252,24 @@ unsafe fn get<T: Copy>(s: &[T], i: usize) -> T {
     unsafe { *s.get_unchecked(i) }
 }
 
+/// `&s[i]` without the bounds check, as [`get`].
+///
+/// # Safety
+/// `i < s.len()` (as [`get`]).
+#[inline(always)]
+unsafe fn get_ref<T>(s: &[T], i: usize) -> &T {
+    debug_assert!(i < s.len());
+    // SAFETY: the caller's.
+    unsafe { s.get_unchecked(i) }
+}
+
 /// Whether the passes run their AVX2 + FMA builds (`*_wide`): on x86-64 CPUs that have both
 /// (detected at run time, so one binary runs everywhere), unless the environment variable
-/// `COLDSPRAY_KERNELS=generic` asks for the baseline x86-64 build. Both builds do the same
-/// arithmetic in the same order and give bit-identical results (test
-/// `wide_and_generic_kernels_agree_to_the_bit`); the wide one needs ≈ 13 % fewer instructions
-/// per step (the three-operand AVX forms save register copies).
+/// `COLDSPRAY_KERNELS=generic` asks for the baseline x86-64 build. Both builds do the same IEEE
+/// operations in the same order — the wide one in AVX registers (`sph::lanes`), four pairs
+/// or the three components of a vector at once, the baseline one lane by lane — and give
+/// bit-identical results (test `wide_and_generic_kernels_agree_to_the_bit`); the wide one needs
+/// ≈ 37 % fewer instructions per step.
 pub fn wide_kernels() -> bool {
     static WIDE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
     *WIDE.get_or_init(|| {
@@ -837,10 +855,7 @@ unsafe fn force_chunk<T: F4, const PLAST: bool, const DMG: bool>(
             // array lengths are checked above).
             let (a, g) = unsafe {
                 (
-                    &p.pk1_kinv_t
-                        .get_unchecked(get(&nb.index, q) as usize)
-                        .data
-                        .0,
+                    &get_ref(&p.pk1_kinv_t, get(&nb.index, q) as usize).data.0,
                     get(&nb.grad32, q),
                 )
             };
@@ -1021,11 +1036,12 @@ unsafe fn pair_block<T: F4, const PLAST: bool, const DMG: bool>(
     let s_v = T::select_lt(vr, zero, s_v, zero);
     // A pair detached by erosion (W = 0) or of coincident particles has no force and no
     // step limit; a fully damaged one no step limit.
+    // (as `!(w == 0 || r² <= near²)`: W ≥ 0, and a NaN distance keeps its NaN force)
     let live = |x: T, dead: T| {
         T::select_gt(
             w,
             zero,
-            T::select_gt(r_sq, T::splat(o.near_sq), x, dead),
+            T::select_le(r_sq, T::splat(o.near_sq), dead, x),
             dead,
         )
     };
@@ -1114,12 +1130,12 @@ fn step_chunk<T: F4>(
         for &back in &nb.rev[list.start..own] {
             let slot = T::widen4(pair[back as usize].as_array());
             sum = sum - slot;
-            least = least.min(slot);
+            least = slot.min(least);
         }
         for slot in &pair[own..list.end] {
             let slot = T::widen4(slot.as_array());
             sum = sum + slot;
-            least = least.min(slot);
+            least = slot.min(least);
         }
         let sum = sum.to_array();
         *f = V3::new(sum[0], sum[1], sum[2]);
@@ -1208,6 +1224,19 @@ fn force_pass_impl<const PLAST: bool, const DMG: bool>(
         lens.iter().all(|&l| l == n),
         "force pass: particle arrays of {lens:?} entries for {n} particles"
     );
+    // the effect arrays the pair loop reads without bounds checks
+    for (name, v, used) in [
+        ("damage", &p.effects.damage, DMG),
+        ("plastic_strain", &p.effects.plastic_strain, PLAST),
+    ] {
+        if let (Some(v), true) = (v, used) {
+            assert!(
+                v.len() == n,
+                "force pass: {name} of {} entries for {n} particles",
+                v.len()
+            );
+        }
+    }
     if pair.len() != m {
         pair.clear();
         pair.resize(m, PairSlot::default());
