@@ -846,8 +846,8 @@ unsafe fn force_chunk<T: F4, const PLAST: bool, const DMG: bool>(
     let mut out = ForceSums::default();
     for i in range {
         let list = nb.range(i);
-        // acc = P_i (Σ_j g_ij K_i⁻ᵀ-corrected) + Σ_j (P_j K_j⁻ᵀ) g_ij, the rows in the lanes
-        // of T
+        // acc = P_i K_i⁻ᵀ Σ_j g_ij + Σ_j (P_j K_j⁻ᵀ) g_ij (g_ij = V0_j ∇W_ij), the rows in
+        // the lanes of T
         let mut acc = T::load3((p.pk1[i] * nb.sum_grad_corr[i]).as_ref());
         for q in list.clone() {
             // a detached pair has a zero gradient: nothing to skip
