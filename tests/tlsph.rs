@@ -263,11 +263,12 @@ fn stretched_surface_keeps_its_pinballs_closed_with_area_radii() {
     }
 }
 
-/// The passes index the neighbour table without bounds checks and write pair slots through
-/// raw pointers (and read the owner's slot of a pair through `rev`), so a state whose table is not one of its particles (read back from
-/// JSON with a neighbour index beyond the particle count, an unsorted list or a reverse slot
-/// that is not the reverse pair, as a corrupted FMU state could be) must be refused by the
-/// next step with an error naming the table, not stepped. The untampered state steps on.
+/// The passes index the neighbour table without bounds checks, write pair slots through raw
+/// pointers and read the owner's slot of a pair through `rev`, so a state whose table is not
+/// one of its particles (read back from JSON with a neighbour index beyond the particle count,
+/// an unsorted list or a reverse slot that is not the reverse pair, as a corrupted FMU state
+/// could be) must be refused by the next step with an error naming the table, not stepped.
+/// The untampered state steps on.
 #[test]
 fn corrupted_neighbour_table_is_refused_at_the_next_step() {
     let mut solver = Solver::new(&free_sphere(6)).unwrap();

@@ -308,24 +308,25 @@ impl JohnsonCook {
         // it takes the same series about e (Newton's last steps are small), not another power.
         let anchor = std::cell::Cell::new((0.0f64, 0.0f64));
         let eval = |x: f64, z: f64| -> (f64, f64, f64) {
-            let (h, dh) = if eps0 > 0.0 && x <= SERIES_MAX_U * eps0 {
-                let en = en0 * series(x / eps0);
-                (self.a + self.b * en, self.b * n * en / (eps0 + x))
+            let e = eps0 + x;
+            let (b, bn) = anchor.get();
+            // e^n: by the series about ε0 or about the anchor, or a power (as `hardening`,
+            // keeping e^n); `hardening` itself outside (0, EPS_P_MAX]
+            let en = if eps0 > 0.0 && x <= SERIES_MAX_U * eps0 {
+                Some(en0 * series(x / eps0))
+            } else if b > 0.0 && e <= EPS_P_MAX && (e - b).abs() <= SERIES_MAX_U * b {
+                // |e − b| ≤ 1e-3 b: the difference is exact (Sterbenz)
+                Some(bn * series((e - b) / b))
+            } else if e > 0.0 && e <= EPS_P_MAX {
+                let en = e.powf(n);
+                anchor.set((e, en));
+                Some(en)
             } else {
-                let e = eps0 + x;
-                let (b, bn) = anchor.get();
-                if b > 0.0 && e <= EPS_P_MAX && (e - b).abs() <= SERIES_MAX_U * b {
-                    // |e − b| ≤ 1e-3 b: the difference is exact (Sterbenz)
-                    let en = bn * series((e - b) / b);
-                    (self.a + self.b * en, self.b * n * en / e)
-                } else if e > 0.0 && e <= EPS_P_MAX {
-                    // as `hardening`, keeping e^n
-                    let en = e.powf(n);
-                    anchor.set((e, en));
-                    (self.a + self.b * en, self.b * n * en / e)
-                } else {
-                    self.hardening(e)
-                }
+                None
+            };
+            let (h, dh) = match en {
+                Some(en) => (self.a + self.b * en, self.b * n * en / e),
+                None => self.hardening(e),
             };
             // rate factor 1 + C ln max(ε̇/ε̇0, 1) and x dr/dx (as rate_factor, in z)
             let (r, x_dr) = if RATE && z > lz0 {

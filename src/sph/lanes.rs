@@ -101,13 +101,7 @@ impl F4 for Scalar {
     }
     #[inline(always)]
     fn min(self, o: Self) -> Self {
-        Scalar(std::array::from_fn(|l| {
-            if self.0[l] < o.0[l] {
-                self.0[l]
-            } else {
-                o.0[l]
-            }
-        }))
+        Scalar::select(self, o, self, o, |a, b| a < b)
     }
     #[inline(always)]
     fn sqrt(self) -> Self {
@@ -115,38 +109,28 @@ impl F4 for Scalar {
     }
     #[inline(always)]
     fn max(self, o: Self) -> Self {
-        Scalar(std::array::from_fn(|l| {
-            if self.0[l] > o.0[l] {
-                self.0[l]
-            } else {
-                o.0[l]
-            }
-        }))
+        Scalar::select(self, o, self, o, |a, b| a > b)
     }
     #[inline(always)]
     fn select_lt(a: Self, b: Self, x: Self, y: Self) -> Self {
-        Scalar(std::array::from_fn(|l| {
-            if a.0[l] < b.0[l] {
-                x.0[l]
-            } else {
-                y.0[l]
-            }
-        }))
+        Scalar::select(a, b, x, y, |a, b| a < b)
     }
     #[inline(always)]
     fn select_gt(a: Self, b: Self, x: Self, y: Self) -> Self {
-        Scalar(std::array::from_fn(|l| {
-            if a.0[l] > b.0[l] {
-                x.0[l]
-            } else {
-                y.0[l]
-            }
-        }))
+        Scalar::select(a, b, x, y, |a, b| a > b)
     }
     #[inline(always)]
     fn select_le(a: Self, b: Self, x: Self, y: Self) -> Self {
+        Scalar::select(a, b, x, y, |a, b| a <= b)
+    }
+}
+
+impl Scalar {
+    /// Per lane `if cond(a, b) { x } else { y }`.
+    #[inline(always)]
+    fn select(a: Self, b: Self, x: Self, y: Self, cond: impl Fn(f64, f64) -> bool) -> Self {
         Scalar(std::array::from_fn(|l| {
-            if a.0[l] <= b.0[l] {
+            if cond(a.0[l], b.0[l]) {
                 x.0[l]
             } else {
                 y.0[l]

@@ -14,7 +14,7 @@
 //! plasticity code at all, so an effect the scene turns off costs nothing in the loop.
 
 use super::lanes::{Scalar, F4, LANES};
-use super::{widen, Neighbors, Particles, M3, V3};
+use super::{Neighbors, Particles, M3, V3};
 use crate::material::Material;
 use crate::scene::DamageModel;
 use rayon::prelude::*;
@@ -154,12 +154,6 @@ pub struct PairSlot {
 }
 
 impl PairSlot {
-    /// The force, N.
-    #[inline(always)]
-    pub fn force(&self) -> V3 {
-        widen(self.force)
-    }
-
     /// The layout `as_array` relies on, checked at compile time.
     const LAYOUT: () =
         assert!(std::mem::size_of::<PairSlot>() == 16 && std::mem::align_of::<PairSlot>() == 4);
