@@ -460,7 +460,7 @@ impl Solver {
             dev_stress: vec![M3::zeros(); n],
             pressure: vec![0.0; n],
             pk1: vec![M3::zeros(); n],
-            pk1_kinv_t: vec![M3::zeros(); n],
+            pk1_kinv_t: vec![[[0.0; 4]; 3]; n],
             effects,
             eroded: vec![false; n],
         };
@@ -838,7 +838,7 @@ impl Solver {
             p.dev_stress[i] = M3::zeros();
             p.pressure[i] = 0.0;
             p.pk1[i] = M3::zeros();
-            p.pk1_kinv_t[i] = M3::zeros();
+            p.pk1_kinv_t[i] = [[0.0; 4]; 3];
             let affected: Vec<usize> = self
                 .neighbors
                 .range(i)
@@ -861,7 +861,8 @@ impl Solver {
                 p.def_grad[j] = self.neighbors.def_grad(j, &p.x);
                 // P K⁻ᵀ with the re-corrected K (the force pass reads it before the next
                 // stress pass)
-                p.pk1_kinv_t[j] = p.pk1[j] * self.neighbors.kinv_t[j];
+                p.pk1_kinv_t[j] =
+                    crate::sph::particles::round_cols(&(p.pk1[j] * self.neighbors.kinv_t[j]));
                 if intact < MIN_INTACT_PAIRS {
                     stack.push((j, tlsph::Erosion::Cascade));
                 } else if !self.neighbors.surface[j] {
@@ -916,10 +917,7 @@ impl Solver {
             ("f_other", self.f_other.len()),
             ("f_int_prev", self.f_int_prev.len()),
             ("f_other_prev", self.f_other_prev.len()),
-            (
-                "neighbors.sum_grad_corr",
-                self.neighbors.sum_grad_corr.len(),
-            ),
+            ("neighbors.sum_grad", self.neighbors.sum_grad.len()),
             ("neighbors.kinv_t", self.neighbors.kinv_t.len()),
             ("neighbors.surface", self.neighbors.surface.len()),
             ("neighbors.normal", self.neighbors.normal.len()),

@@ -44,8 +44,9 @@ pub struct Neighbors {
     pub pair_coef: Vec<[f32; 3]>,
     /// Reverse pair: for pair slot q of (i → j), the slot of (j → i) in j's list.
     pub rev: Vec<u32>,
-    /// K_i⁻ᵀ Σ_j V0_j g_ij per particle, 1/m (zero in the interior).
-    pub sum_grad_corr: Vec<V3>,
+    /// Σ_j V0_j g_ij per particle (of the rounded gradients), 1/m (zero in the interior): the
+    /// force pass's own term (P_i K_i⁻ᵀ) Σ_j V0_j g_ij.
+    pub sum_grad: Vec<V3>,
     /// K_i⁻ᵀ per particle (dimensionless).
     pub kinv_t: Vec<M3>,
     /// Surface (boundary) particle flags, from the reference configuration.
@@ -139,7 +140,6 @@ impl Neighbors {
             }
             kinv_t[i] = robust_inverse(&k).transpose();
         }
-        let sum_grad_corr: Vec<V3> = (0..n).map(|i| kinv_t[i] * sum_grad_vol[i]).collect();
         // Surface particles: on the cubic lattice, a particle is on the boundary when any of
         // its 26 nearest sites (distance ≤ √3 dx) is missing — its kernel support is cut.
         let mut surface = vec![false; n];
@@ -161,7 +161,7 @@ impl Neighbors {
             w,
             pair_coef,
             rev,
-            sum_grad_corr,
+            sum_grad: sum_grad_vol,
             kinv_t,
             surface,
             normal,
@@ -185,7 +185,7 @@ impl Neighbors {
             self.zero_pair(q);
         }
         self.kinv_t[i] = M3::zeros();
-        self.sum_grad_corr[i] = V3::zeros();
+        self.sum_grad[i] = V3::zeros();
         for j in mine {
             let r = self.range(j);
             if let Ok(k) = self.index[r.clone()].binary_search(&(i as u32)) {
@@ -201,7 +201,7 @@ impl Neighbors {
             }
             let kinv_t = robust_inverse(&kmat).transpose();
             self.kinv_t[j] = kinv_t;
-            self.sum_grad_corr[j] = kinv_t * sum;
+            self.sum_grad[j] = sum;
         }
     }
 
@@ -476,7 +476,7 @@ mod tests {
             w,
             pair_coef,
             rev,
-            sum_grad_corr: vec![V3::zeros(); n],
+            sum_grad: vec![V3::zeros(); n],
             kinv_t: vec![M3::zeros(); n],
             surface: vec![false; n],
             normal: vec![V3::zeros(); n],

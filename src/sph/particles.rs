@@ -7,6 +7,15 @@
 use super::{M3, V3};
 use serde::{Deserialize, Serialize};
 
+/// A 3 × 3 matrix in single precision by columns, each padded with a zero to four entries
+/// (one vector load per column).
+pub type Cols32 = [[f32; 4]; 3];
+
+/// `m` rounded to single precision, by columns ([`Cols32`]).
+pub fn round_cols(m: &M3) -> Cols32 {
+    std::array::from_fn(|c| [m[(0, c)] as f32, m[(1, c)] as f32, m[(2, c)] as f32, 0.0])
+}
+
 /// Per-effect particle state; `None` when the effect is off.
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
 pub struct EffectState {
@@ -63,8 +72,11 @@ pub struct Particles {
     pub pressure: Vec<f64>,
     /// First Piola-Kirchhoff stress P = J σ F⁻ᵀ, Pa.
     pub pk1: Vec<M3>,
-    /// P K⁻ᵀ, the per-particle factor of the TLSPH force, Pa.
-    pub pk1_kinv_t: Vec<M3>,
+    /// P K⁻ᵀ, the per-particle factor of the TLSPH force, Pa, rounded to single precision and
+    /// stored by columns ([`Cols32`]): the force pass gathers it once per pair from every
+    /// neighbour, and half the bytes keep more of it in cache. A particle's own term and its
+    /// neighbours' use the same rounded values, so linear momentum stays exact.
+    pub pk1_kinv_t: Vec<Cols32>,
     /// Effect-dependent state.
     pub effects: EffectState,
     /// Eroded particles: their distortion left the admissible range, so they were detached

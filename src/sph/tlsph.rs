@@ -14,6 +14,7 @@
 //! plasticity code at all, so an effect the scene turns off costs nothing in the loop.
 
 use super::lanes::{Scalar, F4, LANES};
+use super::particles::round_cols;
 use super::{Neighbors, Particles, M3, V3};
 use crate::material::Material;
 use crate::scene::DamageModel;
@@ -380,7 +381,7 @@ struct StressCtx<'a> {
     s_s: Slots<M3>,
     pr_s: Slots<f64>,
     pk_s: Slots<M3>,
-    b_s: Slots<M3>,
+    b_s: Slots<super::particles::Cols32>,
     r_s: Slots<f64>,
     ep_s: Slots<f64>,
     er_s: Slots<f64>,
@@ -621,7 +622,7 @@ unsafe fn stress_chunk<
         let pk1 = j_det * sigma * f_inv.transpose();
         out.stress_work += vol0[i] * 0.5 * ddot(&(*pk_ref + pk1), &df);
         *pk_ref = pk1;
-        *b_ref = pk1 * nb.kinv_t[i];
+        *b_ref = round_cols(&(pk1 * nb.kinv_t[i]));
         *f_old_ref = f_new;
         if nb.surface[i] {
             // only surface nodes carry pinballs (the contact node sets are drawn from
@@ -840,22 +841,27 @@ unsafe fn force_chunk<T: F4, const PLAST: bool, const DMG: bool>(
     let mut out = ForceSums::default();
     for i in range {
         let list = nb.range(i);
-        // acc = P_i K_i⁻ᵀ Σ_j g_ij + Σ_j (P_j K_j⁻ᵀ) g_ij (g_ij = V0_j ∇W_ij), the rows in
-        // the lanes of T
-        let mut acc = T::load3((p.pk1[i] * nb.sum_grad_corr[i]).as_ref());
+        // acc = (P_i K_i⁻ᵀ) Σ_j g_ij + Σ_j (P_j K_j⁻ᵀ) g_ij (g_ij = V0_j ∇W_ij), the rows in
+        // the lanes of T, both terms with the same single-precision P K⁻ᵀ
+        // (`Particles::pk1_kinv_t`), so the pair sums cancel as in double precision
+        let ai = &p.pk1_kinv_t[i];
+        let si = nb.sum_grad[i];
+        let mut acc = T::widen4(&ai[0]) * T::splat(si[0])
+            + T::widen4(&ai[1]) * T::splat(si[1])
+            + T::widen4(&ai[2]) * T::splat(si[2]);
         for q in list.clone() {
             // a detached pair has a zero gradient: nothing to skip
             // SAFETY: q is a pair slot, its index a particle (the precondition; the
             // array lengths are checked above).
             let (a, g) = unsafe {
                 (
-                    &get_ref(&p.pk1_kinv_t, get(&nb.index, q) as usize).data.0,
+                    get_ref(&p.pk1_kinv_t, get(&nb.index, q) as usize),
                     get(&nb.grad32, q),
                 )
             };
-            let ag = T::load3(&a[0]) * T::splat(g[0] as f64)
-                + T::load3(&a[1]) * T::splat(g[1] as f64)
-                + T::load3(&a[2]) * T::splat(g[2] as f64);
+            let ag = T::widen4(&a[0]) * T::splat(g[0] as f64)
+                + T::widen4(&a[1]) * T::splat(g[1] as f64)
+                + T::widen4(&a[2]) * T::splat(g[2] as f64);
             acc = acc + ag;
         }
         let acc = acc.to_array();
