@@ -23,6 +23,27 @@ fn outward_normal(sum_grad_vol: V3) -> V3 {
     }
 }
 
+/// The fixed reference-kernel data of a pair (i → j), in single precision (the passes stream
+/// it): every use — K, the passes, the normals — takes these rounded values, so the gradient
+/// correction stays exact (F of an affine motion is its matrix to round-off).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct PairKernel {
+    /// V0_j g_ij, 1/m (m³ · 1/m⁴): F_i = (Σ (x_j − x_i) ⊗ V0_j g_ij) K_i⁻¹
+    /// ([`Neighbors::def_grad`]).
+    pub grad: [f32; 3],
+    /// What the force pass's pair terms read: [W(|X_j − X_i|) (1/m³), W'(|X_j − X_i|) (1/m⁴,
+    /// ≤ 0), 1/|X_j − X_i|² (1/m²)]; all zero for a detached pair.
+    pub coef: [f32; 3],
+}
+
+impl PairKernel {
+    /// The bit pattern, the key under which equal entries are shared.
+    fn bits(&self) -> [u32; 6] {
+        let (g, c) = (self.grad, self.coef);
+        [g[0], g[1], g[2], c[0], c[1], c[2]].map(f32::to_bits)
+    }
+}
+
 /// Compressed neighbour lists with per-pair kernel data.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Neighbors {
@@ -30,18 +51,16 @@ pub struct Neighbors {
     pub start: Vec<u32>,
     /// Neighbour indices.
     pub index: Vec<u32>,
-    /// V0_j g_ij per pair, 1/m (m³ · 1/m⁴), stored in single precision (the passes stream it:
-    /// half the bytes): F_i = (Σ (x_j − x_i) ⊗ V0_j g_ij) K_i⁻¹ ([`Neighbors::def_grad`]).
-    /// Every use (K, the passes, the normals) takes these rounded values
-    /// ([`Neighbors::grad`]), so the correction stays exact — F of an affine motion is its
-    /// matrix to round-off.
-    pub grad32: Vec<[f32; 3]>,
+    /// Per pair, the entry of [`Neighbors::kernels`] that holds its reference-kernel data. On
+    /// a lattice most pairs of a body share one of a few dozen entries (one per neighbour
+    /// offset), so the passes stream 4 bytes per pair instead of 24 and read the entries from
+    /// a table that stays in cache. Entry 0 is all zeros: a detached pair.
+    pub pair_kernel: Vec<u32>,
+    /// The distinct reference-kernel data of the pairs ([`PairKernel`]), in order of first
+    /// appearance; entry 0 is a detached pair's (zeros).
+    pub kernels: Vec<PairKernel>,
     /// W(|X_j − X_i|) per pair, 1/m³ (zero: the pair is detached).
     pub w: Vec<f64>,
-    /// Per pair, in single precision, what the force pass's pair terms read: [W(|X_j − X_i|)
-    /// (1/m³), W'(|X_j − X_i|) (1/m⁴, ≤ 0), 1/|X_j − X_i|² (1/m², reference configuration:
-    /// fixed for the run)]. W and W' are zero for a detached pair.
-    pub pair_coef: Vec<[f32; 3]>,
     /// Reverse pair: for pair slot q of (i → j), the slot of (j → i) in j's list.
     pub rev: Vec<u32>,
     /// Σ_j V0_j g_ij per particle (of the rounded gradients), 1/m (zero in the interior): the
@@ -117,9 +136,11 @@ impl Neighbors {
             start.push(index.len() as u32);
         }
         let m = index.len();
-        let mut grad32 = vec![[0.0f32; 3]; m];
+        let mut pair_kernel = vec![0u32; m];
+        let mut kernels = vec![PairKernel::default()];
+        let mut entry_of: std::collections::HashMap<[u32; 6], u32> =
+            std::collections::HashMap::from([(PairKernel::default().bits(), 0)]);
         let mut w = vec![0.0; m];
-        let mut pair_coef = vec![[0.0f32; 3]; m];
         let mut kinv_t = vec![M3::zeros(); n];
         let mut sum_grad_vol = vec![V3::zeros(); n];
         for i in 0..n {
@@ -131,10 +152,18 @@ impl Neighbors {
                 let wd = kernel.derivative(r);
                 let g = d * (wd / r);
                 let gv = g * vol0[j];
-                grad32[p] = [gv.x as f32, gv.y as f32, gv.z as f32];
-                let gv = widen(grad32[p]);
                 w[p] = kernel.value(r);
-                pair_coef[p] = [w[p] as f32, wd as f32, (1.0 / d.norm_squared()) as f32];
+                let pk = PairKernel {
+                    grad: [gv.x as f32, gv.y as f32, gv.z as f32],
+                    coef: [w[p] as f32, wd as f32, (1.0 / d.norm_squared()) as f32],
+                };
+                // (a lookup of bit patterns: no map iteration, so the entry order is that of
+                // first appearance)
+                pair_kernel[p] = *entry_of.entry(pk.bits()).or_insert_with(|| {
+                    kernels.push(pk);
+                    (kernels.len() - 1) as u32
+                });
+                let gv = widen(pk.grad);
                 k += d * gv.transpose();
                 sum_grad_vol[i] += gv;
             }
@@ -157,9 +186,9 @@ impl Neighbors {
         Neighbors {
             start,
             index,
-            grad32,
+            pair_kernel,
+            kernels,
             w,
-            pair_coef,
             rev,
             sum_grad: sum_grad_vol,
             kinv_t,
@@ -266,16 +295,20 @@ impl Neighbors {
     }
 
     fn zero_pair(&mut self, q: usize) {
-        self.grad32[q] = [0.0; 3];
+        self.pair_kernel[q] = 0;
         self.w[q] = 0.0;
-        self.pair_coef[q][0] = 0.0;
-        self.pair_coef[q][1] = 0.0;
+    }
+
+    /// The reference-kernel data of pair slot `q` ([`PairKernel`]).
+    #[inline]
+    pub fn kernel(&self, q: usize) -> &PairKernel {
+        &self.kernels[self.pair_kernel[q] as usize]
     }
 
     /// V0_j g_ij of pair slot `q`, 1/m (the stored single-precision value).
     #[inline]
     pub fn grad(&self, q: usize) -> V3 {
-        widen(self.grad32[q])
+        widen(self.kernel(q).grad)
     }
 
     /// The first of particle i's pair slots that it owns (j > i: its sorted list's suffix);
@@ -329,15 +362,24 @@ impl Neighbors {
             return Err("neighbors.start is not a CSR offset table of the pairs".into());
         }
         let per_pair = [
-            ("neighbors.grad32", self.grad32.len()),
+            ("neighbors.pair_kernel", self.pair_kernel.len()),
             ("neighbors.w", self.w.len()),
-            ("neighbors.pair_coef", self.pair_coef.len()),
             ("neighbors.rev", self.rev.len()),
         ];
         for (name, len) in per_pair {
             if len != m {
                 return Err(format!("{name} has {len} entries for {m} pairs"));
             }
+        }
+        if self.kernels.first() != Some(&PairKernel::default()) {
+            return Err("neighbors.kernels does not start with the detached pair's zeros".into());
+        }
+        if self
+            .pair_kernel
+            .iter()
+            .any(|&k| k as usize >= self.kernels.len())
+        {
+            return Err("a pair's kernel entry is out of range".into());
         }
         if self.index.iter().any(|&j| j as usize >= n) || self.rev.iter().any(|&q| q as usize >= m)
         {
@@ -466,21 +508,82 @@ mod tests {
             w.extend(l.iter().map(|e| e.1));
             start.push(index.len() as u32);
         }
-        let m = index.len();
         let rev = super::reverse_pairs(&start, &index);
-        let pair_coef = w.iter().map(|&w| [w as f32, 0.0, 1.0]).collect();
+        let bonded = PairKernel {
+            grad: [0.0; 3],
+            coef: [1.0, 0.0, 1.0],
+        };
+        let pair_kernel = w.iter().map(|&w| u32::from(w != 0.0)).collect();
         Neighbors {
             start,
             index,
-            grad32: vec![[0.0; 3]; m],
+            pair_kernel,
+            kernels: vec![PairKernel::default(), bonded],
             w,
-            pair_coef,
             rev,
             sum_grad: vec![V3::zeros(); n],
             kinv_t: vec![M3::zeros(); n],
             surface: vec![false; n],
             normal: vec![V3::zeros(); n],
         }
+    }
+
+    /// The shared kernel table gives every pair exactly the single-precision data it would
+    /// hold on its own (V0_j ∇W and W, W′, 1/r0² of its own reference vector, rounded), bit
+    /// for bit; on a block of the cubic lattice (uniform volumes) the pairs share one entry
+    /// per neighbour offset: at most the count of lattice offsets within the support
+    /// (2.2 dx: 4/3 π 2.2³ ≈ 45, counted exactly below) plus the detached pair's zeros, and a
+    /// few more where rounding of X_j − X_i differs by position. Detaching points a pair at
+    /// entry 0.
+    #[test]
+    fn pairs_share_the_kernel_entries_of_their_offsets() {
+        let dx = 1e-6;
+        let x0 = super::super::lattice::block(8e-6, 6e-6, dx);
+        let vol0 = vec![dx * dx * dx; x0.len()];
+        let body = vec![1u8; x0.len()];
+        let kernel = Wendland::new(crate::solver::SUPPORT_FACTOR * dx);
+        let mut nb = Neighbors::build(&x0, &vol0, &body, dx, &kernel);
+        nb.check_table(x0.len()).unwrap();
+        for i in 0..x0.len() {
+            for q in nb.range(i) {
+                let j = nb.index[q] as usize;
+                let d = x0[j] - x0[i];
+                let r = d.norm();
+                let wd = kernel.derivative(r);
+                let g = d * (wd / r) * vol0[j];
+                let k = nb.kernel(q);
+                assert_eq!(k.grad, [g.x as f32, g.y as f32, g.z as f32], "pair {q}");
+                assert_eq!(
+                    k.coef,
+                    [
+                        kernel.value(r) as f32,
+                        wd as f32,
+                        (1.0 / d.norm_squared()) as f32
+                    ]
+                );
+            }
+        }
+        let h = kernel.support() / dx;
+        let m = h.ceil() as i64;
+        let offsets = (-m..=m)
+            .flat_map(|a| (-m..=m).flat_map(move |b| (-m..=m).map(move |c| (a, b, c))))
+            .filter(|&(a, b, c)| {
+                let r2 = (a * a + b * b + c * c) as f64;
+                r2 > 0.0 && r2.sqrt() < h
+            })
+            .count();
+        assert!(
+            nb.kernels.len() <= 3 * (offsets + 1),
+            "{} entries for {} pairs ({offsets} lattice offsets)",
+            nb.kernels.len(),
+            nb.index.len()
+        );
+        assert!(nb.kernels.len() * 20 < nb.index.len());
+        let q = nb.range(0).start;
+        nb.detach(0, &x0);
+        assert_eq!(nb.pair_kernel[q], 0);
+        assert_eq!(nb.kernel(q), &PairKernel::default());
+        nb.check_table(x0.len()).unwrap();
     }
 
     #[test]

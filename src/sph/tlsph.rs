@@ -463,7 +463,12 @@ unsafe fn stress_chunk<
         for q in nb.range(i) {
             // SAFETY: q is a pair slot and j a particle (the table by the precondition,
             // the length of x above).
-            let (xj, g) = unsafe { (get(x, get(&nb.index, q) as usize), get(&nb.grad32, q)) };
+            let (xj, g) = unsafe {
+                (
+                    get(x, get(&nb.index, q) as usize),
+                    get_ref(&nb.kernels, get(&nb.pair_kernel, q) as usize).grad,
+                )
+            };
             let d = T::load3(xj.as_ref()) - xi4;
             for c in 0..3 {
                 cols[c] = cols[c] + d * T::splat(g[c] as f64);
@@ -856,7 +861,7 @@ unsafe fn force_chunk<T: F4, const PLAST: bool, const DMG: bool>(
             let (a, g) = unsafe {
                 (
                     get_ref(&p.pk1_kinv_t, get(&nb.index, q) as usize),
-                    get(&nb.grad32, q),
+                    get_ref(&nb.kernels, get(&nb.pair_kernel, q) as usize).grad,
                 )
             };
             let ag = T::widen4(&a[0]) * T::splat(g[0] as f64)
@@ -975,7 +980,9 @@ unsafe fn pair_block<T: F4, const PLAST: bool, const DMG: bool>(
     let q = |l: usize| if l < count { q0 + l } else { q0 };
     // SAFETY (all gathers): q(l) is a pair slot and its index a particle (the caller's).
     let jl: [usize; LANES] = std::array::from_fn(|l| unsafe { get(&nb.index, q(l)) } as usize);
-    let coef: [[f32; 3]; LANES] = std::array::from_fn(|l| unsafe { get(&nb.pair_coef, q(l)) });
+    let coef: [[f32; 3]; LANES] = std::array::from_fn(|l| unsafe {
+        get_ref(&nb.kernels, get(&nb.pair_kernel, q(l)) as usize).coef
+    });
     let xj: [V3; LANES] = std::array::from_fn(|l| unsafe { get(&p.x, jl[l]) });
     let x0j: [V3; LANES] = std::array::from_fn(|l| unsafe { get(&p.x0, jl[l]) });
     let vj: [V3; LANES] = std::array::from_fn(|l| unsafe { get(&p.v, jl[l]) });
