@@ -457,6 +457,7 @@ impl Solver {
             x: sites,
             v,
             def_grad: vec![eye; n],
+            det_f: vec![1.0; n],
             dev_stress: vec![M3::zeros(); n],
             pressure: vec![0.0; n],
             pk1: vec![M3::zeros(); n],
@@ -859,6 +860,7 @@ impl Solver {
                     .filter(|&q| self.neighbors.w[q] != 0.0)
                     .count();
                 p.def_grad[j] = self.neighbors.def_grad(j, &p.x);
+                p.det_f[j] = p.def_grad[j].determinant();
                 // P K⁻ᵀ with the re-corrected K (the force pass reads it before the next
                 // stress pass)
                 p.pk1_kinv_t[j] =
@@ -907,6 +909,7 @@ impl Solver {
             ("particles.inv_mass", p.inv_mass.len()),
             ("particles.v", p.v.len()),
             ("particles.def_grad", p.def_grad.len()),
+            ("particles.det_f", p.det_f.len()),
             ("particles.dev_stress", p.dev_stress.len()),
             ("particles.pressure", p.pressure.len()),
             ("particles.pk1", p.pk1.len()),

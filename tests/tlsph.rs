@@ -266,8 +266,8 @@ fn stretched_surface_keeps_its_pinballs_closed_with_area_radii() {
 /// The passes index the neighbour table without bounds checks, write pair slots through raw
 /// pointers and read the owner's slot of a pair through `rev`, so a state whose table is not
 /// one of its particles (read back from JSON with a neighbour index beyond the particle count,
-/// an unsorted list, a reverse slot that is not the reverse pair or a pair's kernel entry beyond
-/// the table, as a corrupted FMU state
+/// an unsorted list, a reverse slot that is not the reverse pair, a pair's kernel entry beyond
+/// the table or a wrong owned-slot start, as a corrupted FMU state
 /// could be) must be refused by the next step with an error naming the table, not stepped.
 /// The untampered state steps on.
 #[test]
@@ -303,6 +303,9 @@ fn corrupted_neighbour_table_is_refused_at_the_next_step() {
     // a pair's kernel entry beyond the table (the passes read the entry unchecked)
     let entries = v["neighbors"]["kernels"].as_array().unwrap().len() as u64;
     tamper("pair_kernel", 2, entries, "kernel entry is out of range");
+    // an owned-slot start that is not the list's first j > i (two chunks could own one slot)
+    let own1 = v["neighbors"]["own"][1].as_u64().unwrap();
+    tamper("own", 1, own1 + 1, "neighbors.own");
 }
 
 /// A non-finite temperature (a corrupted restored state; the solver itself never makes one)

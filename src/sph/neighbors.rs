@@ -63,6 +63,10 @@ pub struct Neighbors {
     pub w: Vec<f64>,
     /// Reverse pair: for pair slot q of (i → j), the slot of (j → i) in j's list.
     pub rev: Vec<u32>,
+    /// Per particle, its first owned pair slot (the suffix of its sorted list with j > i;
+    /// [`Neighbors::owned_start`]), fixed with the lists: the passes read it instead of
+    /// searching the list.
+    pub own: Vec<u32>,
     /// Σ_j V0_j g_ij per particle (of the rounded gradients), 1/m (zero in the interior): the
     /// force pass's own term (P_i K_i⁻ᵀ) Σ_j V0_j g_ij.
     pub sum_grad: Vec<V3>,
@@ -183,6 +187,7 @@ impl Neighbors {
             }
         }
         let rev = reverse_pairs(&start, &index);
+        let own = owned_starts(&start, &index);
         Neighbors {
             start,
             index,
@@ -190,6 +195,7 @@ impl Neighbors {
             kernels,
             w,
             rev,
+            own,
             sum_grad: sum_grad_vol,
             kinv_t,
             surface,
@@ -315,8 +321,7 @@ impl Neighbors {
     /// the force pass evaluates those pairs, the summing pass reads the others' owner slots.
     #[inline]
     pub fn owned_start(&self, i: usize) -> usize {
-        let list = self.range(i);
-        list.start + self.index[list.clone()].partition_point(|&j| j as usize <= i)
+        self.own[i] as usize
     }
 
     /// The deformation gradient of particle `i` at positions `x` (m): (Σ_j (x_j − x_i) ⊗ V0_j
@@ -385,6 +390,10 @@ impl Neighbors {
         {
             return Err("a neighbour index or reverse-pair slot is out of range".into());
         }
+        // (the lists are checked sorted below, so the owned suffix is the partition point)
+        if self.own != owned_starts(&self.start, &self.index) {
+            return Err("neighbors.own is not each list's first pair with j > i".into());
+        }
         // The force pass evaluates pair (i, j) once, by i < j (a suffix of i's sorted list),
         // and writes the owner's slot through a raw pointer; the summing pass reads it for j
         // through `rev`: each list must be strictly increasing without i itself (or two chunks
@@ -412,6 +421,22 @@ impl Neighbors {
         }
         Ok(())
     }
+}
+
+/// For each particle of the CSR lists `start`/`index`, the first slot of its list whose
+/// neighbour has a larger index (the pairs it owns; its list's end if none). Lists that are
+/// not sorted get the partition point of their sorted prefix, which `check_table` then refuses
+/// with the unsorted list.
+fn owned_starts(start: &[u32], index: &[u32]) -> Vec<u32> {
+    start
+        .windows(2)
+        .enumerate()
+        .map(|(i, w)| {
+            let (a, b) = (w[0] as usize, (w[1] as usize).min(index.len()));
+            let a = a.min(b);
+            (a + index[a..b].partition_point(|&j| j as usize <= i)) as u32
+        })
+        .collect()
 }
 
 /// For each pair slot q of (i → j) in CSR lists `start`/`index` (sorted per particle and
@@ -509,6 +534,7 @@ mod tests {
             start.push(index.len() as u32);
         }
         let rev = super::reverse_pairs(&start, &index);
+        let own = super::owned_starts(&start, &index);
         let bonded = PairKernel {
             grad: [0.0; 3],
             coef: [1.0, 0.0, 1.0],
@@ -521,6 +547,7 @@ mod tests {
             kernels: vec![PairKernel::default(), bonded],
             w,
             rev,
+            own,
             sum_grad: vec![V3::zeros(); n],
             kinv_t: vec![M3::zeros(); n],
             surface: vec![false; n],

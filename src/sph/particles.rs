@@ -66,6 +66,9 @@ pub struct Particles {
     pub v: Vec<V3>,
     /// Deformation gradient F (dimensionless).
     pub def_grad: Vec<M3>,
+    /// det F (J, dimensionless), written with `def_grad`: the step limit's wave speed reads it
+    /// (8 bytes a particle instead of F's 72).
+    pub det_f: Vec<f64>,
     /// Effective (undamaged) deviatoric Cauchy stress, Pa.
     pub dev_stress: Vec<M3>,
     /// Pressure, Pa (positive in compression).

@@ -320,6 +320,7 @@ pub unsafe fn stress_pass(
         || [
             p.x.len(),
             p.def_grad.len(),
+            p.det_f.len(),
             p.dev_stress.len(),
             p.pressure.len(),
             p.pk1.len(),
@@ -378,6 +379,7 @@ struct StressCtx<'a> {
     body: &'a [u8],
     p_eroded: &'a [bool],
     f_s: Slots<M3>,
+    j_s: Slots<f64>,
     s_s: Slots<M3>,
     pr_s: Slots<f64>,
     pk_s: Slots<M3>,
@@ -437,6 +439,7 @@ unsafe fn stress_chunk<
         body,
         p_eroded,
         f_s,
+        j_s,
         s_s,
         pr_s,
         pk_s,
@@ -479,9 +482,10 @@ unsafe fn stress_chunk<
         // as Neighbors::def_grad
         let f_new = f_sum * nb.kinv_t[i].transpose();
         // SAFETY: slot i belongs to this chunk only.
-        let (f_old_ref, s_ref, pr_ref, pk_ref, b_ref, r_ref) = unsafe {
+        let (f_old_ref, j_ref, s_ref, pr_ref, pk_ref, b_ref, r_ref) = unsafe {
             (
                 f_s.at(i),
+                j_s.at(i),
                 s_s.at(i),
                 pr_s.at(i),
                 pk_s.at(i),
@@ -612,6 +616,7 @@ unsafe fn stress_chunk<
                 // P_n+1 = 0 (trapezoid, as the kick uses), then erosion detaches it.
                 out.stress_work += vol0[i] * 0.5 * ddot(pk_ref, &df);
                 *f_old_ref = f_new;
+                *j_ref = j_det;
                 out.erode.push((i, cause));
                 continue;
             }
@@ -629,6 +634,7 @@ unsafe fn stress_chunk<
         *pk_ref = pk1;
         *b_ref = round_cols(&(pk1 * nb.kinv_t[i]));
         *f_old_ref = f_new;
+        *j_ref = j_det;
         if nb.surface[i] {
             // only surface nodes carry pinballs (the contact node sets are drawn from
             // them): the cube root is not spent on the interior
@@ -660,6 +666,7 @@ fn stress_pass_impl<const PLAST: bool, const RATE: bool, const THERM: bool, cons
         body: &p.body,
         p_eroded: &p.eroded,
         f_s: Slots::new(&mut p.def_grad),
+        j_s: Slots::new(&mut p.det_f),
         s_s: Slots::new(&mut p.dev_stress),
         pr_s: Slots::new(&mut p.pressure),
         pk_s: Slots::new(&mut p.pk1),
@@ -1149,7 +1156,7 @@ fn step_chunk<T: F4>(
         let stretch_sq = least.to_array()[3];
         let bp = &bodies[p.body[i] as usize];
         let c0 = bp.wave_speed;
-        let j_det = p.def_grad[i].determinant();
+        let j_det = p.det_f[i];
         let c = c0 * (1.0f64).max(1.0 / j_det.max(J_MIN));
         let lam = if stretch_sq.is_finite() {
             stretch_sq.sqrt().min(1.0)
@@ -1217,6 +1224,7 @@ fn force_pass_impl<const PLAST: bool, const DMG: bool>(
         p.v.len(),
         p.x0.len(),
         p.def_grad.len(),
+        p.det_f.len(),
         p.mass.len(),
         p.vol0.len(),
         p.pk1.len(),
