@@ -318,6 +318,74 @@ fn time_counts(
     Ok((runs, reference))
 }
 
+/// Times `steps` steps of each of `scenes` (each warmed up as [`time_steps_with`] says for
+/// `from_contact`) in the current pool, in blocks of [`BENCH_BLOCK`] steps taken in turn: each
+/// block runs `repeats` times on every scene, round-robin (repeat k of every scene before
+/// repeat k + 1), from that scene's state, and its fastest timing per scene counts; a scene's
+/// time is the sum of its blocks' fastest. A slow phase of the host (minutes here) then falls
+/// on the same blocks of every scene instead of on one scene's whole run, so the ratios between
+/// the scenes hold better than their absolute times. `progress(done, steps)` after each block.
+pub fn time_scenes(
+    scenes: &[Scene],
+    steps: u64,
+    from_contact: bool,
+    repeats: u32,
+    progress: &mut dyn FnMut(u64, u64),
+) -> Result<Vec<StepBench>, Error> {
+    check_counts(steps, repeats)?;
+    let mut states = scenes
+        .iter()
+        .map(|s| warmed_up(s, from_contact))
+        .collect::<Result<Vec<_>, _>>()?;
+    let k = states.len();
+    let mut best = vec![0.0; k];
+    let mut per_repeat = vec![vec![0.0; k]; repeats as usize];
+    let mut stages = vec![StageTimes::default(); k];
+    let mut done = 0;
+    while done < steps {
+        let block = BENCH_BLOCK.min(steps - done);
+        let mut fastest: Vec<Option<(f64, Solver)>> = (0..k).map(|_| None).collect();
+        for sums in per_repeat.iter_mut() {
+            for (v, state) in states.iter().enumerate() {
+                let (secs, s) = time_from(state, block)?;
+                sums[v] += secs;
+                if fastest[v].as_ref().is_none_or(|(b, _)| secs < *b) {
+                    fastest[v] = Some((secs, s));
+                }
+            }
+        }
+        for (v, f) in fastest.into_iter().enumerate() {
+            let (secs, mut s) = f.expect("repeats ≥ 1");
+            best[v] += secs;
+            stages[v].add(&s.stage_times);
+            s.stage_times = StageTimes::default();
+            states[v] = s;
+        }
+        done += block;
+        progress(done, steps);
+    }
+    let threads = rayon::current_num_threads();
+    Ok((0..k)
+        .map(|v| {
+            let n = states[v].len();
+            let per = |t: f64| t * 1e6 / (n as f64 * steps as f64);
+            let mut sums: Vec<f64> = per_repeat.iter().map(|r| r[v]).collect();
+            sums.sort_by(f64::total_cmp);
+            StepBench {
+                threads,
+                particles: n,
+                steps,
+                neighbors_per_particle: states[v].neighbors().mean_count(),
+                us_per_particle_step: per(best[v]),
+                us_median: per(0.5 * (sums[(sums.len() - 1) / 2] + sums[sums.len() / 2])),
+                repeats,
+                wall_time: best[v],
+                stage_share: StageShare::of(&stages[v]),
+            }
+        })
+        .collect())
+}
+
 /// Runs `f` in a fresh rayon pool of `threads` threads.
 pub fn in_pool<T: Send>(
     threads: usize,
@@ -726,34 +794,36 @@ pub fn effect_variants(base: &Scene) -> Vec<(String, Scene)> {
     v
 }
 
-/// Timing passes of [`effects`] (the fastest per variant is kept). This VM's speed drifts by up
-/// to 2× over minutes; five interleaved passes give each variant several chances at a fast
-/// phase.
+/// Timings per block of [`effects`] (the fastest per variant and block counts). This VM's
+/// speed drifts by up to 2× over minutes: the variants take each block in turn
+/// ([`time_scenes`]), five times.
 pub const EFFECT_PASSES: usize = 5;
 
 /// Times every variant of [`effect_variants`] for `steps` steps from 10 steps after first
-/// contact ([`time_steps_with`]), in [`EFFECT_PASSES`] interleaved passes keeping the fastest;
-/// `progress(label)` after each timing.
+/// contact, the variants taking each block of [`BENCH_BLOCK`] steps in turn, [`EFFECT_PASSES`]
+/// times, the fastest per variant and block counting ([`time_scenes`]); `progress(message)`
+/// after each block.
 pub fn effects(
     base: &Scene,
     steps: u64,
     progress: &mut dyn FnMut(&str),
 ) -> Result<Vec<EffectRow>, Error> {
     let variants = effect_variants(base);
-    // Interleaved passes, the fastest per variant: other load that comes and goes, or a slow
-    // phase of the host, falls on single timings rather than on one variant.
-    let mut best: Vec<Option<StepBench>> = vec![None; variants.len()];
-    for pass in 0..EFFECT_PASSES {
-        for ((label, s), b) in variants.iter().zip(best.iter_mut()) {
-            let t = time_steps_with(s, steps, true, 1)?;
-            if b.as_ref().is_none_or(|b| t.wall_time < b.wall_time) {
-                *b = Some(t);
-            }
-            progress(&format!("{label} (pass {}/{EFFECT_PASSES})", pass + 1));
-        }
-    }
+    let scenes: Vec<Scene> = variants.iter().map(|(_, s)| s.clone()).collect();
+    let runs = time_scenes(
+        &scenes,
+        steps,
+        true,
+        EFFECT_PASSES as u32,
+        &mut |done, all| {
+            progress(&format!(
+                "{done} of {all} steps of all {} variants",
+                scenes.len()
+            ))
+        },
+    )?;
     let mut rows: Vec<EffectRow> = Vec::new();
-    for ((label, _), b) in variants.into_iter().zip(best.into_iter().flatten()) {
+    for ((label, _), b) in variants.into_iter().zip(runs) {
         let us_per_step = b.wall_time * 1e6 / b.steps as f64;
         let base_step = rows.first().map_or(us_per_step, |r| r.us_per_step);
         rows.push(EffectRow {
@@ -770,7 +840,7 @@ pub fn effects(
 /// Markdown table of the effects rows.
 pub fn effects_markdown(rows: &[EffectRow], steps: u64, threads: usize) -> String {
     let mut s = format!(
-        "What switching an effect saves ({steps} timed steps from 10 steps after first contact, fastest of {EFFECT_PASSES} passes, {threads} threads; saving = 1 − wall time per step / the baseline's):\n\n"
+        "What switching an effect saves ({steps} timed steps from 10 steps after first contact, in blocks of {BENCH_BLOCK} steps that the variants take in turn, {EFFECT_PASSES} times, the fastest per block counting; {threads} threads; saving = 1 − wall time per step / the baseline's):\n\n"
     );
     s.push_str(
         "| variant | particles | µs per particle-step | µs per step | saving vs baseline |\n",
@@ -827,6 +897,46 @@ mod tests {
         assert!(reference[1] > 0.0);
         assert!(time_thread_counts(&scene, 0, &[1], 1).is_err());
         assert!(time_thread_counts(&scene, 1, &[1], 0).is_err());
+    }
+
+    /// Scenes timed in turn, in blocks: 25 steps of two scenes (a rigid substrate and an SPH
+    /// one: different particle counts) are two full blocks and a partial one each, reported
+    /// per scene with its own particle count; the fastest-per-block sum is at most the median
+    /// of the per-repeat sums; the progress reports every block; zero steps or repeats are
+    /// errors.
+    #[test]
+    fn scenes_timed_in_turn_in_blocks() {
+        let mut sph = Scene::default_scene();
+        sph.numerics.resolution = 5;
+        let mut rigid = sph.clone();
+        rigid.substrate.kind = SubstrateKind::Rigid;
+        let steps = 2 * BENCH_BLOCK + 5;
+        let mut blocks = Vec::new();
+        let runs = time_scenes(
+            &[sph.clone(), rigid.clone()],
+            steps,
+            true,
+            2,
+            &mut |d, a| blocks.push((d, a)),
+        )
+        .unwrap();
+        assert_eq!(
+            blocks,
+            [
+                (BENCH_BLOCK, steps),
+                (2 * BENCH_BLOCK, steps),
+                (steps, steps)
+            ]
+        );
+        for (r, s) in runs.iter().zip([&sph, &rigid]) {
+            assert_eq!((r.steps, r.repeats), (steps, 2));
+            assert!(r.wall_time > 0.0 && r.us_per_particle_step > 0.0);
+            assert!(r.us_per_particle_step <= r.us_median);
+            assert_eq!(r.particles, Solver::new(s).unwrap().len());
+        }
+        assert!(runs[0].particles > runs[1].particles);
+        assert!(time_scenes(&[sph.clone()], 0, true, 1, &mut |_, _| ()).is_err());
+        assert!(time_scenes(&[sph], 1, true, 0, &mut |_, _| ()).is_err());
     }
 
     /// The least-squares exponent of an exact power law y = 3 x^1.3 is 1.3 (to rounding).

@@ -238,7 +238,8 @@ impl<T> Slots<T> {
 /// # Safety
 /// `i < s.len()`. The passes' precondition is a checked neighbour table
 /// ([`Neighbors::check_table`]: every pair slot below the pair count, every neighbour index below
-/// the particle count; [`crate::solver::Solver`] checks it once), and the passes check that every
+/// the particle count, every pair's kernel entry in the kernel table; [`crate::solver::Solver`]
+/// checks it once), and the passes check that every
 /// per-particle array read this way has the particle count.
 #[inline(always)]
 unsafe fn get<T: Copy>(s: &[T], i: usize) -> T {
@@ -464,8 +465,8 @@ unsafe fn stress_chunk<
         let xi4 = T::load3(xi.as_ref());
         let mut cols = [T::splat(0.0); 3];
         for q in nb.range(i) {
-            // SAFETY: q is a pair slot and j a particle (the table by the precondition,
-            // the length of x above).
+            // SAFETY: q is a pair slot, j a particle and its kernel entry in the table (the
+            // checked table by the precondition, the length of x above).
             let (xj, g) = unsafe {
                 (
                     get(x, get(&nb.index, q) as usize),
@@ -863,8 +864,8 @@ unsafe fn force_chunk<T: F4, const PLAST: bool, const DMG: bool>(
             + T::widen4(&ai[2]) * T::splat(si[2]);
         for q in list.clone() {
             // a detached pair has a zero gradient: nothing to skip
-            // SAFETY: q is a pair slot, its index a particle (the precondition; the
-            // array lengths are checked above).
+            // SAFETY: q is a pair slot, its index a particle and its kernel entry in the
+            // table (the checked table: the precondition; the array lengths are checked above).
             let (a, g) = unsafe {
                 (
                     get_ref(&p.pk1_kinv_t, get(&nb.index, q) as usize),
@@ -985,7 +986,8 @@ unsafe fn pair_block<T: F4, const PLAST: bool, const DMG: bool>(
     let eps_p = p.effects.plastic_strain.as_deref();
     let viscous_form = PLAST && pp.hourglass_viscous_plastic && eps_p.is_some();
     let q = |l: usize| if l < count { q0 + l } else { q0 };
-    // SAFETY (all gathers): q(l) is a pair slot and its index a particle (the caller's).
+    // SAFETY (all gathers): q(l) is a pair slot, its index a particle and its kernel entry in
+    // the table (the caller's: the checked table).
     let jl: [usize; LANES] = std::array::from_fn(|l| unsafe { get(&nb.index, q(l)) } as usize);
     let coef: [[f32; 3]; LANES] = std::array::from_fn(|l| unsafe {
         get_ref(&nb.kernels, get(&nb.pair_kernel, q(l)) as usize).coef
