@@ -143,7 +143,8 @@ pub fn time_steps(scene: &Scene, steps: u64) -> Result<StepBench, Error> {
 /// As [`time_steps`]; with `from_contact` the warm-up runs until the bodies first touch (or the
 /// scene's `numerics.end_time` is reached), then 10 more steps, so the timed steps are in the contact phase
 /// where contact, adhesion and plasticity do their work. The same steps (from a copy of the
-/// warmed-up state) are timed `repeats` times; the fastest counts, the median is reported too.
+/// warmed-up state) are timed `repeats` times in blocks ([`time_thread_counts`]); the fastest
+/// timing per block counts, the median of the per-repeat sums is reported too.
 pub fn time_steps_with(
     scene: &Scene,
     steps: u64,
@@ -324,7 +325,10 @@ fn time_counts(
 /// repeat k + 1), from that scene's state, and its fastest timing per scene counts; a scene's
 /// time is the sum of its blocks' fastest. A slow phase of the host (minutes here) then falls
 /// on the same blocks of every scene instead of on one scene's whole run, so the ratios between
-/// the scenes hold better than their absolute times. `progress(done, steps)` after each block.
+/// the scenes hold better than their absolute times. As in [`time_thread_counts`], each timing
+/// starts with one untimed step from a copy of the state, so a scene advances one step more per
+/// block than it times. Up to 2k + 1 solvers are alive at once for k scenes (the states, the
+/// fastest run per scene, the one being timed). `progress(done, steps)` after each block.
 pub fn time_scenes(
     scenes: &[Scene],
     steps: u64,
@@ -794,13 +798,13 @@ pub fn effect_variants(base: &Scene) -> Vec<(String, Scene)> {
     v
 }
 
-/// Timings per block of [`effects`] (the fastest per variant and block counts). This VM's
-/// speed drifts by up to 2× over minutes: the variants take each block in turn
+/// Timings of each block per variant in [`effects`] (the fastest per variant and block counts).
+/// This VM's speed drifts by up to 2× over minutes: the variants take each block in turn
 /// ([`time_scenes`]), five times.
-pub const EFFECT_PASSES: usize = 5;
+pub const EFFECT_REPEATS: usize = 5;
 
 /// Times every variant of [`effect_variants`] for `steps` steps from 10 steps after first
-/// contact, the variants taking each block of [`BENCH_BLOCK`] steps in turn, [`EFFECT_PASSES`]
+/// contact, the variants taking each block of [`BENCH_BLOCK`] steps in turn, [`EFFECT_REPEATS`]
 /// times, the fastest per variant and block counting ([`time_scenes`]); `progress(message)`
 /// after each block.
 pub fn effects(
@@ -814,7 +818,7 @@ pub fn effects(
         &scenes,
         steps,
         true,
-        EFFECT_PASSES as u32,
+        EFFECT_REPEATS as u32,
         &mut |done, all| {
             progress(&format!(
                 "{done} of {all} steps of all {} variants",
@@ -840,7 +844,7 @@ pub fn effects(
 /// Markdown table of the effects rows.
 pub fn effects_markdown(rows: &[EffectRow], steps: u64, threads: usize) -> String {
     let mut s = format!(
-        "What switching an effect saves ({steps} timed steps from 10 steps after first contact, in blocks of {BENCH_BLOCK} steps that the variants take in turn, {EFFECT_PASSES} times, the fastest per block counting; {threads} threads; saving = 1 − wall time per step / the baseline's):\n\n"
+        "What switching an effect saves ({steps} timed steps from 10 steps after first contact, in blocks of {BENCH_BLOCK} steps that the variants take in turn, {EFFECT_REPEATS} times, the fastest per block counting; {threads} threads; saving = 1 − wall time per step / the baseline's):\n\n"
     );
     s.push_str(
         "| variant | particles | µs per particle-step | µs per step | saving vs baseline |\n",

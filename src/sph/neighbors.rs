@@ -67,7 +67,7 @@ pub struct Neighbors {
     /// [`Neighbors::owned_start`]), fixed with the lists: the passes read it instead of
     /// searching the list.
     pub own: Vec<u32>,
-    /// Σ_j V0_j g_ij per particle (of the rounded gradients), 1/m (zero in the interior): the
+    /// Σ_j V0_j g_ij per particle (of the rounded gradients), 1/m (≈ 0 in the interior): the
     /// force pass's own term (P_i K_i⁻ᵀ) Σ_j V0_j g_ij.
     pub sum_grad: Vec<V3>,
     /// K_i⁻ᵀ per particle (dimensionless).
@@ -352,8 +352,10 @@ impl Neighbors {
 
     /// Checks that the lists are a CSR table of `n` particles: offsets non-decreasing from 0 to
     /// the pair count, every per-pair array of that count, every neighbour index below `n`,
-    /// every list strictly increasing without its own particle, and every reverse slot the slot
-    /// of the same pair in the other particle's list. The TLSPH passes index without bounds checks
+    /// the kernel table starting with the detached pair's zeros and every pair's entry in it,
+    /// every particle's owned-slot start its list's first pair with j > i, every list strictly
+    /// increasing without its own particle, and every reverse slot the slot of the same pair in
+    /// the other particle's list. The TLSPH passes index without bounds checks
     /// on a table that passed it ([`crate::solver::Solver`] checks it before its first step
     /// and after a restore); [`crate::solver::Solver::check_layout`] reports it for a state
     /// read back from outside.

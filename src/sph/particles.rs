@@ -78,7 +78,9 @@ pub struct Particles {
     /// P K⁻ᵀ, the per-particle factor of the TLSPH force, Pa, rounded to single precision and
     /// stored by columns ([`Cols32`]): the force pass gathers it once per pair from every
     /// neighbour, and half the bytes keep more of it in cache. A particle's own term and its
-    /// neighbours' use the same rounded values, so linear momentum stays exact.
+    /// neighbours' use the same rounded values, so linear momentum stays conserved to
+    /// round-off as before (the pair gradients are antisymmetric: the volumes are uniform per
+    /// body).
     pub pk1_kinv_t: Vec<Cols32>,
     /// Effect-dependent state.
     pub effects: EffectState,

@@ -856,7 +856,8 @@ unsafe fn force_chunk<T: F4, const PLAST: bool, const DMG: bool>(
         let list = nb.range(i);
         // acc = (P_i K_i⁻ᵀ) Σ_j g_ij + Σ_j (P_j K_j⁻ᵀ) g_ij (g_ij = V0_j ∇W_ij), the rows in
         // the lanes of T, both terms with the same single-precision P K⁻ᵀ
-        // (`Particles::pk1_kinv_t`), so the pair sums cancel as in double precision
+        // (`Particles::pk1_kinv_t`), so the pair sums cancel to round-off as in double
+        // precision (uniform volumes: V0_i g_ij = −V0_j g_ji)
         let ai = &p.pk1_kinv_t[i];
         let si = nb.sum_grad[i];
         let mut acc = T::widen4(&ai[0]) * T::splat(si[0])
