@@ -251,43 +251,30 @@ fn time_counts(
     let Some(first) = pools.first() else {
         return Ok((vec![], vec![]));
     };
-    let mut state = first.install(|| warmed_up(scene, from_contact))?;
-    // per count: the sum over blocks of each block's fastest timing, the sum per repeat (for
-    // the median), the stage times of each block's fastest timing
-    let mut best = vec![0.0; pools.len()];
-    let mut per_repeat = vec![vec![0.0; pools.len()]; repeats as usize];
-    let mut stages = vec![StageTimes::default(); pools.len()];
+    let state = first.install(|| warmed_up(scene, from_contact))?;
     // fastest reference loop per count: one copy alone, one copy per thread
     let mut reference = vec![(f64::INFINITY, f64::INFINITY); pools.len()];
-    let mut done = 0;
-    while done < steps {
-        let block = BENCH_BLOCK.min(steps - done);
-        let mut fastest: Vec<Option<(f64, Solver)>> = pools.iter().map(|_| None).collect();
-        for sums in per_repeat.iter_mut() {
-            for (k, pool) in pools.iter().enumerate() {
-                let (secs, s) = pool.install(|| time_from(&state, block))?;
-                sums[k] += secs;
-                if fastest[k].as_ref().is_none_or(|(b, _)| secs < *b) {
-                    fastest[k] = Some((secs, s));
-                }
-                let n = pool.current_num_threads();
-                if with_reference && n > 1 && done == 0 {
-                    let (one, all) = &mut reference[k];
-                    *one = one.min(pool.install(|| reference_loop_seconds(1)));
-                    *all = all.min(pool.install(|| reference_loop_seconds(n)));
-                }
+    // every count steps the one state: each ends a block in the same state (reductions in
+    // fixed order)
+    let shared = vec![0; pools.len()];
+    let runs = time_blocks(
+        vec![state],
+        &shared,
+        steps,
+        repeats,
+        &mut |k, state, block, first_block| {
+            let pool = &pools[k];
+            let timed = pool.install(|| time_from(state, block))?;
+            let n = pool.current_num_threads();
+            if with_reference && n > 1 && first_block {
+                let (one, all) = &mut reference[k];
+                *one = one.min(pool.install(|| reference_loop_seconds(1)));
+                *all = all.min(pool.install(|| reference_loop_seconds(n)));
             }
-        }
-        for (k, f) in fastest.into_iter().enumerate() {
-            let (secs, s) = f.expect("repeats ≥ 1");
-            best[k] += secs;
-            stages[k].add(&s.stage_times);
-            // every count ends the block in the same state (reductions in fixed order)
-            state = s;
-        }
-        state.stage_times = StageTimes::default();
-        done += block;
-    }
+            Ok((timed, n))
+        },
+        &mut |_, _| (),
+    )?;
     let reference = pools
         .iter()
         .zip(reference)
@@ -296,27 +283,80 @@ fn time_counts(
             _ => 1.0,
         })
         .collect();
-    let n = state.len();
-    let per = |t: f64| t * 1e6 / (n as f64 * steps as f64);
-    let runs = (0..pools.len())
-        .map(|k| {
-            let mut sums: Vec<f64> = per_repeat.iter().map(|r| r[k]).collect();
+    Ok((runs, reference))
+}
+
+/// One timing of [`time_blocks`]: (contender, state, steps, first block) → ((seconds, solver
+/// after the steps), the contender's thread count).
+type BlockRun<'a> =
+    dyn FnMut(usize, &Solver, u64, bool) -> Result<((f64, Solver), usize), Error> + 'a;
+
+/// The block protocol of [`time_thread_counts`] and [`time_scenes`]: contender c steps state
+/// `state_of[c]`; per block of [`BENCH_BLOCK`] steps, `repeats` round-robin rounds time every
+/// contender once each (`run(c, state, block, first_block)` → (seconds, solver after the block),
+/// threads), the fastest timing per contender counts, and the fastest run of a state's last
+/// contender becomes that state for the next block. Returns one [`StepBench`] per contender.
+/// `progress(done, steps)` after each block.
+fn time_blocks(
+    mut states: Vec<Solver>,
+    state_of: &[usize],
+    steps: u64,
+    repeats: u32,
+    run: &mut BlockRun,
+    progress: &mut dyn FnMut(u64, u64),
+) -> Result<Vec<StepBench>, Error> {
+    let k = state_of.len();
+    // per contender: the sum over blocks of each block's fastest timing, the sum per repeat
+    // (for the median), the stage times of each block's fastest timing, its thread count
+    let mut best = vec![0.0; k];
+    let mut per_repeat = vec![vec![0.0; k]; repeats as usize];
+    let mut stages = vec![StageTimes::default(); k];
+    let mut threads = vec![1; k];
+    let mut done = 0;
+    while done < steps {
+        let block = BENCH_BLOCK.min(steps - done);
+        let mut fastest: Vec<Option<(f64, Solver)>> = (0..k).map(|_| None).collect();
+        for sums in per_repeat.iter_mut() {
+            for (c, &st) in state_of.iter().enumerate() {
+                let ((secs, s), n) = run(c, &states[st], block, done == 0)?;
+                threads[c] = n;
+                sums[c] += secs;
+                if fastest[c].as_ref().is_none_or(|(b, _)| secs < *b) {
+                    fastest[c] = Some((secs, s));
+                }
+            }
+        }
+        for (c, f) in fastest.into_iter().enumerate() {
+            let (secs, mut s) = f.expect("repeats ≥ 1");
+            best[c] += secs;
+            stages[c].add(&s.stage_times);
+            s.stage_times = StageTimes::default();
+            states[state_of[c]] = s;
+        }
+        done += block;
+        progress(done, steps);
+    }
+    Ok((0..k)
+        .map(|c| {
+            let state = &states[state_of[c]];
+            let n = state.len();
+            let per = |t: f64| t * 1e6 / (n as f64 * steps as f64);
+            let mut sums: Vec<f64> = per_repeat.iter().map(|r| r[c]).collect();
             sums.sort_by(f64::total_cmp);
             StepBench {
-                threads: pools[k].current_num_threads(),
+                threads: threads[c],
                 particles: n,
                 steps,
                 neighbors_per_particle: state.neighbors().mean_count(),
-                us_per_particle_step: per(best[k]),
+                us_per_particle_step: per(best[c]),
                 // the mean of the two middle values for an even count
                 us_median: per(0.5 * (sums[(sums.len() - 1) / 2] + sums[sums.len() / 2])),
                 repeats,
-                wall_time: best[k],
-                stage_share: StageShare::of(&stages[k]),
+                wall_time: best[c],
+                stage_share: StageShare::of(&stages[c]),
             }
         })
-        .collect();
-    Ok((runs, reference))
+        .collect())
 }
 
 /// Times `steps` steps of each of `scenes` (each warmed up as [`time_steps_with`] says for
@@ -337,57 +377,20 @@ pub fn time_scenes(
     progress: &mut dyn FnMut(u64, u64),
 ) -> Result<Vec<StepBench>, Error> {
     check_counts(steps, repeats)?;
-    let mut states = scenes
+    let states = scenes
         .iter()
         .map(|s| warmed_up(s, from_contact))
         .collect::<Result<Vec<_>, _>>()?;
-    let k = states.len();
-    let mut best = vec![0.0; k];
-    let mut per_repeat = vec![vec![0.0; k]; repeats as usize];
-    let mut stages = vec![StageTimes::default(); k];
-    let mut done = 0;
-    while done < steps {
-        let block = BENCH_BLOCK.min(steps - done);
-        let mut fastest: Vec<Option<(f64, Solver)>> = (0..k).map(|_| None).collect();
-        for sums in per_repeat.iter_mut() {
-            for (v, state) in states.iter().enumerate() {
-                let (secs, s) = time_from(state, block)?;
-                sums[v] += secs;
-                if fastest[v].as_ref().is_none_or(|(b, _)| secs < *b) {
-                    fastest[v] = Some((secs, s));
-                }
-            }
-        }
-        for (v, f) in fastest.into_iter().enumerate() {
-            let (secs, mut s) = f.expect("repeats ≥ 1");
-            best[v] += secs;
-            stages[v].add(&s.stage_times);
-            s.stage_times = StageTimes::default();
-            states[v] = s;
-        }
-        done += block;
-        progress(done, steps);
-    }
+    let own: Vec<usize> = (0..states.len()).collect();
     let threads = rayon::current_num_threads();
-    Ok((0..k)
-        .map(|v| {
-            let n = states[v].len();
-            let per = |t: f64| t * 1e6 / (n as f64 * steps as f64);
-            let mut sums: Vec<f64> = per_repeat.iter().map(|r| r[v]).collect();
-            sums.sort_by(f64::total_cmp);
-            StepBench {
-                threads,
-                particles: n,
-                steps,
-                neighbors_per_particle: states[v].neighbors().mean_count(),
-                us_per_particle_step: per(best[v]),
-                us_median: per(0.5 * (sums[(sums.len() - 1) / 2] + sums[sums.len() / 2])),
-                repeats,
-                wall_time: best[v],
-                stage_share: StageShare::of(&stages[v]),
-            }
-        })
-        .collect())
+    time_blocks(
+        states,
+        &own,
+        steps,
+        repeats,
+        &mut |_, state, block, _| Ok((time_from(state, block)?, threads)),
+        progress,
+    )
 }
 
 /// Runs `f` in a fresh rayon pool of `threads` threads.

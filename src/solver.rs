@@ -895,9 +895,10 @@ impl Solver {
     /// Checks that a deserialized state is self-consistent before it is stepped: every
     /// per-particle array has the particle count, the neighbour lists are a valid CSR table
     /// (offsets increasing, indices, reverse-pair slots and kernel entries in range, per-pair
-    /// arrays of the pair count, owned-slot starts right: [`Neighbors::check_table`]), and every node index (surfaces, links, dashpots) and body id is in range. The
-    /// passes write through raw per-slot pointers, so a state that fails this must never be
-    /// stepped (an FMU state read back by fmi2DeSerializeFMUstate is checked with it).
+    /// arrays of the pair count, owned-slot starts right: [`Neighbors::check_table`]), and every
+    /// node index (surfaces, links, dashpots) and body id is in range. The passes write through
+    /// raw per-slot pointers, so a state that fails this must never be stepped (an FMU state
+    /// read back by fmi2DeSerializeFMUstate is checked with it).
     pub fn check_layout(&self) -> Result<(), String> {
         let p = &self.particles;
         let n = p.len();
