@@ -98,6 +98,10 @@ pub struct Outputs {
     /// Mass added by selective mass scaling (`numerics.mass_scaling`), kg (0 when off).
     #[serde(default)]
     pub added_mass: f64,
+    /// Times the reference configuration moved to the current one (`numerics.reference_update`;
+    /// 0 when off).
+    #[serde(default)]
+    pub reference_updates: u32,
     /// Energy held by the hourglass control at the end, J: its net work −∫ P_hg dt (stored in
     /// the stiffness form's springs, dissipated by the viscous form).
     #[serde(default)]
@@ -406,30 +410,34 @@ impl Impact {
         let (zmin, zmax) = (0..np).filter(|&i| counts(i)).fold(
             (f64::INFINITY, f64::NEG_INFINITY),
             |(lo, hi), i| {
-                let ext = half * (p.def_grad[i] * ez).z.abs();
+                let ext = half * (p.total_def_grad(i) * ez).z.abs();
                 (lo.min(p.x[i].z - ext), hi.max(p.x[i].z + ext))
             },
         );
         // Impact face: the particles of the lowest reference layer.
-        let z0min = (0..np).map(|i| p.x0[i].z).fold(f64::INFINITY, f64::min);
+        let z0min = (0..np)
+            .map(|i| p.initial_position(i).z)
+            .fold(f64::INFINITY, f64::min);
         let (mut cx, mut cy, mut m) = (0.0, 0.0, 0.0);
         let (mut cx0, mut cy0) = (0.0, 0.0);
         for i in (0..np).filter(|&i| counts(i)) {
             cx += p.mass[i] * p.x[i].x;
             cy += p.mass[i] * p.x[i].y;
-            cx0 += p.mass[i] * p.x0[i].x;
-            cy0 += p.mass[i] * p.x0[i].y;
+            let x0 = p.initial_position(i);
+            cx0 += p.mass[i] * x0.x;
+            cy0 += p.mass[i] * x0.y;
             m += p.mass[i];
         }
         let (cx, cy, cx0, cy0) = (cx / m, cy / m, cx0 / m, cy0 / m);
         let mut rmax: f64 = 0.0;
         for i in (0..np).filter(|&i| counts(i)) {
-            if p.x0[i].z < z0min + 0.5 * dx {
+            let x0 = p.initial_position(i);
+            if x0.z < z0min + 0.5 * dx {
                 let d = V3::new(p.x[i].x - cx, p.x[i].y - cy, 0.0);
-                let d0 = V3::new(p.x0[i].x - cx0, p.x0[i].y - cy0, 0.0);
+                let d0 = V3::new(x0.x - cx0, x0.y - cy0, 0.0);
                 let r = d.norm();
                 let ext = if r > 0.0 && d0.norm() > 0.0 {
-                    half * (p.def_grad[i] * d0.normalize()).dot(&(d / r)).abs()
+                    half * (p.total_def_grad(i) * d0.normalize()).dot(&(d / r)).abs()
                 } else {
                     half
                 };
@@ -467,6 +475,7 @@ impl Impact {
                 fr.members[k].iter().map(|&i| p.mass[i as usize]).sum()
             }),
             added_mass: s.added_mass,
+            reference_updates: s.reference_updates(),
             hourglass_energy: s.ledger.hourglass_dissipated,
             hourglass_energy_peak: s.hourglass_peak.max(s.ledger.hourglass_dissipated),
         }

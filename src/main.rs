@@ -445,6 +445,12 @@ fn run_impact(scene: &Scene, json: bool, vtk: Option<PathBuf>, frames: usize) ->
                 out.eroded_particles
             );
         }
+        if out.reference_updates > 0 {
+            println!(
+                "reference updates     {} (numerics.reference_update)",
+                out.reference_updates
+            );
+        }
         if out.added_mass > 0.0 {
             let total: f64 = sv.particles.mass.iter().sum::<f64>() - out.added_mass;
             println!(

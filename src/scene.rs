@@ -373,6 +373,15 @@ pub struct Numerics {
     /// a smaller step (momentum kept, the kinetic energy removed is booked in the energy
     /// ledger, the added mass reported as `added_mass`). 0 = off.
     pub mass_scaling: f64,
+    /// Reference-configuration update threshold (dimensionless, in [0, 1)): when a pair of
+    /// some particle has shrunk below this fraction of its reference length (r/r0, the
+    /// stretch that sets the stable step), the reference configuration of the SPH bodies is
+    /// moved to the current one (neighbours searched again, kernels and their corrections
+    /// rebuilt, F restarted from I; the deformation so far is kept per particle, so the
+    /// equation of state, the pinball radii and the outputs see the total). Total-Lagrangian
+    /// SPH's stable step shrinks with the smallest stretch; the update restores it. Not with
+    /// `effects.damage` (pairs across a crack would bond again). 0 = off (default).
+    pub reference_update: f64,
     /// Hold time of the "stuck" outcome, in acoustic transits d/c_L of the projectile
     /// (dimensionless), (0, 1000]: the projectile counts as stuck once, after the compression
     /// phase, it has stayed touching or linked with a normal speed below 1 % of the impact
@@ -398,6 +407,7 @@ impl Default for Numerics {
             viscosity_linear: 0.2,
             viscosity_quadratic: 0.5,
             mass_scaling: 0.0,
+            reference_update: 0.0,
             stuck_hold: 6.0,
             stuck_drift: 0.0,
         }
@@ -839,6 +849,19 @@ impl Scene {
             (0.0..1.0).contains(&n.mass_scaling),
         )?;
         check(
+            "numerics.reference_update",
+            n.reference_update,
+            "",
+            "finite, in [0, 1) (0 = off)",
+            (0.0..1.0).contains(&n.reference_update),
+        )?;
+        if n.reference_update > 0.0 && self.effects.damage {
+            return Err(Error::scene(
+                "numerics.reference_update",
+                "needs effects.damage = false: after an update, particles facing each other across a crack would become neighbours and bond again",
+            ));
+        }
+        check(
             "numerics.stuck_hold",
             n.stuck_hold,
             "",
@@ -1030,6 +1053,16 @@ mod tests {
             ),
             ("numerics.mass_scaling", "1", "numerics.mass_scaling"),
             ("numerics.mass_scaling", "-0.1", "numerics.mass_scaling"),
+            (
+                "numerics.reference_update",
+                "1",
+                "numerics.reference_update",
+            ),
+            (
+                "numerics.reference_update",
+                "-0.5",
+                "numerics.reference_update",
+            ),
             ("adhesion.energy", "-1", "adhesion.energy"),
             ("adhesion.stress", "0", "adhesion.stress"),
             ("contact.penalty_factor", "0", "contact.penalty_factor"),

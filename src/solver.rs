@@ -253,6 +253,21 @@ pub struct Solver {
     /// Time per stage, accumulated over the run.
     #[serde(skip)]
     pub stage_times: StageTimes,
+    /// `numerics.reference_update`: the smallest pair stretch r/r0 below which the reference
+    /// configuration moves to the current one (dimensionless; 0 = never).
+    #[serde(default)]
+    reference_update: f64,
+    /// The smallest pair stretch r/r0 of the last force pass (dimensionless).
+    #[serde(default = "infinite", with = "infinite_as_null")]
+    least_stretch: f64,
+    /// After a refused reference update, the stretch below which the next is tried
+    /// (dimensionless; ∞ otherwise).
+    #[serde(default = "infinite", with = "infinite_as_null")]
+    reference_retry: f64,
+}
+
+fn infinite() -> f64 {
+    f64::INFINITY
 }
 
 /// The run stops with a numerical failure when the stable time step falls below this fraction
@@ -270,6 +285,12 @@ pub const MAX_DT_EROSIONS: usize = 16;
 /// A particle left with fewer intact neighbour pairs than this by erosion is eroded too: its
 /// corrected gradient no longer spans 3D (a cubic lattice corner has 7 of 26 nearest sites).
 pub const MIN_INTACT_PAIRS: usize = 6;
+
+/// A reference update is refused when some particle's new shape matrix K would have a
+/// smallest singular value below this fraction of its largest (a neighbourhood flattened to a
+/// sheet or a line, e.g. in a thin jet): its F would be ill-determined in one direction.
+/// (An undeformed lattice block has 0.48 at its corners, 1 inside.)
+pub const MIN_K_CONDITION: f64 = 0.1;
 
 /// The run stops with a numerical failure when the energy ledger is off by more than this
 /// fraction of the initial energy (or is not finite): the solution is no longer physics.
@@ -464,6 +485,7 @@ impl Solver {
             pk1_kinv_t: vec![[[0.0; 4]; 3]; n],
             effects,
             eroded: vec![false; n],
+            reference: None,
         };
         let pass = PassParams {
             hourglass: scene.numerics.hourglass,
@@ -546,6 +568,9 @@ impl Solver {
             hourglass_peak: 0.0,
             force_window: [0.0; FORCE_WINDOW],
             stage_times: StageTimes::default(),
+            reference_update: scene.numerics.reference_update,
+            least_stretch: f64::INFINITY,
+            reference_retry: f64::INFINITY,
         };
         // Forces at t = 0 (zero stress, but hourglass/viscosity terms are evaluated consistently).
         s.compute_forces(s.dt)?;
@@ -635,6 +660,7 @@ impl Solver {
         if !fs.rescale.is_empty() {
             self.scale_masses(&fs.rescale);
         }
+        self.least_stretch = fs.least_stretch;
         self.ledger.hourglass_dissipated -= fs.hourglass_power * dt;
         self.hourglass_peak = self.hourglass_peak.max(self.ledger.hourglass_dissipated);
         self.ledger.viscous_dissipated -= fs.viscous_power * dt;
@@ -860,7 +886,8 @@ impl Solver {
                     .filter(|&q| self.neighbors.w[q] != 0.0)
                     .count();
                 p.def_grad[j] = self.neighbors.def_grad(j, &p.x);
-                p.det_f[j] = p.def_grad[j].determinant();
+                let j_ref = p.reference.as_ref().map_or(1.0, |r| r.det_f[j]);
+                p.det_f[j] = p.def_grad[j].determinant() * j_ref;
                 // P K⁻ᵀ with the re-corrected K (the force pass reads it before the next
                 // stress pass)
                 p.pk1_kinv_t[j] =
@@ -934,6 +961,18 @@ impl Solver {
         let k = &self.kernel;
         if !p.effects.matches(n, k.plasticity, k.thermal, k.damage) {
             return Err("the effect state arrays do not match the particles and effects".into());
+        }
+        if let Some(r) = &p.reference {
+            for (name, len) in [
+                ("particles.reference.x_init", r.x_init.len()),
+                ("particles.reference.def_grad", r.def_grad.len()),
+                ("particles.reference.det_f", r.det_f.len()),
+                ("particles.reference.area", r.area.len()),
+            ] {
+                if len != n {
+                    return Err(format!("{name} has {len} entries for {n} particles"));
+                }
+            }
         }
         if !(self.radius_rate.is_empty() || self.radius_rate.len() == n) {
             return Err(format!(
@@ -1127,7 +1166,101 @@ impl Solver {
         self.stage_times.integrate += lap(&mut t);
         self.update_contact_stats();
         self.stage_times.stats += lap(&mut t);
+        if self.reference_update > 0.0
+            && self.least_stretch < self.reference_update.min(self.reference_retry)
+        {
+            // refused: try again once the pairs have shrunk by another 10 %
+            self.reference_retry = if self.update_reference() {
+                f64::INFINITY
+            } else {
+                0.9 * self.least_stretch
+            };
+            // (the stress pass's data: booked with it)
+            self.stage_times.stress += lap(&mut t);
+        }
         Ok(())
+    }
+
+    /// Reference configuration updates so far (`numerics.reference_update`).
+    pub fn reference_updates(&self) -> u32 {
+        self.particles.reference.as_ref().map_or(0, |r| r.updates)
+    }
+
+    /// Moves the reference configuration to the current one (`numerics.reference_update`), at
+    /// the end of a step, where F maps the reference to the current positions: X ← x, F_ref ←
+    /// F F_ref, F ← I, P ← P Fᵀ (the same Cauchy stress: P = J σ F⁻ᵀ with F = I and the total
+    /// J), the neighbours searched again within the support and their kernels and
+    /// corrections rebuilt ([`Neighbors::rebuild`]); the surface normals and area stretch
+    /// follow F (Nanson). Nothing else changes: positions, velocities, stresses, plastic
+    /// strain, temperature, contact and adhesion state. The hourglass control's pair errors
+    /// restart from zero (the energy it held stays booked as its work).
+    ///
+    /// Refused (returns false, nothing changes) when some particle's new neighbourhood would
+    /// not define a 3D deformation gradient — fewer than [`MIN_INTACT_PAIRS`] neighbours, or K
+    /// conditioned worse than [`MIN_K_CONDITION`] (a sheet a few particles thick: total-
+    /// Lagrangian SPH keeps its original neighbours, a new search would not find them).
+    pub fn update_reference(&mut self) -> bool {
+        let n = self.particles.len();
+        let p = &self.particles;
+        let (mut normal, mut area) = (
+            self.neighbors.normal.clone(),
+            p.reference
+                .as_ref()
+                .map_or_else(|| vec![1.0; n], |r| r.area.clone()),
+        );
+        for i in 0..n {
+            let nrm = normal[i];
+            if p.eroded[i] || !self.neighbors.surface[i] || nrm.norm_squared() <= 0.5 {
+                continue;
+            }
+            let f = p.def_grad[i];
+            if let Some(f_inv) = f.try_inverse() {
+                // Nanson: da = J F⁻ᵀ N dA
+                let m = f_inv.transpose() * nrm;
+                let len = m.norm();
+                if len > 0.0 && len.is_finite() {
+                    area[i] *= f.determinant() * len;
+                    normal[i] = m / len;
+                }
+            }
+        }
+        let kernel = Wendland::new(SUPPORT_FACTOR * p.spacing);
+        let (nb, k_ratio) = self.neighbors.rebuild(
+            &p.x, &p.vol0, &p.body, &p.eroded, normal, p.spacing, &kernel,
+        );
+        let ill = (0..n).any(|i| {
+            !p.eroded[i] && (nb.range(i).len() < MIN_INTACT_PAIRS || k_ratio[i] < MIN_K_CONDITION)
+        });
+        if ill {
+            return false;
+        }
+        let p = &mut self.particles;
+        let r = p
+            .reference
+            .get_or_insert_with(|| crate::sph::particles::Reference {
+                x_init: p.x0.clone(),
+                def_grad: vec![M3::identity(); n],
+                det_f: vec![1.0; n],
+                area: vec![1.0; n],
+                updates: 0,
+            });
+        r.area = area;
+        for i in 0..n {
+            if p.eroded[i] {
+                continue;
+            }
+            let f = p.def_grad[i];
+            r.def_grad[i] = f * r.def_grad[i];
+            r.det_f[i] = p.det_f[i];
+            p.pk1[i] *= f.transpose();
+            p.def_grad[i] = M3::identity();
+            p.x0[i] = p.x[i];
+            p.pk1_kinv_t[i] = crate::sph::particles::round_cols(&(p.pk1[i] * nb.kinv_t[i]));
+        }
+        r.updates += 1;
+        self.neighbors = nb;
+        self.table_checked = None;
+        true
     }
 
     fn update_contact_stats(&mut self) {

@@ -242,8 +242,13 @@ fn default_scene_without_adhesion_rebounds_with_thornton_restitution() {
 #[test]
 fn taylor_bar_42crmo4() {
     let s = Scene::from_path(std::path::Path::new("examples/taylor_bar.toml")).unwrap();
-    let o = Impact::new(&s).unwrap().run().unwrap();
-    assert_finite(&o);
+    assert_taylor(&Impact::new(&s).unwrap().run().unwrap());
+}
+
+/// The Taylor bar's tolerances (the test above): final length within 2 % of 26.54 mm,
+/// impact-face diameter within 5 % of 11.18 mm, energy error below 1 %, finite outputs.
+fn assert_taylor(o: &coldspray::Outputs) {
+    assert_finite(o);
     assert!(
         (o.final_length / 26.54e-3 - 1.0).abs() < 0.02,
         "final length {} m",
@@ -255,4 +260,27 @@ fn taylor_bar_42crmo4() {
         o.face_diameter
     );
     assert!(o.energy_error < 0.01, "energy error {}", o.energy_error);
+}
+
+/// The Taylor bar of the test above with reference updates (`numerics.reference_update =
+/// 0.5`) at resolution 10 (≈ 4 000 particles): final length and impact-face diameter within
+/// the same tolerances of DynELA / Abaqus (2 %, 5 %; measured +1.0 %, +4.3 %, 2 updates), in
+/// fewer than 60 % of the steps of the same run without updates (measured 2269 against
+/// 4842, whose face diameter is 5.5 % short).
+#[test]
+fn taylor_bar_with_reference_updates() {
+    let mut s = Scene::from_path(std::path::Path::new("examples/taylor_bar.toml")).unwrap();
+    s.numerics.resolution = 10;
+    s.numerics.reference_update = 0.5;
+    let mut imp = Impact::new(&s).unwrap();
+    let o = imp.run().unwrap();
+    assert!(o.reference_updates >= 1, "no reference update");
+    assert_taylor(&o);
+    s.numerics.reference_update = 0.0;
+    let steps_off = Impact::new(&s).unwrap().run().unwrap().steps;
+    assert!(
+        (o.steps as f64) < 0.6 * steps_off as f64,
+        "{} steps with updates, {steps_off} without",
+        o.steps
+    );
 }

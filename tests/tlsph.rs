@@ -105,6 +105,42 @@ fn free_body_conserves_linear_momentum() {
     );
 }
 
+/// Two plastic Cu spheres (resolution 8) head on at 500 m/s each, the flattening contact zone
+/// driving the stable step to about a quarter of its initial value, with `tune` applied to the
+/// numerics, run to 40 ns: asserts that the total momentum stays zero to 1e-10 of Σ m|v| and
+/// that the energy ledger closes to 1 % (the bound for conservation). Returns the
+/// solver, the initial masses and the smallest step over the initial one.
+fn head_on_to_40ns(
+    label: &str,
+    tune: impl FnOnce(&mut coldspray::scene::Numerics),
+) -> (Solver, Vec<f64>, f64) {
+    let mut s = Scene::default_scene();
+    s.numerics.resolution = 8;
+    s.particle.velocity = 500.0;
+    s.effects.adhesion = false;
+    tune(&mut s.numerics);
+    s.validate().unwrap();
+    let mut sol = Solver::head_on(&s).unwrap();
+    let m0 = sol.particles.mass.clone();
+    let scale: f64 = (0..sol.len())
+        .map(|i| sol.particles.mass[i] * sol.particles.v[i].norm())
+        .sum();
+    let mut min_dt = f64::INFINITY;
+    while sol.time < 40e-9 {
+        sol.advance().unwrap();
+        min_dt = min_dt.min(sol.dt);
+    }
+    let p = sol.particles.momentum();
+    assert!(p.norm() < 1e-10 * scale, "{label}: momentum {p:?}");
+    assert!(
+        sol.ledger.error() < 0.01,
+        "{label}: energy error {}",
+        sol.ledger.error()
+    );
+    let dt = min_dt / sol.dt0;
+    (sol, m0, dt)
+}
+
 /// Selective mass scaling (`numerics.mass_scaling`, as explicit FE codes do it): two plastic
 /// Cu spheres head on at 500 m/s each, where the flattening contact zone would drive the
 /// stable step to about a quarter of its initial value. With the floor at 0.4 of the initial
@@ -117,34 +153,13 @@ fn free_body_conserves_linear_momentum() {
 #[test]
 fn mass_scaling_keeps_the_step_floor_and_conserves_momentum() {
     let run = |ms: f64| {
-        let mut s = Scene::default_scene();
-        s.numerics.resolution = 8;
-        s.particle.velocity = 500.0;
-        s.effects.adhesion = false;
-        s.numerics.mass_scaling = ms;
-        s.validate().unwrap();
-        let mut sol = Solver::head_on(&s).unwrap();
+        let (sol, m0, min_dt) =
+            head_on_to_40ns(&format!("mass scaling {ms}"), |n| n.mass_scaling = ms);
         let n = sol.len();
-        let m0: Vec<f64> = sol.particles.mass.clone();
-        let scale: f64 = (0..n)
-            .map(|i| sol.particles.mass[i] * sol.particles.v[i].norm())
-            .sum();
-        let mut min_dt = f64::INFINITY;
-        while sol.time < 40e-9 {
-            sol.advance().unwrap();
-            min_dt = min_dt.min(sol.dt);
-        }
-        let p = sol.particles.momentum();
-        assert!(p.norm() < 1e-10 * scale, "ms {ms}: momentum {p:?}");
-        assert!(
-            sol.ledger.error() < 0.01,
-            "ms {ms}: energy error {}",
-            sol.ledger.error()
-        );
         let added: f64 = (0..n).map(|i| sol.particles.mass[i] - m0[i]).sum();
         assert!((0..n).all(|i| sol.particles.mass[i] >= m0[i]));
         assert!((added - sol.added_mass).abs() <= 1e-9 * sol.added_mass.max(1e-300));
-        (min_dt / sol.dt0, sol.added_mass / m0.iter().sum::<f64>())
+        (min_dt, sol.added_mass / m0.iter().sum::<f64>())
     };
     let (dt_off, added_off) = run(0.0);
     assert_eq!(added_off, 0.0);
@@ -339,4 +354,95 @@ fn short_stress_array_is_refused() {
         let e = solver.advance().unwrap_err().to_string();
         assert!(e.contains("do not match"), "{e}");
     }
+}
+
+/// Moving the reference configuration (`numerics.reference_update`) keeps the state: under an
+/// affine deformation x = A X + b (a 15 % compression with shear), after the update the total
+/// deformation gradient F F_ref is still A and F is I at every particle (round-off: 1e-10, as
+/// the patch test above), the pressure and deviatoric stress are unchanged by a stress pass at
+/// the same positions (ΔF = 0; 1e-9 of the shear modulus), P = J σ (F = I), the initial
+/// positions are kept, and the neighbours are those of the current positions (the compressed
+/// lattice has more pairs within the support).
+#[test]
+fn reference_update_keeps_an_affine_state() {
+    let mut solver = Solver::new(&free_sphere(10)).unwrap();
+    let a = Matrix3::new(1.03, 0.05, 0.0, 0.0, 1.02, -0.04, 0.01, 0.0, 0.85);
+    let b = Vector3::new(1e-6, -2e-6, 3e-6);
+    let n = solver.len();
+    let x_init = solver.particles.x0.clone();
+    // in increments, so that the stress is that of a (nearly) quasi-static path
+    for k in 1..=20 {
+        let ak = Matrix3::identity() + (a - Matrix3::identity()) * (k as f64 / 20.0);
+        for (x, x0) in solver.particles.x.iter_mut().zip(&x_init) {
+            *x = ak * x0 + b;
+        }
+        solver.compute_forces(1e-10).unwrap();
+    }
+    let pairs_before = solver.neighbors().index.len();
+    let (p0, s0) = (
+        solver.particles.pressure.clone(),
+        solver.particles.dev_stress.clone(),
+    );
+    assert!(solver.update_reference(), "update refused");
+    assert_eq!(solver.reference_updates(), 1);
+    assert!(
+        solver.neighbors().index.len() > pairs_before,
+        "pairs {} after the update, {pairs_before} before",
+        solver.neighbors().index.len()
+    );
+    solver.compute_forces(1e-10).unwrap();
+    let g = solver.bodies[0].shear;
+    let p = &solver.particles;
+    for i in 0..n {
+        assert_eq!(p.initial_position(i), x_init[i]);
+        let e_tot = (p.total_def_grad(i) - a).abs().max();
+        let e_inc = (p.def_grad[i] - Matrix3::identity()).abs().max();
+        assert!(
+            e_tot < 1e-10 && e_inc < 1e-10,
+            "particle {i}: |F F_ref − A| = {e_tot:e}, |F − I| = {e_inc:e}"
+        );
+        let ds = (p.dev_stress[i] - s0[i]).abs().max();
+        let dp = (p.pressure[i] - p0[i]).abs();
+        assert!(
+            ds < 1e-9 * g && dp < 1e-9 * g,
+            "particle {i}: Δs {ds:e} Pa, Δp {dp:e} Pa"
+        );
+        let j = a.determinant();
+        let sigma = p.dev_stress[i] - Matrix3::identity() * p.pressure[i];
+        let dpk = (p.pk1[i] - sigma * j).abs().max();
+        assert!(dpk < 1e-9 * g, "particle {i}: |P − J σ| = {dpk:e} Pa");
+        assert!(
+            (p.det_f[i] / j - 1.0).abs() < 1e-10,
+            "particle {i}: J {} vs det A {j}",
+            p.det_f[i]
+        );
+    }
+}
+
+/// Reference updates in a hard impact: two plastic Cu spheres head on at 500 m/s each (as the
+/// mass-scaling test), `numerics.reference_update = 0.8`. The reference moves several times,
+/// the total momentum stays zero to 1e-10 of Σ m|v| (the pair forces stay antisymmetric: the
+/// volumes stay the uniform initial ones), the energy ledger closes to 1 % (the issue's
+/// bound), no particle is eroded (once the pancakes are a few particles thick an update would
+/// leave ill-conditioned neighbourhoods, and is refused), and the step stays larger than
+/// without updates (the smallest step over the run, in units of the initial one; measured
+/// 0.58 against 0.20, 349 steps against 848).
+#[test]
+fn reference_updates_conserve_momentum_and_keep_the_step() {
+    let run = |u: f64| {
+        let (sol, _, min_dt) = head_on_to_40ns(&format!("update {u}"), |n| n.reference_update = u);
+        assert_eq!(sol.eroded_count, 0, "update {u}: eroded particles");
+        (min_dt, sol.reference_updates(), sol.steps)
+    };
+    let (dt_off, n_off, steps_off) = run(0.0);
+    assert_eq!(n_off, 0);
+    let (dt_on, n_on, steps_on) = run(0.8);
+    assert!(n_on >= 2, "{n_on} updates");
+    assert!(
+        dt_on > 1.5 * dt_off,
+        "smallest step {dt_on} dt0 with updates, {dt_off} dt0 without"
+    );
+    eprintln!(
+        "updates {n_on}: smallest step {dt_on:.3} dt0 ({dt_off:.3} without), {steps_on} steps ({steps_off} without) to 40 ns"
+    );
 }

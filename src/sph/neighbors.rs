@@ -31,8 +31,9 @@ pub struct PairKernel {
     /// V0_j g_ij, 1/m (m³ · 1/m⁴): F_i = (Σ (x_j − x_i) ⊗ V0_j g_ij) K_i⁻¹
     /// ([`Neighbors::def_grad`]).
     pub grad: [f32; 3],
-    /// What the force pass's pair terms read: [W(|X_j − X_i|) (1/m³), W'(|X_j − X_i|) (1/m⁴,
-    /// ≤ 0), 1/|X_j − X_i|² (1/m²)]; all zero for a detached pair.
+    /// What the force pass's pair terms read: [W(|X_j − X_i|) (1/m³; the hourglass weight,
+    /// after a reference update capped at W(dx) |X_j − X_i|²/dx²: [`Neighbors::rebuild`]),
+    /// W'(|X_j − X_i|) (1/m⁴, ≤ 0), 1/|X_j − X_i|² (1/m²)]; all zero for a detached pair.
     pub coef: [f32; 3],
 }
 
@@ -82,7 +83,68 @@ impl Neighbors {
     /// Builds the lists for particles at reference positions `x0` with volumes `vol0`; pairs
     /// only form within one body. `dx` is the lattice spacing (m) and `kernel` the kernel.
     pub fn build(x0: &[V3], vol0: &[f64], body: &[u8], dx: f64, kernel: &Wendland) -> Neighbors {
+        let (mut nb, _) = Self::pairs(x0, vol0, body, None, None, kernel);
+        // Surface particles: on the cubic lattice, a particle is on the boundary when any of
+        // its 26 nearest sites (distance ≤ √3 dx) is missing — its kernel support is cut.
         let n = x0.len();
+        for i in 0..n {
+            let near = nb
+                .range(i)
+                .filter(|&p| (x0[nb.index[p] as usize] - x0[i]).norm() < 1.8 * dx)
+                .count();
+            if near < 26 {
+                nb.surface[i] = true;
+                nb.normal[i] = outward_normal(nb.sum_grad[i]);
+            }
+        }
+        nb
+    }
+
+    /// The lists of a new reference configuration `x0` (the current positions, when the
+    /// solver moves the reference there): neighbours searched again within the support,
+    /// kernel data and corrections rebuilt; no pairs for `eroded` particles (their K⁻ᵀ and
+    /// Σ g are zero, as after [`Neighbors::detach`]). The surface flags are this table's —
+    /// the material's surface does not change with the reference — and the normals this
+    /// table's mapped to the new configuration, `normal`, given by the caller (unit, zero
+    /// inside). `dx` is the lattice spacing (m): a pair closer than it (a compressed
+    /// direction) gets the hourglass weight W(dx) r0²/dx² instead of W(r0) where that is
+    /// smaller ([`PairKernel::coef`]), so that its hourglass spring is no stiffer than a
+    /// nearest lattice pair's — the stable step, which follows the pairs' stretch, would not
+    /// hold for a spring W(r0)/r0² many times stiffer. Also returns, per particle, K's
+    /// smallest over its largest singular value (1 for an eroded particle): a neighbourhood
+    /// flattened to a sheet or a line has a nearly singular K.
+    #[allow(clippy::too_many_arguments)]
+    pub fn rebuild(
+        &self,
+        x0: &[V3],
+        vol0: &[f64],
+        body: &[u8],
+        eroded: &[bool],
+        normal: Vec<V3>,
+        dx: f64,
+        kernel: &Wendland,
+    ) -> (Neighbors, Vec<f64>) {
+        let cap = kernel.value(dx) / (dx * dx);
+        let (mut nb, ratio) = Self::pairs(x0, vol0, body, Some(eroded), Some(cap), kernel);
+        nb.surface = self.surface.clone();
+        nb.normal = normal;
+        (nb, ratio)
+    }
+
+    /// The pairs within the support (within one body, none of an `eroded` particle), their
+    /// kernel data and corrections (and K's conditioning per particle, smallest over largest
+    /// singular value); no surface particles yet. With `hourglass_cap` (1/m⁵),
+    /// a pair's hourglass weight W/r0² is at most that ([`Neighbors::rebuild`]).
+    fn pairs(
+        x0: &[V3],
+        vol0: &[f64],
+        body: &[u8],
+        eroded: Option<&[bool]>,
+        hourglass_cap: Option<f64>,
+        kernel: &Wendland,
+    ) -> (Neighbors, Vec<f64>) {
+        let n = x0.len();
+        let gone = |i: usize| eroded.is_some_and(|e| e[i]);
         let h = kernel.support();
         // Cell grid with cell size h.
         let (lo, hi) = bounds(x0);
@@ -106,6 +168,10 @@ impl Neighbors {
         let mut local: Vec<(f64, u32)> = Vec::new();
         for i in 0..n {
             local.clear();
+            if gone(i) {
+                start.push(index.len() as u32);
+                continue;
+            }
             let c = cell_of(&x0[i]);
             for dz in -1..=1 {
                 for dy in -1..=1 {
@@ -123,7 +189,7 @@ impl Neighbors {
                         let mut j = head[lin(cc)];
                         while j != u32::MAX {
                             let ju = j as usize;
-                            if ju != i && body[ju] == body[i] {
+                            if ju != i && body[ju] == body[i] && !gone(ju) {
                                 let r = (x0[ju] - x0[i]).norm();
                                 if r < h {
                                     local.push((r, j));
@@ -147,6 +213,7 @@ impl Neighbors {
         let mut w = vec![0.0; m];
         let mut kinv_t = vec![M3::zeros(); n];
         let mut sum_grad_vol = vec![V3::zeros(); n];
+        let mut k_ratio = vec![1.0; n];
         for i in 0..n {
             let mut k = M3::zeros();
             for p in start[i] as usize..start[i + 1] as usize {
@@ -159,7 +226,11 @@ impl Neighbors {
                 w[p] = kernel.value(r);
                 let pk = PairKernel {
                     grad: [gv.x as f32, gv.y as f32, gv.z as f32],
-                    coef: [w[p] as f32, wd as f32, (1.0 / d.norm_squared()) as f32],
+                    coef: [
+                        hourglass_cap.map_or(w[p], |cap| w[p].min(cap * d.norm_squared())) as f32,
+                        wd as f32,
+                        (1.0 / d.norm_squared()) as f32,
+                    ],
                 };
                 // (a lookup of bit patterns: no map iteration, so the entry order is that of
                 // first appearance)
@@ -171,24 +242,19 @@ impl Neighbors {
                 k += d * gv.transpose();
                 sum_grad_vol[i] += gv;
             }
-            kinv_t[i] = robust_inverse(&k).transpose();
+            kinv_t[i] = if gone(i) {
+                M3::zeros()
+            } else {
+                let (inv, ratio) = robust_inverse_cond(&k);
+                k_ratio[i] = ratio;
+                inv.transpose()
+            };
         }
-        // Surface particles: on the cubic lattice, a particle is on the boundary when any of
-        // its 26 nearest sites (distance ≤ √3 dx) is missing — its kernel support is cut.
-        let mut surface = vec![false; n];
-        let mut normal = vec![V3::zeros(); n];
-        for i in 0..n {
-            let near = (start[i]..start[i + 1])
-                .filter(|&p| (x0[index[p as usize] as usize] - x0[i]).norm() < 1.8 * dx)
-                .count();
-            if near < 26 {
-                surface[i] = true;
-                normal[i] = outward_normal(sum_grad_vol[i]);
-            }
-        }
+        let surface = vec![false; n];
+        let normal = vec![V3::zeros(); n];
         let rev = reverse_pairs(&start, &index);
         let own = owned_starts(&start, &index);
-        Neighbors {
+        let nb = Neighbors {
             start,
             index,
             pair_kernel,
@@ -200,7 +266,8 @@ impl Neighbors {
             kinv_t,
             surface,
             normal,
-        }
+        };
+        (nb, k_ratio)
     }
 
     /// Makes particle `i` a surface particle (an erosion exposed it), with the outward normal of
@@ -503,16 +570,24 @@ fn bounds(x: &[V3]) -> (V3, V3) {
 /// Inverse of K, or its SVD pseudo-inverse when K is ill-conditioned (few neighbours at a
 /// corner, or a degenerate cloud): singular values below 1e-6 of the largest are dropped.
 fn robust_inverse(k: &M3) -> M3 {
+    robust_inverse_cond(k).0
+}
+
+/// [`robust_inverse`] and K's smallest over its largest singular value (0 for K = 0).
+fn robust_inverse_cond(k: &M3) -> (M3, f64) {
     let svd = k.svd(true, true);
     let smax = svd.singular_values.max();
     let smin = svd.singular_values.min();
+    let ratio = if smax > 0.0 { smin / smax } else { 0.0 };
     if smax > 0.0 && smin > 1e-3 * smax {
         if let Some(inv) = k.try_inverse() {
-            return inv;
+            return (inv, ratio);
         }
     }
-    svd.pseudo_inverse(1e-6 * smax)
-        .unwrap_or_else(|_| M3::zeros())
+    let inv = svd
+        .pseudo_inverse(1e-6 * smax)
+        .unwrap_or_else(|_| M3::zeros());
+    (inv, ratio)
 }
 
 #[cfg(test)]
@@ -613,6 +688,78 @@ mod tests {
         assert_eq!(nb.pair_kernel[q], 0);
         assert_eq!(nb.kernel(q), &PairKernel::default());
         nb.check_table(x0.len()).unwrap();
+    }
+
+    /// A rebuild (reference update) of an undeformed lattice block gives the original table:
+    /// the same pairs and reverse slots, kernel gradients and derivatives bit for bit, the
+    /// hourglass weights to f32 round-off (the cap W(dx) r0²/dx² is not below W(r0) for
+    /// r0 ≥ dx), the surface flags and normals carried over; an eroded particle gets no pairs
+    /// and nobody pairs with it; no particle's K is conditioned worse than
+    /// [`crate::solver::MIN_K_CONDITION`] (the block's corners included). Compressed to
+    /// 0.6 along z, the rebuilt pairs closer than dx have hourglass weights capped at
+    /// W(dx) r0²/dx² (W/r0² at most the nearest lattice pair's).
+    #[test]
+    fn rebuild_of_the_reference_lattice_gives_its_table() {
+        let dx = 1e-6;
+        let x0 = super::super::lattice::block(8e-6, 6e-6, dx);
+        let n = x0.len();
+        let vol0 = vec![dx * dx * dx; n];
+        let body = vec![1u8; n];
+        let kernel = Wendland::new(crate::solver::SUPPORT_FACTOR * dx);
+        let nb = Neighbors::build(&x0, &vol0, &body, dx, &kernel);
+        let none = vec![false; n];
+        let (re, ratio) = nb.rebuild(&x0, &vol0, &body, &none, nb.normal.clone(), dx, &kernel);
+        re.check_table(n).unwrap();
+        assert_eq!(
+            (&re.start, &re.index, &re.rev),
+            (&nb.start, &nb.index, &nb.rev)
+        );
+        assert_eq!((&re.surface, &re.normal), (&nb.surface, &nb.normal));
+        for q in 0..nb.index.len() {
+            let (a, b) = (nb.kernel(q), re.kernel(q));
+            assert_eq!(
+                (a.grad, a.coef[1], a.coef[2]),
+                (b.grad, b.coef[1], b.coef[2])
+            );
+            assert!((a.coef[0] / b.coef[0] - 1.0).abs() < 1e-6, "pair {q}");
+        }
+        let worst = ratio.iter().cloned().fold(f64::INFINITY, f64::min);
+        assert!(
+            worst >= crate::solver::MIN_K_CONDITION,
+            "K conditioning {worst}"
+        );
+        let mut gone = none.clone();
+        gone[5] = true;
+        let (re, _) = nb.rebuild(&x0, &vol0, &body, &gone, nb.normal.clone(), dx, &kernel);
+        re.check_table(n).unwrap();
+        assert!(re.range(5).is_empty() && !re.index.contains(&5));
+        assert_eq!(re.kinv_t[5], M3::zeros());
+        let squeezed: Vec<V3> = x0.iter().map(|x| V3::new(x.x, x.y, 0.6 * x.z)).collect();
+        let (re, _) = nb.rebuild(
+            &squeezed,
+            &vol0,
+            &body,
+            &none,
+            nb.normal.clone(),
+            dx,
+            &kernel,
+        );
+        re.check_table(n).unwrap();
+        let cap = kernel.value(dx) / (dx * dx);
+        let mut capped = 0;
+        for i in 0..n {
+            for q in re.range(i) {
+                let r0 = (squeezed[re.index[q] as usize] - squeezed[i]).norm();
+                let c = re.kernel(q).coef;
+                assert!(f64::from(c[0]) * f64::from(c[2]) <= cap * (1.0 + 1e-6));
+                if r0 < dx {
+                    capped += 1;
+                    assert!(f64::from(c[0]) < kernel.value(r0));
+                }
+            }
+        }
+        assert!(capped > n, "{capped} pairs closer than dx");
+        eprintln!("worst K conditioning of the block: {worst:.3}");
     }
 
     #[test]

@@ -87,6 +87,32 @@ pub struct Particles {
     /// Eroded particles: their distortion left the admissible range, so they were detached
     /// from their neighbours and carry no stress (point masses that still take part in contact).
     pub eroded: Vec<bool>,
+    /// The deformation up to the reference configuration, once the solver has moved it
+    /// (`numerics.reference_update`); absent until the first update, when `x0` and `def_grad`
+    /// are the initial positions and the total deformation gradient.
+    #[serde(default)]
+    pub reference: Option<Reference>,
+}
+
+/// What a moved reference configuration keeps of the deformation before it. With it, `x0` are
+/// the positions at the last update, `def_grad` (F) maps them to the current ones, and the
+/// total deformation gradient is F F_ref; `det_f` stays the total J, `vol0` the initial
+/// volumes (so P = J σ F⁻ᵀ with the total J: V0 P is the same product as with the moved
+/// configuration's volumes, and the pair gradients stay antisymmetric bit for bit).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Reference {
+    /// Initial positions, m.
+    pub x_init: Vec<V3>,
+    /// F_ref: the deformation gradient from the initial to the reference configuration
+    /// (dimensionless).
+    pub def_grad: Vec<M3>,
+    /// det F_ref (dimensionless).
+    pub det_f: Vec<f64>,
+    /// Surface patch area at the reference over the initial one, da/dA (dimensionless; 1
+    /// inside): the area pinball radii are ½ dx √(this × the stretch since).
+    pub area: Vec<f64>,
+    /// Updates so far.
+    pub updates: u32,
 }
 
 impl Particles {
@@ -105,6 +131,18 @@ impl Particles {
             .zip(&self.v)
             .map(|(m, v)| 0.5 * m * v.norm_squared())
             .sum()
+    }
+    /// Initial position of particle `i`, m (`x0` until the reference is moved).
+    pub fn initial_position(&self, i: usize) -> V3 {
+        self.reference.as_ref().map_or(self.x0[i], |r| r.x_init[i])
+    }
+    /// Total deformation gradient of particle `i` since the initial configuration
+    /// (dimensionless): F, or F F_ref once the reference is moved.
+    pub fn total_def_grad(&self, i: usize) -> M3 {
+        match &self.reference {
+            Some(r) => self.def_grad[i] * r.def_grad[i],
+            None => self.def_grad[i],
+        }
     }
     /// Total linear momentum, kg·m/s.
     pub fn momentum(&self) -> V3 {

@@ -205,6 +205,9 @@ pub struct ForceSums {
     /// With mass scaling: the particles whose step would fall below the floor, with the mass
     /// (kg) that brings it back to the floor (their step counts as the floor in `dt_limit`).
     pub rescale: Vec<(u32, f64)>,
+    /// The smallest pair stretch r/r0 of any particle not eroded (dimensionless; infinite
+    /// without pairs): `numerics.reference_update` compares it with its threshold.
+    pub least_stretch: f64,
 }
 
 /// Raw pointer allowing disjoint writes from parallel chunks: chunk c writes only the slots of its
@@ -317,7 +320,18 @@ pub unsafe fn stress_pass(
     dt: f64,
 ) -> StressSums {
     let n = p.len();
+    let ref_ok = p.reference.as_ref().is_none_or(|r| {
+        [
+            r.x_init.len(),
+            r.def_grad.len(),
+            r.det_f.len(),
+            r.area.len(),
+        ]
+        .iter()
+        .all(|&l| l == n)
+    });
     if !p.effects.matches(n, k.plasticity, k.thermal, k.damage)
+        || !ref_ok
         || [
             p.x.len(),
             p.def_grad.len(),
@@ -390,6 +404,10 @@ struct StressCtx<'a> {
     er_s: Slots<f64>,
     t_s: Slots<f64>,
     d_s: Slots<f64>,
+    /// det F_ref and the reference's surface area stretch, once the reference is moved
+    /// ([`super::particles::Reference`]).
+    ref_j: Option<&'a [f64]>,
+    ref_area: Option<&'a [f64]>,
     nb: &'a Neighbors,
     bodies: &'a [BodyParams],
     pp: &'a PassParams,
@@ -450,6 +468,8 @@ unsafe fn stress_chunk<
         er_s,
         t_s,
         d_s,
+        ref_j,
+        ref_area,
         nb,
         bodies,
         pp,
@@ -498,7 +518,16 @@ unsafe fn stress_chunk<
             continue;
         }
         let f_old = *f_old_ref;
-        let j_det = f_new.determinant();
+        // J of F (since the reference) and the total J (since the initial configuration):
+        // the equation of state, the admissible range and P = J σ F⁻ᵀ take the total
+        // (`vol0` stays the initial volume)
+        let j_inc = f_new.determinant();
+        // SAFETY (get): i is a particle, the reference arrays are of the particle count
+        // (checked by `stress_pass`).
+        let j_det = match ref_j {
+            Some(r) => j_inc * unsafe { get(r, i) },
+            None => j_inc,
+        };
         if !j_det.is_finite() {
             if out.failure.is_none() {
                 out.failure = Some((i, "deformation gradient is not finite"));
@@ -641,8 +670,14 @@ unsafe fn stress_chunk<
             // them): the cube root is not spent on the interior
             let nrm = nb.normal[i];
             *r_ref = if pp.pinball_area && nrm.norm_squared() > 0.5 {
-                // the patch's area stretch (Nanson): da/dA = J |F⁻ᵀ N|
-                0.5 * dx * (j_det * (f_inv.transpose() * nrm).norm()).sqrt()
+                // the patch's area stretch (Nanson): da/dA = J |F⁻ᵀ N| (times the
+                // reference's own, once it is moved)
+                let a0 = match ref_area {
+                    // SAFETY: as for ref_j.
+                    Some(a) => unsafe { get(a, i) },
+                    None => 1.0,
+                };
+                0.5 * dx * (a0 * j_inc * (f_inv.transpose() * nrm).norm()).sqrt()
             } else {
                 0.5 * dx * j_det.cbrt()
             };
@@ -677,6 +712,8 @@ fn stress_pass_impl<const PLAST: bool, const RATE: bool, const THERM: bool, cons
         er_s: Slots::opt(&mut p.effects.plastic_rate),
         t_s: Slots::opt(&mut p.effects.temperature),
         d_s: Slots::opt(&mut p.effects.damage),
+        ref_j: p.reference.as_ref().map(|r| &r.det_f[..]),
+        ref_area: p.reference.as_ref().map(|r| &r.area[..]),
         nb,
         bodies,
         pp,
@@ -1094,7 +1131,9 @@ unsafe fn pair_block<T: F4, const PLAST: bool, const DMG: bool>(
     }
 }
 
-type ChunkStep = ((f64, usize), Vec<(u32, f64)>);
+/// A chunk's smallest step and its particle, the mass-scaling requests and the smallest
+/// squared pair stretch of its (not eroded) particles.
+type ChunkStep = ((f64, usize), Vec<(u32, f64)>, f32);
 
 /// [`step_chunk`] compiled for AVX2 + FMA (bit-identical results, see [`wide_kernels`]).
 ///
@@ -1129,6 +1168,7 @@ fn step_chunk<T: F4>(
     let floor = pp.dt_floor;
     let mut best = (f64::INFINITY, 0);
     let mut rescale = Vec::new();
+    let mut least_sq = f32::INFINITY;
     for (k, f) in out.iter_mut().enumerate() {
         let i = c * CHUNK + k;
         if p.eroded[i] {
@@ -1157,6 +1197,7 @@ fn step_chunk<T: F4>(
         let sum = sum.to_array();
         *f = V3::new(sum[0], sum[1], sum[2]);
         let stretch_sq = least.to_array()[3];
+        least_sq = least_sq.min(stretch_sq as f32);
         let bp = &bodies[p.body[i] as usize];
         let c0 = bp.wave_speed;
         let j_det = p.det_f[i];
@@ -1189,7 +1230,7 @@ fn step_chunk<T: F4>(
             best = (dt_i, i);
         }
     }
-    (best, rescale)
+    (best, rescale, least_sq)
 }
 
 /// Plastic strain above which a pair's hourglass control switches from the elastic stiffness
@@ -1302,12 +1343,19 @@ fn force_pass_impl<const PLAST: bool, const DMG: bool>(
         })
         .collect();
     total.dt_limit = f64::INFINITY;
-    for ((dt, i), rescale) in steps {
+    let mut least_sq = f32::INFINITY;
+    for ((dt, i), rescale, sq) in steps {
         if dt < total.dt_limit {
             total.dt_limit = dt;
             total.dt_particle = i;
         }
         total.rescale.extend(rescale);
+        least_sq = least_sq.min(sq);
     }
+    total.least_stretch = if least_sq.is_finite() {
+        f64::from(least_sq).sqrt()
+    } else {
+        f64::INFINITY
+    };
     total
 }
