@@ -36,7 +36,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 }
                 let g = 0.5 * (p.def_grad[i] + p.def_grad[j]) * dx0 - dx;
                 let d = g.dot(&dx) / r;
-                let k = hg * e_mod * p.vol0[i] * p.vol0[j] * nb.w[q] * nb.kernel(q).coef[2] as f64;
+                // (the hourglass weight the force pass uses: W, capped after a reference update)
+                let c = nb.kernel(q).coef;
+                let k = hg * e_mod * p.vol0[i] * p.vol0[j] * c[0] as f64 * c[2] as f64;
                 let en = 0.5 * k * d * d;
                 total += en;
                 let surf = nb.surface[i] || nb.surface[j];

@@ -611,7 +611,8 @@ impl Solver {
             self.radius_rate.copy_from_slice(&self.radii); // the radii before the pass
         }
         // SAFETY: the table was checked for this particle count above; only this Solver holds
-        // it (private field) and it changes only values (erosion detaches pairs), not the table.
+        // it (private field) and it changes only values (erosion detaches pairs), not the table
+        // — except a reference update, which replaces it and resets `table_checked`.
         let sums = unsafe {
             tlsph::stress_pass(
                 self.kernel,
@@ -898,6 +899,16 @@ impl Solver {
                     // The erosion exposed j: it joins its body's contact surface (with a
                     // pinball), so that the other body cannot sink into the hole.
                     self.neighbors.expose(j);
+                    if let Some(r) = p.reference.as_mut() {
+                        // the area stretch of its new patch up to the reference, by inverse
+                        // Nanson: the reference normal n is F_ref⁻ᵀ N0 normalised, so
+                        // da_ref/dA0 = J_ref / |F_refᵀ n|
+                        let n = self.neighbors.normal[j];
+                        let back = (r.def_grad[j].transpose() * n).norm();
+                        if n.norm_squared() > 0.5 && back > 0.0 && back.is_finite() {
+                            r.area[j] = r.det_f[j] / back;
+                        }
+                    }
                     if j < self.n_projectile {
                         self.projectile_surface.push(j as u32);
                     } else if let Substrate::Sph { surface } = &mut self.substrate {
@@ -1166,6 +1177,10 @@ impl Solver {
         self.stage_times.integrate += lap(&mut t);
         self.update_contact_stats();
         self.stage_times.stats += lap(&mut t);
+        if self.least_stretch >= self.reference_update {
+            // (unloaded since a refusal: the next compression below the threshold tries again)
+            self.reference_retry = f64::INFINITY;
+        }
         if self.reference_update > 0.0
             && self.least_stretch < self.reference_update.min(self.reference_retry)
         {
@@ -1229,7 +1244,10 @@ impl Solver {
             &p.x, &p.vol0, &p.body, &p.eroded, normal, p.spacing, &kernel,
         );
         let ill = (0..n).any(|i| {
-            !p.eroded[i] && (nb.range(i).len() < MIN_INTACT_PAIRS || k_ratio[i] < MIN_K_CONDITION)
+            !p.eroded[i]
+                && (nb.range(i).len() < MIN_INTACT_PAIRS
+                    || k_ratio[i].is_nan()
+                    || k_ratio[i] < MIN_K_CONDITION)
         });
         if ill {
             return false;

@@ -128,6 +128,29 @@ fn extreme_numerics() {
     assert_eq!(short.steps, long.steps);
 }
 
+/// The hard cases above with reference updates (`numerics.reference_update = 0.7`): copper at
+/// 1000 m/s, the particle at 1220 K, aluminium onto steel at 900 m/s and resolution 6 at the
+/// Courant number 0.6 (the highest the README recommends with updates) all stay stable and
+/// decided, and the reference does move in each.
+#[test]
+fn hard_cases_with_reference_updates() {
+    for set in [
+        &[("particle.velocity", "1000")][..],
+        &[("particle.temperature", "1220")],
+        &[
+            ("particle.material", "Al-6061-T6"),
+            ("substrate.material", "steel-4340"),
+            ("particle.velocity", "900"),
+        ],
+        &[("numerics.resolution", "6"), ("numerics.cfl", "0.6")],
+    ] {
+        let mut with = set.to_vec();
+        with.push(("numerics.reference_update", "0.7"));
+        let o = hard(&with);
+        assert!(o.reference_updates > 0, "{set:?}: no reference update");
+    }
+}
+
 /// Determinism: the same scene gives bit-identical outputs on 1 and 2 threads and from run to run
 /// (gathers over fixed chunks, partial sums combined in chunk order, serial multiplier solve).
 #[test]

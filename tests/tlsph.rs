@@ -365,7 +365,11 @@ fn short_stress_array_is_refused() {
 /// lattice has more pairs within the support).
 #[test]
 fn reference_update_keeps_an_affine_state() {
-    let mut solver = Solver::new(&free_sphere(10)).unwrap();
+    let mut scene = free_sphere(10);
+    // area pinball radii (the rigid wall's default is volume): the Nanson stretch must carry
+    // over the update
+    scene.contact.pinball_radius = coldspray::scene::PinballRadius::Area;
+    let mut solver = Solver::new(&scene).unwrap();
     let a = Matrix3::new(1.03, 0.05, 0.0, 0.0, 1.02, -0.04, 0.01, 0.0, 0.85);
     let b = Vector3::new(1e-6, -2e-6, 3e-6);
     let n = solver.len();
@@ -379,9 +383,10 @@ fn reference_update_keeps_an_affine_state() {
         solver.compute_forces(1e-10).unwrap();
     }
     let pairs_before = solver.neighbors().index.len();
-    let (p0, s0) = (
+    let (p0, s0, r0) = (
         solver.particles.pressure.clone(),
         solver.particles.dev_stress.clone(),
+        solver.radii.clone(),
     );
     assert!(solver.update_reference(), "update refused");
     assert_eq!(solver.reference_updates(), 1);
@@ -390,10 +395,30 @@ fn reference_update_keeps_an_affine_state() {
         "pairs {} after the update, {pairs_before} before",
         solver.neighbors().index.len()
     );
+    // the lists are those of the current positions: every particle within the support
+    let h = coldspray::solver::SUPPORT_FACTOR * solver.particles.spacing;
+    for i in (0..n).step_by(97) {
+        let x = &solver.particles.x;
+        let within = (0..n)
+            .filter(|&j| j != i && (x[j] - x[i]).norm() < h)
+            .count();
+        assert_eq!(solver.neighbors().range(i).len(), within, "particle {i}");
+    }
     solver.compute_forces(1e-10).unwrap();
     let g = solver.bodies[0].shear;
     let p = &solver.particles;
+    let mut surface = 0;
     for i in 0..n {
+        if solver.neighbors().surface[i] {
+            surface += 1;
+            let dr = (solver.radii[i] / r0[i] - 1.0).abs();
+            assert!(
+                dr < 1e-9,
+                "particle {i}: pinball radius {} → {}",
+                r0[i],
+                solver.radii[i]
+            );
+        }
         assert_eq!(p.initial_position(i), x_init[i]);
         let e_tot = (p.total_def_grad(i) - a).abs().max();
         let e_inc = (p.def_grad[i] - Matrix3::identity()).abs().max();
@@ -417,6 +442,34 @@ fn reference_update_keeps_an_affine_state() {
             p.det_f[i]
         );
     }
+    assert!(surface > 100, "{surface} surface particles");
+}
+
+/// A state whose reference has moved round-trips through JSON (as an FMU state): the copy
+/// passes `check_layout` and steps on bit for bit with the original (positions after 20
+/// steps), and it keeps the reference data (initial positions, F_ref, updates).
+#[test]
+fn moved_reference_round_trips_through_json() {
+    let mut scene = Scene::default_scene();
+    scene.numerics.resolution = 8;
+    scene.effects.adhesion = false;
+    scene.numerics.reference_update = 0.7;
+    let mut sol = Solver::new(&scene).unwrap();
+    while sol.reference_updates() == 0 {
+        sol.advance().unwrap();
+        assert!(sol.time < 40e-9, "no reference update by 40 ns");
+    }
+    sol.advance().unwrap();
+    let text = serde_json::to_string(&sol).unwrap();
+    let mut back: Solver = serde_json::from_str(&text).unwrap();
+    back.check_layout().unwrap();
+    assert_eq!(back.reference_updates(), sol.reference_updates());
+    for _ in 0..20 {
+        sol.advance().unwrap();
+        back.advance().unwrap();
+    }
+    assert_eq!(sol.particles.x, back.particles.x);
+    assert_eq!(sol.reference_updates(), back.reference_updates());
 }
 
 /// Reference updates in a hard impact: two plastic Cu spheres head on at 500 m/s each (as the

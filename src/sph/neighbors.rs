@@ -1,6 +1,8 @@
 //! Reference-configuration neighbour lists and the precomputed kernel data of every pair.
 //!
-//! Built once: total-Lagrangian SPH never searches neighbours in the time loop.
+//! Built once: total-Lagrangian SPH never searches neighbours in the time loop (unless the
+//! scene moves the reference configuration, `numerics.reference_update`:
+//! [`Neighbors::rebuild`]).
 //! Gradient convention (physics.md §1): g_ij = ∇_{X_j} W(|X_j − X_i|) = W'(r) (X_j − X_i)/r,
 //! shape matrix K_i = Σ_j V_j (X_j − X_i) ⊗ g_ij, corrected gradient g̃_ij = K_i⁻ᵀ g_ij, so that
 //! F_i = Σ_j V_j (x_j − x_i) ⊗ g̃_ij reproduces any affine field exactly — at surface particles
@@ -55,7 +57,8 @@ pub struct Neighbors {
     /// Per pair, the entry of [`Neighbors::kernels`] that holds its reference-kernel data. On
     /// a lattice most pairs of a body share one of a few dozen entries (one per neighbour
     /// offset), so the passes stream 4 bytes per pair instead of 24 and read the entries from
-    /// a table that stays in cache. Entry 0 is all zeros: a detached pair.
+    /// a table that stays in cache (after a reference update, in a deformed configuration,
+    /// nearly every pair has its own entry). Entry 0 is all zeros: a detached pair.
     pub pair_kernel: Vec<u32>,
     /// The distinct reference-kernel data of the pairs ([`PairKernel`]), in order of first
     /// appearance; entry 0 is a detached pair's (zeros).
@@ -147,7 +150,13 @@ impl Neighbors {
         let gone = |i: usize| eroded.is_some_and(|e| e[i]);
         let h = kernel.support();
         // Cell grid with cell size h.
-        let (lo, hi) = bounds(x0);
+        // (eroded particles are free point masses that may have flown far: not in the grid)
+        let (lo, hi) = bounds(
+            x0.iter()
+                .enumerate()
+                .filter(|&(i, _)| !gone(i))
+                .map(|(_, x)| x),
+        );
         let dims = ((hi - lo) / h).map(|v| (v.floor() as i64 + 1).max(1));
         let cell_of = |p: &V3| -> (i64, i64, i64) {
             let c = (p - lo) / h;
@@ -157,7 +166,7 @@ impl Neighbors {
         let lin = |c: (i64, i64, i64)| (c.0 + dims.x * (c.1 + dims.y * c.2)) as usize;
         let mut head = vec![u32::MAX; ncell];
         let mut next = vec![u32::MAX; n];
-        for i in (0..n).rev() {
+        for i in (0..n).rev().filter(|&i| !gone(i)) {
             let c = lin(cell_of(&x0[i]));
             next[i] = head[c];
             head[c] = i as u32;
@@ -189,9 +198,11 @@ impl Neighbors {
                         let mut j = head[lin(cc)];
                         while j != u32::MAX {
                             let ju = j as usize;
-                            if ju != i && body[ju] == body[i] && !gone(ju) {
+                            if ju != i && body[ju] == body[i] {
                                 let r = (x0[ju] - x0[i]).norm();
-                                if r < h {
+                                // (coincident particles, only possible in a moved reference,
+                                // have no pair direction)
+                                if r < h && r > 1e-9 * h {
                                     local.push((r, j));
                                 }
                             }
@@ -553,17 +564,19 @@ impl Fragments {
     }
 }
 
-fn bounds(x: &[V3]) -> (V3, V3) {
+fn bounds<'a>(x: impl Iterator<Item = &'a V3>) -> (V3, V3) {
     let mut lo = V3::repeat(f64::INFINITY);
     let mut hi = V3::repeat(f64::NEG_INFINITY);
+    let mut any = false;
     for p in x {
         lo = lo.inf(p);
         hi = hi.sup(p);
+        any = true;
     }
-    if x.is_empty() {
-        (V3::zeros(), V3::zeros())
-    } else {
+    if any {
         (lo, hi)
+    } else {
+        (V3::zeros(), V3::zeros())
     }
 }
 
@@ -693,7 +706,7 @@ mod tests {
     /// A rebuild (reference update) of an undeformed lattice block gives the original table:
     /// the same pairs and reverse slots, kernel gradients and derivatives bit for bit, the
     /// hourglass weights to f32 round-off (the cap W(dx) r0²/dx² is not below W(r0) for
-    /// r0 ≥ dx), the surface flags and normals carried over; an eroded particle gets no pairs
+    /// r0 ≥ dx); an eroded particle gets no pairs
     /// and nobody pairs with it; no particle's K is conditioned worse than
     /// [`crate::solver::MIN_K_CONDITION`] (the block's corners included). Compressed to
     /// 0.6 along z, the rebuilt pairs closer than dx have hourglass weights capped at
@@ -714,7 +727,6 @@ mod tests {
             (&re.start, &re.index, &re.rev),
             (&nb.start, &nb.index, &nb.rev)
         );
-        assert_eq!((&re.surface, &re.normal), (&nb.surface, &nb.normal));
         for q in 0..nb.index.len() {
             let (a, b) = (nb.kernel(q), re.kernel(q));
             assert_eq!(

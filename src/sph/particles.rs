@@ -52,9 +52,9 @@ pub struct Particles {
     pub spacing: f64,
     /// Body index of each particle (0 = projectile, 1 = substrate).
     pub body: Vec<u8>,
-    /// Reference positions X, m.
+    /// Reference positions X, m (the initial ones until a reference update).
     pub x0: Vec<V3>,
-    /// Reference volumes V0, m³.
+    /// Initial volumes V0, m³ (the reference volumes; a reference update keeps them).
     pub vol0: Vec<f64>,
     /// Masses, kg.
     pub mass: Vec<f64>,
@@ -66,14 +66,15 @@ pub struct Particles {
     pub v: Vec<V3>,
     /// Deformation gradient F (dimensionless).
     pub def_grad: Vec<M3>,
-    /// det F (J, dimensionless), written with `def_grad`: the step limit's wave speed reads it
-    /// (8 bytes a particle instead of F's 72).
+    /// The total J, dimensionless: det F, times det F_ref after a reference update
+    /// ([`Reference`]); written with `def_grad`: the step limit's wave speed reads it (8 bytes
+    /// a particle instead of F's 72).
     pub det_f: Vec<f64>,
     /// Effective (undamaged) deviatoric Cauchy stress, Pa.
     pub dev_stress: Vec<M3>,
     /// Pressure, Pa (positive in compression).
     pub pressure: Vec<f64>,
-    /// First Piola-Kirchhoff stress P = J σ F⁻ᵀ, Pa.
+    /// First Piola-Kirchhoff stress P = J σ F⁻ᵀ (J the total J: per initial volume), Pa.
     pub pk1: Vec<M3>,
     /// P K⁻ᵀ, the per-particle factor of the TLSPH force, Pa, rounded to single precision and
     /// stored by columns ([`Cols32`]): the force pass gathers it once per pair from every

@@ -195,8 +195,9 @@ pub struct ForceSums {
     pub hourglass_power: f64,
     /// Power of the artificial-viscosity forces, W.
     pub viscous_power: f64,
-    /// Stable time step for the next step, s: Courant number × the smallest current pair
-    /// distance (dx × the smallest stretch r/r0 over the particle's pairs) over the signal
+    /// Stable time step for the next step, s: Courant number × dx × the smallest stretch r/r0
+    /// over the particle's pairs (on the initial lattice, the smallest current pair distance
+    /// in units of the reference one) over the signal
     /// speed c_L·max(1, 1/J) + |v|. In total-Lagrangian SPH the critical step shrinks with the
     /// current spacing, which in jetting zones falls far below the reference spacing.
     pub dt_limit: f64,
@@ -623,6 +624,8 @@ unsafe fn stress_chunk<
                         0.0
                     },
                     t_star,
+                    // (F since the reference: damage and reference updates exclude each
+                    // other, `Scene::validate`)
                     f: &f_new,
                     dx,
                 },
