@@ -414,6 +414,11 @@ impl Default for Numerics {
     }
 }
 
+/// The largest Courant number `numerics.reference_update` allows (measured: resolution 8 at
+/// 0.7 ends with an energy error of 4 %, resolution 6 at 0.8 loses the energy balance, 0.6 is
+/// below 1e-3 in both; without updates 0.9 passes the hard cases).
+pub const MAX_CFL_WITH_REFERENCE_UPDATES: f64 = 0.6;
+
 /// Particles that [`Scene::validate`] allows ([`Scene::check_size`]).
 pub const MAX_PARTICLES: usize = 20_000_000;
 /// Memory assumed per SPH particle for the size estimate, bytes.
@@ -855,6 +860,15 @@ impl Scene {
             "finite, in [0, 1) (0 = off)",
             (0.0..1.0).contains(&n.reference_update),
         )?;
+        if n.reference_update > 0.0 && n.cfl > MAX_CFL_WITH_REFERENCE_UPDATES {
+            return Err(Error::scene(
+                "numerics.reference_update",
+                format!(
+                    "needs numerics.cfl <= {MAX_CFL_WITH_REFERENCE_UPDATES} (got {}): the step after an update is closer to the stability limit than the lattice's (resolution 8 at 0.7 loses 4 % of the energy)",
+                    n.cfl
+                ),
+            ));
+        }
         if n.reference_update > 0.0 && self.effects.damage {
             return Err(Error::scene(
                 "numerics.reference_update",
@@ -1100,6 +1114,24 @@ mod tests {
         let mut s = with("substrate.kind", "rigid");
         s.set("substrate.temperature", "1400").unwrap();
         s.validate().unwrap();
+        // Reference updates: not with damage, not above the Courant number they allow; fine
+        // at the presets' (0.3–0.5).
+        for (key, value) in [("effects.damage", "true"), ("numerics.cfl", "0.7")] {
+            let mut s = with("numerics.reference_update", "0.7");
+            s.set(key, value).unwrap();
+            match s.validate() {
+                Err(Error::InvalidScene { field, reason }) => {
+                    assert_eq!(field, "numerics.reference_update");
+                    assert!(reason.contains(key.split('.').nth(1).unwrap()), "{reason}");
+                }
+                other => panic!("{key} = {value}: {other:?}"),
+            }
+        }
+        for preset in ["draft", "standard", "fine"] {
+            let mut s = with("numerics.reference_update", "0.7");
+            s.set("numerics.accuracy", preset).unwrap();
+            s.validate().unwrap();
+        }
     }
 
     #[test]
