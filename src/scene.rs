@@ -414,9 +414,9 @@ impl Default for Numerics {
     }
 }
 
-/// The largest Courant number `numerics.reference_update` allows (measured: resolution 8 at
-/// 0.7 ends with an energy error of 4 %, resolution 6 at 0.8 loses the energy balance, 0.6 is
-/// below 1e-3 in both; without updates 0.9 passes the hard cases).
+/// The largest Courant number `numerics.reference_update` allows (measured before the rule:
+/// resolution 8 at 0.7 ended with an energy error of 4 %, resolution 6 at 0.8 lost the energy
+/// balance, 0.6 is below 1e-3 in both; without updates 0.9 passes the hard cases).
 pub const MAX_CFL_WITH_REFERENCE_UPDATES: f64 = 0.6;
 
 /// Particles that [`Scene::validate`] allows ([`Scene::check_size`]).

@@ -974,16 +974,7 @@ impl Solver {
             return Err("the effect state arrays do not match the particles and effects".into());
         }
         if let Some(r) = &p.reference {
-            for (name, len) in [
-                ("particles.reference.x_init", r.x_init.len()),
-                ("particles.reference.def_grad", r.def_grad.len()),
-                ("particles.reference.det_f", r.det_f.len()),
-                ("particles.reference.area", r.area.len()),
-            ] {
-                if len != n {
-                    return Err(format!("{name} has {len} entries for {n} particles"));
-                }
-            }
+            r.check(n)?;
         }
         if !(self.radius_rate.is_empty() || self.radius_rate.len() == n) {
             return Err(format!(
@@ -1177,21 +1168,21 @@ impl Solver {
         self.stage_times.integrate += lap(&mut t);
         self.update_contact_stats();
         self.stage_times.stats += lap(&mut t);
-        if self.least_stretch >= self.reference_update {
-            // (unloaded since a refusal: the next compression below the threshold tries again)
-            self.reference_retry = f64::INFINITY;
-        }
-        if self.reference_update > 0.0
-            && self.least_stretch < self.reference_update.min(self.reference_retry)
-        {
-            // refused: try again once the pairs have shrunk by another 10 %
-            self.reference_retry = if self.update_reference() {
-                f64::INFINITY
-            } else {
-                0.9 * self.least_stretch
-            };
-            // (the stress pass's data: booked with it)
-            self.stage_times.stress += lap(&mut t);
+        if self.reference_update > 0.0 {
+            if self.least_stretch >= self.reference_update {
+                // (unloaded since a refusal: the next compression below the threshold tries
+                // again)
+                self.reference_retry = f64::INFINITY;
+            } else if self.least_stretch < self.reference_retry {
+                // refused: try again once the pairs have shrunk by another 10 %
+                self.reference_retry = if self.update_reference() {
+                    f64::INFINITY
+                } else {
+                    0.9 * self.least_stretch
+                };
+                // (the stress pass's data: booked with it)
+                self.stage_times.stress += lap(&mut t);
+            }
         }
         Ok(())
     }

@@ -321,16 +321,7 @@ pub unsafe fn stress_pass(
     dt: f64,
 ) -> StressSums {
     let n = p.len();
-    let ref_ok = p.reference.as_ref().is_none_or(|r| {
-        [
-            r.x_init.len(),
-            r.def_grad.len(),
-            r.det_f.len(),
-            r.area.len(),
-        ]
-        .iter()
-        .all(|&l| l == n)
-    });
+    let ref_ok = p.reference.as_ref().is_none_or(|r| r.check(n).is_ok());
     if !p.effects.matches(n, k.plasticity, k.thermal, k.damage)
         || !ref_ok
         || [
