@@ -186,6 +186,8 @@ pub struct CsOutputs {
     pub hourglass_energy: f64,
     /// Largest value `hourglass_energy` reached, J (peak − final: what it gave back).
     pub hourglass_energy_peak: f64,
+    /// Reference-configuration updates so far (`numerics.reference_update`; 0 when off).
+    pub reference_updates: u64,
 }
 
 impl From<&Outputs> for CsOutputs {
@@ -216,6 +218,7 @@ impl From<&Outputs> for CsOutputs {
             added_mass: o.added_mass,
             hourglass_energy: o.hourglass_energy,
             hourglass_energy_peak: o.hourglass_energy_peak,
+            reference_updates: u64::from(o.reference_updates),
         }
     }
 }

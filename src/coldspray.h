@@ -152,6 +152,10 @@ typedef struct CsOutputs {
    * Largest value `hourglass_energy` reached, J (peak − final: what it gave back).
    */
   double hourglass_energy_peak;
+  /**
+   * Reference-configuration updates so far (`numerics.reference_update`; 0 when off).
+   */
+  uint64_t reference_updates;
 } CsOutputs;
 
 /**

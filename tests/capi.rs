@@ -358,11 +358,13 @@ fn last_error_is_thread_local() {
 // Stepping: these need the solver (src/impact.rs).
 
 /// create → step → outputs → free: time advances by exactly the steps taken, and the outputs
-/// mirror the Rust `Impact` stepped the same way (same struct, every field).
+/// mirror the Rust `Impact` stepped the same way (same struct, every field; with reference
+/// updates on, so that their count is not 0).
 #[test]
 fn create_step_free_matches_rust_impact() {
-    let h = new_handle(Some(SMALL_SCENE));
-    let scene = coldspray::Scene::from_toml_str(SMALL_SCENE).unwrap();
+    let toml = format!("{SMALL_SCENE}reference_update = 0.9\n");
+    let h = new_handle(Some(&toml));
+    let scene = coldspray::Scene::from_toml_str(&toml).unwrap();
     let mut reference = coldspray::Impact::new(&scene).unwrap();
     // SAFETY: live handle.
     unsafe {
@@ -420,6 +422,8 @@ fn create_step_free_matches_rust_impact() {
             (out.fragments, out.eroded_particles, out.added_mass),
             (r.fragments as u64, r.eroded_particles as u64, r.added_mass)
         );
+        assert_eq!(out.reference_updates, u64::from(r.reference_updates));
+        assert!(out.reference_updates > 0, "no reference update in 5 ns");
         assert_eq!(cs_impact_outcome(h), out.outcome);
         cs_impact_free(h);
     }
