@@ -69,6 +69,7 @@ enum { INSTANTIATED, SETUP, INIT, STEP, TERMINATED };
 typedef struct {
     Logger logger; void (*freeMemory)(void *); void *env; char name[64];
     int state; double time, stop, u, y, k; int n, stop_after, discarded, fatal; char label[256];
+    int polls; fmi2Status pending_result;
 } Comp;
 #define LOG(c, st, ...) (c)->logger((c)->env, (c)->name, st, "logAll", __VA_ARGS__)
 static fmi2Status bad(Comp *c, const char *f) {
@@ -175,12 +176,30 @@ fmi2Status fmi2DoStep(fmi2Component p, double t, double h, fmi2Boolean noSet) {
     if (c->stop_after < 0 && c->n >= -c->stop_after) {
         c->fatal = 1; LOG(c, fmi2Fatal, "step %d: corrupted beyond repair", c->n); return fmi2Fatal;
     }
+    if (c->polls > 0) return bad(c, "fmi2DoStep while a step is pending");
     c->y += c->k * c->u * h; c->time = t + h; c->n++;
     if (c->n == 3) {
         char big[3000]; memset(big, 'x', sizeof big - 1); big[sizeof big - 1] = 0;
         LOG(c, fmi2Warning, "step %d: 50%% of %s|end", c->n, big);
     }
+    /* label "async": every step is asynchronous, done after 3 status polls */
+    if (strcmp(c->label, "async") == 0) {
+        c->polls = 3; c->pending_result = fmi2OK; return fmi2Pending;
+    }
     return fmi2OK;
+}
+fmi2Status fmi2GetStatus(fmi2Component p, int kind, fmi2Status *v) {
+    Comp *c = p;
+    if (kind != 0) return fmi2Discard;
+    if (c->polls == 0) return bad(c, "fmi2GetStatus without a pending step");
+    c->polls--;
+    *v = c->polls > 0 ? fmi2Pending : c->pending_result;
+    return fmi2OK;
+}
+fmi2Status fmi2CancelStep(fmi2Component p) {
+    Comp *c = p;
+    if (c->polls == 0) return bad(c, "fmi2CancelStep without a pending step");
+    c->polls = 0; LOG(c, fmi2OK, "step cancelled"); return fmi2OK;
 }
 fmi2Status fmi2GetBooleanStatus(fmi2Component p, int kind, fmi2Boolean *v) {
     Comp *c = p; if (kind != 3) return fmi2Discard; *v = c->discarded; return fmi2OK;
@@ -311,6 +330,38 @@ fn master_runs_a_c_test_fmu() {
     assert!((rows[3][1] - 0.6).abs() < 1e-12, "{rows:?}");
     assert!((rows[4][1] - 1.2).abs() < 1e-12, "{rows:?}");
     assert!(!dir.join("y.csv.tmp").exists());
+}
+
+/// An asynchronous FMU (fmi2DoStep returns fmi2Pending; the master passes no stepFinished
+/// callback, so it polls fmi2GetStatus(fmi2DoStepStatus)) gives the synchronous run's result:
+/// y(0.55) = 2.1 in 6 steps, and the FMU's own check that no step starts while one is pending
+/// holds.
+#[test]
+fn master_waits_for_pending_steps() {
+    let dir = work_dir("master-c-fmu-async");
+    let fmu = build_test_fmu(&dir, TEST_FMU_GUID);
+    let input = dir.join("u.csv");
+    std::fs::write(&input, "time,u\n0,1\n0.3,3\n").unwrap();
+    let report = run_cosim(
+        &fmu,
+        Some(&input),
+        None,
+        CosimOptions {
+            step: 0.1,
+            stop_time: 0.55,
+            start_values: vec![("k".into(), 2.0)],
+            start_strings: vec![("label".into(), "async".into())],
+        },
+    )
+    .unwrap();
+    assert_eq!(report.steps, 6);
+    assert!(!report.terminated_early);
+    assert!(
+        rel_diff(report.output("y").unwrap(), 2.1) < 1e-12,
+        "{:?}",
+        report.outputs
+    );
+    assert_eq!(report.output("n"), Some(6.0));
 }
 
 /// fmi2Discard + fmi2Terminated ends the run early and is reported; a wrong GUID makes

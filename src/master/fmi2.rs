@@ -16,7 +16,8 @@ pub use super::fmi2_types::{
     FMI2_FATAL, FMI2_OK, FMI2_PENDING, FMI2_WARNING,
 };
 use super::fmi2_types::{
-    FMI2_CO_SIMULATION as FMI2_COSIMULATION, FMI2_FALSE, FMI2_TERMINATED, FMI2_TRUE,
+    FMI2_CO_SIMULATION as FMI2_COSIMULATION, FMI2_DO_STEP_STATUS, FMI2_FALSE, FMI2_TERMINATED,
+    FMI2_TRUE,
 };
 
 /// Name of an `fmi2Status` value.
@@ -195,6 +196,8 @@ type SetStringFn = unsafe extern "C" fn(
 type DoStepFn = unsafe extern "C" fn(Fmi2Component, c_double, c_double, Fmi2Boolean) -> Fmi2Status;
 type GetBooleanStatusFn =
     unsafe extern "C" fn(Fmi2Component, c_int, *mut Fmi2Boolean) -> Fmi2Status;
+type GetStatusFn = unsafe extern "C" fn(Fmi2Component, c_int, *mut Fmi2Status) -> Fmi2Status;
+type CancelStepFn = unsafe extern "C" fn(Fmi2Component) -> Fmi2Status;
 
 /// The FMI 2.0 functions the master calls, resolved from the FMU's shared library.
 struct Api {
@@ -213,6 +216,10 @@ struct Api {
     set_string: SetStringFn,
     do_step: DoStepFn,
     get_boolean_status: GetBooleanStatusFn,
+    /// `fmi2GetStatus` and `fmi2CancelStep`: needed only by an FMU that returns fmi2Pending
+    /// from fmi2DoStep (the master passes no `stepFinished` callback, so it polls).
+    get_status: Option<GetStatusFn>,
+    cancel_step: Option<CancelStepFn>,
 }
 
 /// A loaded FMU library. Instances borrow it, so it is unloaded only after they are freed.
@@ -252,6 +259,8 @@ impl Fmi2Library {
             set_string: sym(&lib, "fmi2SetString")?,
             do_step: sym(&lib, "fmi2DoStep")?,
             get_boolean_status: sym(&lib, "fmi2GetBooleanStatus")?,
+            get_status: sym(&lib, "fmi2GetStatus").ok(),
+            cancel_step: sym(&lib, "fmi2CancelStep").ok(),
         };
         // SAFETY: fmi2GetVersion takes nothing and returns a static string.
         let version = lossy(unsafe { get_version() });
@@ -529,6 +538,11 @@ impl Instance<'_> {
         self.live()?;
         // SAFETY: live component.
         let s = unsafe { (self.lib.api.do_step)(self.c, t, h, FMI2_TRUE) };
+        let s = if s == FMI2_PENDING {
+            self.wait_for_step(t, h)?
+        } else {
+            s
+        };
         if s == FMI2_DISCARD {
             let mut terminated: Fmi2Boolean = FMI2_FALSE;
             // SAFETY: live component, one output value.
@@ -548,4 +562,42 @@ impl Instance<'_> {
         self.check(&format!("fmi2DoStep(t = {t:e} s, h = {h:e} s)"), s)?;
         Ok(true)
     }
+
+    /// After fmi2DoStep returned fmi2Pending (an asynchronous step): polls
+    /// `fmi2GetStatus(fmi2DoStepStatus)` until the step is no longer pending and returns its
+    /// result; after [`PENDING_TIMEOUT`] it cancels the step (`fmi2CancelStep`) and fails.
+    fn wait_for_step(&self, t: f64, h: f64) -> Result<Fmi2Status> {
+        let what = format!("fmi2DoStep(t = {t:e} s, h = {h:e} s)");
+        let Some(get_status) = self.lib.api.get_status else {
+            bail!("{what} returned fmi2Pending, but the FMU does not export fmi2GetStatus");
+        };
+        let start = std::time::Instant::now();
+        let mut pause = std::time::Duration::from_micros(100);
+        loop {
+            let mut result: Fmi2Status = FMI2_PENDING;
+            // SAFETY: live component, one output value.
+            let s = unsafe { get_status(self.c, FMI2_DO_STEP_STATUS, &mut result) };
+            self.check(&format!("fmi2GetStatus(fmi2DoStepStatus) after {what}"), s)?;
+            if result != FMI2_PENDING {
+                return Ok(result);
+            }
+            if start.elapsed() > PENDING_TIMEOUT {
+                if let Some(cancel) = self.lib.api.cancel_step {
+                    // SAFETY: live component with a pending step.
+                    let s = unsafe { cancel(self.c) };
+                    self.check("fmi2CancelStep", s)?;
+                }
+                bail!(
+                    "{what} still pending after {} s: cancelled; FMU log:\n{}",
+                    PENDING_TIMEOUT.as_secs(),
+                    self.log_tail()
+                );
+            }
+            std::thread::sleep(pause);
+            pause = (pause * 2).min(std::time::Duration::from_millis(10));
+        }
+    }
 }
+
+/// How long [`Instance::do_step`] waits for an asynchronous (fmi2Pending) step.
+pub const PENDING_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(600);
