@@ -205,6 +205,11 @@ pub struct Solver {
     /// Scratch of the force pass: one slot per pair (rebuilt after a restore).
     #[serde(skip)]
     pair_force: Vec<tlsph::PairSlot>,
+    /// The last force pass's hourglass force scalar per pair slot (N/m; empty before the
+    /// first): state, for the trapezoid rule of the hourglass work
+    /// ([`tlsph::ForceSums::hourglass_work`]).
+    #[serde(default)]
+    hourglass_scalar: Vec<f32>,
     f_int_prev: Vec<V3>,
     f_other_prev: Vec<V3>,
     /// Relative speed bound for the contact search margin (2 × impact speed), m/s.
@@ -531,6 +536,7 @@ impl Solver {
             f_int: vec![V3::zeros(); n],
             f_other: vec![V3::zeros(); n],
             pair_force: Vec::new(),
+            hourglass_scalar: Vec::new(),
             f_int_prev: vec![V3::zeros(); n],
             f_other_prev: vec![V3::zeros(); n],
             speed_scale: 2.0 * scene.particle.velocity,
@@ -656,13 +662,17 @@ impl Solver {
         {
             self.erode(fs.dt_particle, tlsph::Erosion::TimeStep);
             eroded_now += 1;
+            // the first pass read the previous step's hourglass forces (and replaced them):
+            // its share of the trapezoid stands (erosion changes no velocity)
+            let prev = fs.hourglass_prev_power;
             fs = self.force_pass();
+            fs.hourglass_prev_power = prev;
         }
         if !fs.rescale.is_empty() {
             self.scale_masses(&fs.rescale);
         }
         self.least_stretch = fs.least_stretch;
-        self.ledger.hourglass_dissipated -= fs.hourglass_power * dt;
+        self.ledger.hourglass_dissipated -= fs.hourglass_work(dt);
         self.hourglass_peak = self.hourglass_peak.max(self.ledger.hourglass_dissipated);
         self.ledger.viscous_dissipated -= fs.viscous_power * dt;
         self.stage_times.forces += lap(&mut t);
@@ -723,6 +733,7 @@ impl Solver {
                 &mut self.f_int,
                 &mut self.f_other,
                 &mut self.pair_force,
+                &mut self.hourglass_scalar,
             )
         }
     }
@@ -1269,6 +1280,8 @@ impl Solver {
         r.updates += 1;
         self.neighbors = nb;
         self.table_checked = None;
+        // new pairs: the next step books its hourglass work from its own forces only
+        self.hourglass_scalar.clear();
         true
     }
 

@@ -217,6 +217,49 @@ fn hourglass_energy_outputs_follow_the_ledger() {
     );
 }
 
+/// The hourglass work is booked by the leapfrog's trapezoid rule, ½ (f_n + f_n+1) · v_n+½ Δt,
+/// as every other force in the ledger: the hourglass springs' energy then depends on the
+/// motion, not on the step that samples it. The default scene without adhesion at resolution
+/// 8, Courant numbers 0.15 and 0.9 (a 6× larger step): the peak and the final hourglass
+/// energy agree to 1 % (measured 0.04 % / 0.17 %). Booked with the end-of-step force alone
+/// (f_n+1 · v_n+½ Δt, first order: a spring's ½ k |Δx|² per step over-counted) they were 31 %
+/// / 49 % apart.
+#[test]
+fn hourglass_energy_does_not_depend_on_the_step() {
+    let run = |cfl: &str| {
+        let mut s = Scene::default_scene();
+        for (k, v) in [
+            ("effects.adhesion", "false"),
+            ("numerics.resolution", "8"),
+            ("numerics.cfl", cfl),
+        ] {
+            s.set(k, v).unwrap();
+        }
+        coldspray::Impact::new(&s).unwrap().run().unwrap()
+    };
+    let (fine, coarse) = (run("0.15"), run("0.9"));
+    assert!(
+        coarse.steps * 5 < fine.steps,
+        "{} vs {} steps",
+        coarse.steps,
+        fine.steps
+    );
+    let rel = |a: f64, b: f64| (a - b).abs() / a.abs().max(b.abs());
+    for (name, a, b) in [
+        (
+            "peak",
+            fine.hourglass_energy_peak,
+            coarse.hourglass_energy_peak,
+        ),
+        ("final", fine.hourglass_energy, coarse.hourglass_energy),
+    ] {
+        assert!(
+            a > 0.0 && rel(a, b) < 0.01,
+            "hourglass energy {name}: {a:e} J at CFL 0.15, {b:e} J at 0.9"
+        );
+    }
+}
+
 /// Pinball radii on a surface stretched in its plane (physics.md §3: "the seed's radii evolve
 /// with the deformation"). Under x = F X with F = diag(λ, λ, 1/λ²) (isochoric, the top face
 /// of the block stretched by λ = 1.5 in its plane), `contact.pinball_radius = "area"` gives

@@ -191,8 +191,13 @@ impl Default for PairSlot {
 /// Sums of a force pass.
 #[derive(Clone, Debug, Default)]
 pub struct ForceSums {
-    /// Power of the hourglass forces Σ f_hg · v, W.
+    /// Power of this pass's hourglass forces with the mid-step velocities, Σ f_hg · v, W.
     pub hourglass_power: f64,
+    /// The same for the previous pass's hourglass forces (the scalars `hg_prev`), W, split
+    /// into Σ s_prev v_r and Σ s_prev |v_j − v_i|² (W/s; both negated like the power): the
+    /// previous pair vector is x_j − x_i − Δt (v_j − v_i), so that power is the first minus Δt
+    /// times the second ([`ForceSums::hourglass_work`]).
+    pub hourglass_prev_power: (f64, f64),
     /// Power of the artificial-viscosity forces, W.
     pub viscous_power: f64,
     /// Stable time step for the next step, s: Courant number × dx × the smallest stretch r/r0
@@ -209,6 +214,18 @@ pub struct ForceSums {
     /// The smallest pair stretch r/r0 of any particle not eroded (dimensionless; infinite
     /// without pairs): `numerics.reference_update` compares it with its threshold.
     pub least_stretch: f64,
+}
+
+impl ForceSums {
+    /// Work of the hourglass forces over the step Δt that ended at this pass (J), by the
+    /// trapezoid rule of the leapfrog: ½ (f_n + f_n+1) · v_n+½ Δt, the rule the energy ledger
+    /// uses for every other force. (This pass's power alone, f_n+1 · v_n+½ Δt, is first order:
+    /// for a spring it over-counts ½ k |Δx|² a step, which summed to +7 / +21 / +43 % on the
+    /// default scene's hourglass energy peak at Courant numbers 0.15 / 0.45 / 0.9.)
+    pub fn hourglass_work(&self, dt: f64) -> f64 {
+        let (a, b) = self.hourglass_prev_power;
+        0.5 * (self.hourglass_power + a - dt * b) * dt
+    }
 }
 
 /// Raw pointer allowing disjoint writes from parallel chunks: chunk c writes only the slots of its
@@ -809,7 +826,11 @@ fn update_damage(d: f64, model: DamageModel, mat: &Material, s: DamageInput) -> 
 }
 
 /// Runs the force pass: writes internal (stress) forces into `f_int` and hourglass + viscous
-/// forces into `f_other` (N). `pair_f` is scratch (one slot per pair, resized here).
+/// forces into `f_other` (N). `pair_f` is scratch (one slot per pair, resized here). `hg`
+/// holds the hourglass force scalar s of each pair slot (N/m: the force on the owner is
+/// s (x_j − x_i)): the previous pass's on entry (read for the trapezoid rule of
+/// [`ForceSums::hourglass_work`]; of the wrong length it is reset to zeros, no forces), this
+/// pass's on return.
 ///
 /// # Safety
 /// `nb.check_table(p.len())` holds: the pair loops index without bounds checks and write the
@@ -824,14 +845,14 @@ pub unsafe fn force_pass(
     f_int: &mut [V3],
     f_other: &mut [V3],
     pair_f: &mut Vec<PairSlot>,
+    hg: &mut Vec<f32>,
 ) -> ForceSums {
+    let a = (p, nb, bodies, pp);
     match (k.plasticity, k.damage) {
-        (false, false) => {
-            force_pass_impl::<false, false>(p, nb, bodies, pp, f_int, f_other, pair_f)
-        }
-        (false, true) => force_pass_impl::<false, true>(p, nb, bodies, pp, f_int, f_other, pair_f),
-        (true, false) => force_pass_impl::<true, false>(p, nb, bodies, pp, f_int, f_other, pair_f),
-        (true, true) => force_pass_impl::<true, true>(p, nb, bodies, pp, f_int, f_other, pair_f),
+        (false, false) => force_pass_impl::<false, false>(a, f_int, f_other, pair_f, hg),
+        (false, true) => force_pass_impl::<false, true>(a, f_int, f_other, pair_f, hg),
+        (true, false) => force_pass_impl::<true, false>(a, f_int, f_other, pair_f, hg),
+        (true, true) => force_pass_impl::<true, true>(a, f_int, f_other, pair_f, hg),
     }
 }
 
@@ -844,6 +865,8 @@ struct ForceCtx<'a> {
     pp: &'a PassParams,
     fi_s: Slots<V3>,
     pf_s: Slots<PairSlot>,
+    /// The hourglass scalars per pair slot: the previous pass's, replaced by this pass's.
+    hg_s: Slots<f32>,
 }
 
 /// [`force_chunk`] compiled for AVX2 + FMA (bit-identical results, see [`wide_kernels`]).
@@ -877,6 +900,7 @@ unsafe fn force_chunk<T: F4, const PLAST: bool, const DMG: bool>(
         pp,
         fi_s,
         pf_s,
+        hg_s,
     } = *ctx;
     let dmg = p.effects.damage.as_deref();
     let eps_p = p.effects.plastic_strain.as_deref();
@@ -943,7 +967,9 @@ unsafe fn force_chunk<T: F4, const PLAST: bool, const DMG: bool>(
         for q in (own..list.end).step_by(LANES) {
             let count = (list.end - q).min(LANES);
             // SAFETY: the pairs q..q + count are i's owned pairs (the caller's).
-            unsafe { pair_block::<T, PLAST, DMG>(p, nb, pp, &owner, q, count, pf_s, &mut out) };
+            unsafe {
+                pair_block::<T, PLAST, DMG>(p, nb, pp, &owner, q, count, (pf_s, hg_s), &mut out)
+            };
         }
     }
     out
@@ -1010,7 +1036,7 @@ unsafe fn pair_block<T: F4, const PLAST: bool, const DMG: bool>(
     o: &PairOwner,
     q0: usize,
     count: usize,
-    pf_s: Slots<PairSlot>,
+    (pf_s, hg_s): (Slots<PairSlot>, Slots<f32>),
     out: &mut ForceSums,
 ) {
     debug_assert!((1..=LANES).contains(&count));
@@ -1094,7 +1120,15 @@ unsafe fn pair_block<T: F4, const PLAST: bool, const DMG: bool>(
         )
     };
     // powers of the pair: f_ij · v_i + f_ji · v_j = f_ij · (v_i − v_j) = s v_r
-    let p_hg = live(s_hg * vr, zero).to_array();
+    let s_hg = live(s_hg, zero);
+    let p_hg = (s_hg * vr).to_array();
+    // the previous pass's hourglass force of the pair, for the trapezoid rule
+    // SAFETY: q(l) is a pair slot and the scalars have one entry per slot (the pass checks);
+    // the owner slots q0.. are read and written by this chunk only (the caller's).
+    let s_prev = T::new(|l| unsafe { *hg_s.at(q(l)) } as f64);
+    let p_prev = (s_prev * vr).to_array();
+    let p_prev_dv = (s_prev * dot(&dv, &dv)).to_array();
+    let s_next = s_hg.to_array();
     let p_v = live(s_v * vr, zero).to_array();
     let s = s_hg + s_v;
     let inf = T::splat(f64::INFINITY);
@@ -1118,7 +1152,11 @@ unsafe fn pair_block<T: F4, const PLAST: bool, const DMG: bool>(
     );
     for l in 0..count {
         out.hourglass_power -= p_hg[l];
+        out.hourglass_prev_power.0 -= p_prev[l];
+        out.hourglass_prev_power.1 -= p_prev_dv[l];
         out.viscous_power -= p_v[l];
+        // SAFETY: as for the pair slot below.
+        unsafe { *hg_s.at(q0 + l) = s_next[l] as f32 };
         // SAFETY: the owner slot of pair (i, j), i < j, is written by i's chunk only (the
         // caller's).
         unsafe { *pf_s.at(q0 + l) = PairSlot::from_array(slots[l]) };
@@ -1247,13 +1285,11 @@ pub const HG_PLASTIC_STRAIN: f64 = 1e-3;
 /// stay per particle. Linear momentum of the pair forces is conserved exactly (the two
 /// particles get one value and its negative).
 fn force_pass_impl<const PLAST: bool, const DMG: bool>(
-    p: &Particles,
-    nb: &Neighbors,
-    bodies: &[BodyParams],
-    pp: &PassParams,
+    (p, nb, bodies, pp): (&Particles, &Neighbors, &[BodyParams], &PassParams),
     f_int: &mut [V3],
     f_other: &mut [V3],
     pair: &mut Vec<PairSlot>,
+    hg: &mut Vec<f32>,
 ) -> ForceSums {
     let n = p.len();
     let m = nb.index.len();
@@ -1294,6 +1330,12 @@ fn force_pass_impl<const PLAST: bool, const DMG: bool>(
         pair.clear();
         pair.resize(m, PairSlot::default());
     }
+    if hg.len() != m {
+        // none yet, or of another table (a reference update; a restored state without them):
+        // no previous forces
+        hg.clear();
+        hg.resize(m, 0.0);
+    }
     // Pass 1: internal force of every particle (all its pairs) and the pair terms of the pairs
     // it owns (j > i: a suffix of its sorted list), written to the owner's slot.
     let ctx = ForceCtx {
@@ -1303,6 +1345,7 @@ fn force_pass_impl<const PLAST: bool, const DMG: bool>(
         pp,
         fi_s: Slots::new(f_int),
         pf_s: Slots::new(pair),
+        hg_s: Slots::new(hg),
     };
     let wide = wide_kernels();
     let parts: Vec<ForceSums> = chunks(n)
@@ -1320,6 +1363,8 @@ fn force_pass_impl<const PLAST: bool, const DMG: bool>(
     let mut total = ForceSums::default();
     for s in parts {
         total.hourglass_power += s.hourglass_power;
+        total.hourglass_prev_power.0 += s.hourglass_prev_power.0;
+        total.hourglass_prev_power.1 += s.hourglass_prev_power.1;
         total.viscous_power += s.viscous_power;
     }
     // Pass 2: per particle, the sum of its pair slots and its stable step.
