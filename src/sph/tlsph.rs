@@ -193,7 +193,7 @@ impl Default for PairSlot {
 pub struct ForceSums {
     /// Power of this pass's hourglass forces with the mid-step velocities, Σ f_hg · v, W.
     pub hourglass_power: f64,
-    /// The same for the previous pass's hourglass forces (the scalars `hg_prev`), W, split
+    /// The same for the previous pass's hourglass forces (the scalars the pass reads), W, split
     /// into Σ s_prev v_r and Σ s_prev |v_j − v_i|² (W/s; both negated like the power): the
     /// previous pair vector is x_j − x_i − Δt (v_j − v_i), so that power is the first minus Δt
     /// times the second ([`ForceSums::hourglass_work`]).
@@ -221,7 +221,7 @@ impl ForceSums {
     /// trapezoid rule of the leapfrog: ½ (f_n + f_n+1) · v_n+½ Δt, the rule the energy ledger
     /// uses for every other force. (This pass's power alone, f_n+1 · v_n+½ Δt, is first order:
     /// for a spring it over-counts ½ k |Δx|² a step, which summed to +7 / +21 / +43 % on the
-    /// default scene's hourglass energy peak at Courant numbers 0.15 / 0.45 / 0.9.)
+    /// default scene's hourglass energy peak at resolution 12 and Courant numbers 0.15 / 0.45 / 0.9.)
     pub fn hourglass_work(&self, dt: f64) -> f64 {
         let (a, b) = self.hourglass_prev_power;
         0.5 * (self.hourglass_power + a - dt * b) * dt
