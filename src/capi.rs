@@ -43,6 +43,12 @@ pub const CS_ERR_PANIC: CsStatus = 6;
 /// The scene would need more particles or memory than allowed.
 pub const CS_ERR_TOO_LARGE: CsStatus = 7;
 
+/// Version of this header's structs and signatures: raised whenever a struct the caller
+/// allocates (`CsOutputs`) or a signature changes, so a program can refuse a library it was
+/// not built for: `cs_abi_version() == CS_ABI_VERSION` (2: `CsOutputs` gained
+/// `reference_updates`).
+pub const CS_ABI_VERSION: c_int = 2;
+
 /// Outcome code: not decided yet (or the end time was reached first).
 pub const CS_OUTCOME_UNDECIDED: c_int = 0;
 /// Outcome code: the particle stays on the substrate.
@@ -630,6 +636,13 @@ pub extern "C" fn cs_last_error_message() -> *const c_char {
             .try_with(|e| e.borrow().as_ptr())
             .unwrap_or(c"".as_ptr()))
     })
+}
+
+/// The `CS_ABI_VERSION` the library was built with: a program compares it with the header's
+/// before it hands the library any struct (`CsOutputs` grows when outputs are added).
+#[no_mangle]
+pub extern "C" fn cs_abi_version() -> c_int {
+    CS_ABI_VERSION
 }
 
 /// The library version ("MAJOR.MINOR.PATCH"), NUL-terminated, static: never free it.

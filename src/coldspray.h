@@ -11,6 +11,14 @@
 #include <stddef.h>
 
 /**
+ * Version of this header's structs and signatures: raised whenever a struct the caller
+ * allocates (`CsOutputs`) or a signature changes, so a program can refuse a library it was
+ * not built for: `cs_abi_version() == CS_ABI_VERSION` (2: `CsOutputs` gained
+ * `reference_updates`).
+ */
+#define CS_ABI_VERSION 2
+
+/**
  * Outcome code: not decided yet (or the end time was reached first).
  */
 #define CS_OUTCOME_UNDECIDED 0
@@ -321,6 +329,12 @@ void cs_impact_free(struct CsImpact *h);
  * `cs_` call on the same thread (other than this one) and is never NULL.
  */
 const char *cs_last_error_message(void);
+
+/**
+ * The `CS_ABI_VERSION` the library was built with: a program compares it with the header's
+ * before it hands the library any struct (`CsOutputs` grows when outputs are added).
+ */
+int cs_abi_version(void);
 
 /**
  * The library version ("MAJOR.MINOR.PATCH"), NUL-terminated, static: never free it.

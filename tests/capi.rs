@@ -129,6 +129,7 @@ fn header_is_up_to_date() {
         "cs_impact_free",
         "cs_last_error_message",
         "cs_version",
+        "cs_abi_version",
     ] {
         assert!(committed.contains(&format!("{f}(")), "header lacks {f}");
     }
@@ -166,12 +167,16 @@ fn status_codes_are_fixed() {
     );
 }
 
-/// cs_version is the crate version.
+/// cs_version is the crate version; cs_abi_version the header's CS_ABI_VERSION (2 since
+/// `CsOutputs` gained `reference_updates`), and `CsOutputs` has the layout of that version.
 #[test]
 fn version_is_the_crate_version() {
     // SAFETY: static NUL-terminated string.
     let v = unsafe { CStr::from_ptr(cs_version()) }.to_str().unwrap();
     assert_eq!(v, env!("CARGO_PKG_VERSION"));
+    assert_eq!(cs_abi_version(), CS_ABI_VERSION);
+    assert_eq!(CS_ABI_VERSION, 2);
+    assert_eq!(std::mem::size_of::<CsOutputs>(), 26 * 8);
 }
 
 /// Every function given a NULL handle returns CS_ERR_NULL (or its failure value) and a

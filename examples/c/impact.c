@@ -49,6 +49,11 @@ int main(int argc, char **argv) {
     double end_time;
     int outcome;
 
+    if (cs_abi_version() != CS_ABI_VERSION) {
+        fprintf(stderr, "coldspray library ABI %d, this program was built for %d: rebuild it\n",
+                cs_abi_version(), CS_ABI_VERSION);
+        return 1;
+    }
     if (argc != 1 && argc != 2 && argc != 5) {
         fprintf(stderr, "usage: %s [SCENE.toml|-] [VELOCITY_M_S DIAMETER_M TEMPERATURE_K]\n",
                 argv[0]);
