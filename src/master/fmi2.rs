@@ -333,6 +333,7 @@ impl Fmi2Library {
             c,
             sink: ManuallyDrop::new(sink),
             fatal: Cell::new(false),
+            abandoned: Cell::new(false),
             _callbacks: ManuallyDrop::new(callbacks),
             _strings: ManuallyDrop::new(strings),
         })
@@ -348,6 +349,9 @@ pub struct Instance<'a> {
     /// A call returned fmi2Fatal: FMI 2.0 §2.1.3 allows no further call into any instance of
     /// the FMU, fmi2FreeInstance included, so drop leaks the instance instead.
     fatal: Cell<bool>,
+    /// An asynchronous step was left pending (it could not be cancelled): the FMU may still be
+    /// computing and calling back, so the instance is never called again and drop leaks it.
+    abandoned: Cell<bool>,
     /// The callbacks struct given to fmi2Instantiate (the FMU may keep its address).
     _callbacks: ManuallyDrop<Box<CallbackFunctions>>,
     /// Instance name, GUID and resource URI given to fmi2Instantiate.
@@ -356,7 +360,7 @@ pub struct Instance<'a> {
 
 impl Drop for Instance<'_> {
     fn drop(&mut self) {
-        if self.fatal.get() {
+        if self.fatal.get() || self.abandoned.get() {
             // leak the instance, and with it what it may still point to
             return;
         }
@@ -386,6 +390,9 @@ impl Instance<'_> {
     fn live(&self) -> Result<()> {
         if self.fatal.get() {
             bail!("the FMU returned fmi2Fatal before: no further call is allowed");
+        }
+        if self.abandoned.get() {
+            bail!("an asynchronous fmi2DoStep was left pending: no further call is allowed");
         }
         Ok(())
     }
@@ -566,10 +573,18 @@ impl Instance<'_> {
     /// After fmi2DoStep returned fmi2Pending (an asynchronous step): polls
     /// `fmi2GetStatus(fmi2DoStepStatus)` until the step is no longer pending and returns its
     /// result; after [`PENDING_TIMEOUT`] it cancels the step (`fmi2CancelStep`) and fails.
+    /// A step it cannot see to its end (no fmi2GetStatus, a failing one, no or a failing
+    /// fmi2CancelStep) leaves the instance abandoned: never called again, leaked on drop.
     fn wait_for_step(&self, t: f64, h: f64) -> Result<Fmi2Status> {
         let what = format!("fmi2DoStep(t = {t:e} s, h = {h:e} s)");
+        let abandon = |e: anyhow::Error| {
+            self.abandoned.set(true);
+            e
+        };
         let Some(get_status) = self.lib.api.get_status else {
-            bail!("{what} returned fmi2Pending, but the FMU does not export fmi2GetStatus");
+            return Err(abandon(anyhow!(
+                "{what} returned fmi2Pending, but the FMU does not export fmi2GetStatus"
+            )));
         };
         let start = std::time::Instant::now();
         let mut pause = std::time::Duration::from_micros(100);
@@ -577,16 +592,22 @@ impl Instance<'_> {
             let mut result: Fmi2Status = FMI2_PENDING;
             // SAFETY: live component, one output value.
             let s = unsafe { get_status(self.c, FMI2_DO_STEP_STATUS, &mut result) };
-            self.check(&format!("fmi2GetStatus(fmi2DoStepStatus) after {what}"), s)?;
+            self.check(&format!("fmi2GetStatus(fmi2DoStepStatus) after {what}"), s)
+                .map_err(abandon)?;
             if result != FMI2_PENDING {
                 return Ok(result);
             }
             if start.elapsed() > PENDING_TIMEOUT {
-                if let Some(cancel) = self.lib.api.cancel_step {
-                    // SAFETY: live component with a pending step.
-                    let s = unsafe { cancel(self.c) };
-                    self.check("fmi2CancelStep", s)?;
-                }
+                let Some(cancel) = self.lib.api.cancel_step else {
+                    return Err(abandon(anyhow!(
+                        "{what} still pending after {} s and the FMU does not export \
+                         fmi2CancelStep",
+                        PENDING_TIMEOUT.as_secs()
+                    )));
+                };
+                // SAFETY: live component with a pending step.
+                let s = unsafe { cancel(self.c) };
+                self.check("fmi2CancelStep", s).map_err(abandon)?;
                 bail!(
                     "{what} still pending after {} s: cancelled; FMU log:\n{}",
                     PENDING_TIMEOUT.as_secs(),
