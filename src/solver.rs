@@ -30,6 +30,29 @@ pub const SUPPORT_FACTOR: f64 = 2.2;
 /// Initial gap between the projectile's pinballs and the substrate, in lattice spacings.
 pub const INITIAL_GAP: f64 = 0.1;
 
+/// Per-slot values of the table `old` moved to the slots of the same pairs (i, j) in `new`
+/// (0 for a pair new to the lists); empty if `values` is not one per slot of `old`. Both
+/// tables list each particle's neighbours in increasing order.
+fn carry_pair_values(old: &Neighbors, new: &Neighbors, values: &[f32]) -> Vec<f32> {
+    if values.len() != old.index.len() || old.start.len() != new.start.len() {
+        return Vec::new();
+    }
+    let mut out = vec![0.0; new.index.len()];
+    for i in 0..new.start.len() - 1 {
+        let (mut a, a_end) = (old.range(i).start, old.range(i).end);
+        for q in new.range(i) {
+            let j = new.index[q];
+            while a < a_end && old.index[a] < j {
+                a += 1;
+            }
+            if a < a_end && old.index[a] == j {
+                out[q] = values[a];
+            }
+        }
+    }
+    out
+}
+
 /// Energy ledger (J).
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
 pub struct Ledger {
@@ -1278,10 +1301,11 @@ impl Solver {
             p.pk1_kinv_t[i] = crate::sph::particles::round_cols(&(p.pk1[i] * nb.kinv_t[i]));
         }
         r.updates += 1;
+        // the last hourglass forces s (x_j − x_i) do not depend on the reference: carried to
+        // the pairs kept, so the next step's trapezoid has the forces the kick applied
+        self.hourglass_scalar = carry_pair_values(&self.neighbors, &nb, &self.hourglass_scalar);
         self.neighbors = nb;
         self.table_checked = None;
-        // new pairs: the next step books its hourglass work from its own forces only
-        self.hourglass_scalar.clear();
         true
     }
 
@@ -1345,5 +1369,45 @@ mod tests {
             let back: ContactStats = serde_json::from_str(&text).unwrap();
             assert_eq!(back.min_gap, g, "{text}");
         }
+    }
+
+    /// Per-pair values follow their pair (i, j) into a rebuilt table: a block's lattice
+    /// rebuilt after one particle is eroded (its pairs leave the lists, the others shift to
+    /// new slots) keeps every other pair's value, and a table of another particle count or
+    /// values of another length give none.
+    #[test]
+    fn pair_values_follow_their_pairs_into_a_rebuilt_table() {
+        let dx = 1e-6;
+        let x0 = lattice::block(6e-6, 4e-6, dx);
+        let n = x0.len();
+        let vol0 = vec![dx * dx * dx; n];
+        let body = vec![1u8; n];
+        let kernel = Wendland::new(SUPPORT_FACTOR * dx);
+        let old = Neighbors::build(&x0, &vol0, &body, dx, &kernel);
+        let mut gone = vec![false; n];
+        gone[7] = true;
+        let (new, _) = old.rebuild(&x0, &vol0, &body, &gone, old.normal.clone(), dx, &kernel);
+        assert!(new.index.len() < old.index.len());
+        // value of pair (i, j): a function of both indices
+        let key = |i: usize, j: u32| (i * 1000 + j as usize) as f32;
+        let mut values = vec![0.0; old.index.len()];
+        for i in 0..n {
+            for q in old.range(i) {
+                values[q] = key(i, old.index[q]);
+            }
+        }
+        let carried = carry_pair_values(&old, &new, &values);
+        assert_eq!(carried.len(), new.index.len());
+        for i in 0..n {
+            for q in new.range(i) {
+                assert_eq!(
+                    carried[q],
+                    key(i, new.index[q]),
+                    "pair ({i}, {})",
+                    new.index[q]
+                );
+            }
+        }
+        assert!(carry_pair_values(&old, &new, &values[1..]).is_empty());
     }
 }

@@ -222,8 +222,8 @@ fn hourglass_energy_outputs_follow_the_ledger() {
 /// motion, not on the step that samples it. The default scene without adhesion at resolution
 /// 8, Courant numbers 0.15 and 0.9 (a 6× larger step): the peak and the final hourglass
 /// energy agree to 1 % (measured 0.04 % / 0.17 %). Booked with the end-of-step force alone
-/// (f_n+1 · v_n+½ Δt, first order: a spring's ½ k |Δx|² per step over-counted) they were 31 %
-/// / 49 % apart.
+/// (f_n+1 · v_n+½ Δt, first order: a spring's ½ k |Δx|² per step over-counted) they were 24 %
+/// / 33 % apart by this test's measure.
 #[test]
 fn hourglass_energy_does_not_depend_on_the_step() {
     let run = |cfl: &str| {

@@ -218,8 +218,9 @@ pub struct ForceSums {
 
 impl ForceSums {
     /// Work of the hourglass forces over the step Δt that ended at this pass (J), by the
-    /// trapezoid rule of the leapfrog: ½ (f_n + f_n+1) · v_n+½ Δt, the rule the energy ledger
-    /// uses for every other force. (This pass's power alone, f_n+1 · v_n+½ Δt, is first order:
+    /// trapezoid rule of the leapfrog: ½ (f_n + f_n+1) · v_n+½ Δt, the rule of the ledger's
+    /// work of the other forces (`Ledger::other_work`; the viscous share, `viscous_power`, is
+    /// still booked with this pass's forces alone). (This pass's power alone, f_n+1 · v_n+½ Δt, is first order:
     /// for a spring it over-counts ½ k |Δx|² a step, which summed to +7 / +21 / +43 % on the
     /// default scene's hourglass energy peak at resolution 12 and Courant numbers 0.15 / 0.45 / 0.9.)
     pub fn hourglass_work(&self, dt: f64) -> f64 {
@@ -1120,8 +1121,8 @@ unsafe fn pair_block<T: F4, const PLAST: bool, const DMG: bool>(
         )
     };
     // powers of the pair: f_ij · v_i + f_ji · v_j = f_ij · (v_i − v_j) = s v_r
+    let p_hg = live(s_hg * vr, zero).to_array();
     let s_hg = live(s_hg, zero);
-    let p_hg = (s_hg * vr).to_array();
     // the previous pass's hourglass force of the pair, for the trapezoid rule
     // SAFETY: q(l) is a pair slot and the scalars have one entry per slot (the pass checks);
     // the owner slots q0.. are read and written by this chunk only (the caller's).
