@@ -160,6 +160,9 @@ pub struct LagrangeSolver {
     pub refinement_steps: usize,
     #[serde(skip)]
     cache: Vec<Arc<Pattern>>,
+    /// Gaps after the impulses of the last solve (m), one per row.
+    #[serde(skip)]
+    last_gaps: Vec<f64>,
 }
 
 impl Default for LagrangeSolver {
@@ -171,6 +174,7 @@ impl Default for LagrangeSolver {
             max_sweeps: 20_000,
             refinement_steps: 2,
             cache: Vec::new(),
+            last_gaps: Vec::new(),
         }
     }
 }
@@ -185,6 +189,7 @@ impl Clone for LagrangeSolver {
             max_sweeps: self.max_sweeps,
             refinement_steps: self.refinement_steps,
             cache: self.cache.clone(),
+            last_gaps: Vec::new(),
         }
     }
 }
@@ -317,6 +322,12 @@ impl LagrangeSolver {
         Self::default()
     }
 
+    /// Gaps w_k after the impulses of the last solve (m, linearized: g_k + Δt (H p)_k), one per
+    /// row of that solve.
+    pub fn last_gaps(&self) -> &[f64] {
+        &self.last_gaps
+    }
+
     /// Number of sparsity patterns currently cached.
     pub fn cached_patterns(&self) -> usize {
         self.cache.len()
@@ -339,10 +350,43 @@ impl LagrangeSolver {
         dt: f64,
         impulses: &mut Vec<f64>,
     ) -> Result<SolveStats, Error> {
+        self.solve_bounded(rows, &[], inv_mass, dt, impulses)
+    }
+
+    /// [`LagrangeSolver::solve`] with cohesive rows: row k of `bounds` (one per row, or none at
+    /// all) may pull as well as push, down to the impulse `bounds[k].lower` ≤ 0 (N·s), and is
+    /// held at the gap `bounds[k].level` ≥ 0 (m) instead of 0. Per row, with w_k the gap after
+    /// the impulses:
+    ///
+    /// p_k ≥ l_k,  w_k ≥ h_k,  (p_k − l_k)(w_k − h_k) = 0:
+    ///
+    /// while the pull the row needs to stay at h_k is below −l_k/Δt the row stays there (a
+    /// rigid-plastic cohesive law: no opening below its strength), and when it would need more
+    /// it opens beyond h_k under the constant pull −l_k/Δt. In the shifted unknowns
+    /// q = p − l ≥ 0 and z = w − h ≥ 0 this is the plain LCP of [`LagrangeSolver::solve`] with
+    /// the gaps g_k − h_k + Δt (H l)_k, solved by the same pivoting. A row with l = h = 0 is a
+    /// plain contact row. Rows between two fixed nodes get l = 0 (nothing can move them).
+    ///
+    /// `impulses` receives p = q + l; [`LagrangeSolver::last_gaps`] the gaps w after the
+    /// impulses (linearized, m). [`SolveStats::max_penetration`] is max(0, h_k − w_k).
+    ///
+    /// Errors as [`LagrangeSolver::solve`], and [`Error::InvalidArgument`] for bounds of
+    /// another length than the rows, a positive or non-finite `lower` or a negative or
+    /// non-finite `level`.
+    pub fn solve_bounded(
+        &mut self,
+        rows: &[ContactRow],
+        bounds: &[RowBound],
+        inv_mass: &[f64],
+        dt: f64,
+        impulses: &mut Vec<f64>,
+    ) -> Result<SolveStats, Error> {
         validate(rows, inv_mass, dt)?;
+        validate_bounds(rows, bounds)?;
         let m = rows.len();
         impulses.clear();
         impulses.resize(m, 0.0);
+        self.last_gaps.clear();
         let mut stats = SolveStats {
             rows: m,
             ..SolveStats::default()
@@ -350,7 +394,29 @@ impl LagrangeSolver {
         let sys = System::build(rows, inv_mass);
         let inert: Vec<bool> = sys.hdiag.iter().map(|&h| h <= 0.0).collect();
         stats.inert = inert.iter().filter(|&&i| i).count();
-        let gap: Vec<f64> = rows.iter().map(|r| r.gap).collect();
+        // shift to the plain LCP: lower bounds l (0 on inert rows), gaps g − h + Δt H l
+        let lower: Vec<f64> = (0..m)
+            .map(|k| match bounds.get(k) {
+                Some(b) if !inert[k] => b.lower,
+                _ => 0.0,
+            })
+            .collect();
+        let mut gap: Vec<f64> = rows.iter().map(|r| r.gap).collect();
+        if !bounds.is_empty() {
+            let mut du = vec![Vector3::zeros(); sys.node_w.len()];
+            sys.node_velocity(&lower, &mut du);
+            for k in 0..m {
+                gap[k] += dt * sys.gap_rate(k, &du) - bounds[k].level;
+            }
+        }
+        let level = |k: usize| bounds.get(k).map_or(0.0, |b| b.level);
+        let finish = |p: &[f64], w: &[f64], impulses: &mut Vec<f64>, gaps: &mut Vec<f64>| {
+            for k in 0..m {
+                impulses[k] = p[k] + lower[k];
+            }
+            gaps.clear();
+            gaps.extend((0..m).map(|k| w[k] + level(k)));
+        };
 
         // Scales for the tolerances: largest penetration (m) and the impulse that would close it
         // alone (N·s).
@@ -363,7 +429,10 @@ impl LagrangeSolver {
             }
         }
         if gap_scale == 0.0 {
-            return Ok(stats); // nothing penetrates: p = 0 satisfies the LCP
+            // nothing penetrates: q = 0 satisfies the LCP
+            let zero = vec![0.0; m];
+            finish(&zero, &gap, impulses, &mut self.last_gaps);
+            return Ok(stats);
         }
         let tol_w = self.tolerance * gap_scale;
         let tol_p = 1e-3 * self.tolerance * p_scale;
@@ -487,7 +556,7 @@ impl LagrangeSolver {
         stats.max_complementarity = (0..m)
             .filter(|&k| !inert[k])
             .fold(0.0_f64, |acc, k| acc.max((p[k] * w[k]).abs()));
-        impulses.copy_from_slice(&p);
+        finish(&p, &w, impulses, &mut self.last_gaps);
         if stats.max_penetration.is_nan() || stats.max_penetration > tol_w {
             let worst = (0..m)
                 .filter(|&k| !inert[k])
@@ -719,6 +788,44 @@ fn validate(rows: &[ContactRow], inv_mass: &[f64], dt: f64) -> Result<(), Error>
             return Err(bad(
                 format!("rows[{k}].gap"),
                 format!("gap must be finite, got {} m", r.gap),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// A cohesive row's bounds for [`LagrangeSolver::solve_bounded`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct RowBound {
+    /// Most negative impulse the row may carry (N·s, ≤ 0): its largest pull times Δt.
+    pub lower: f64,
+    /// Gap the row is held at while its pull is below the bound (m, ≥ 0).
+    pub level: f64,
+}
+
+fn validate_bounds(rows: &[ContactRow], bounds: &[RowBound]) -> Result<(), Error> {
+    let bad = |name: String, reason: String| Error::InvalidArgument { name, reason };
+    if !bounds.is_empty() && bounds.len() != rows.len() {
+        return Err(bad(
+            "bounds".into(),
+            format!(
+                "{} bounds given for {} rows (one per row, or none)",
+                bounds.len(),
+                rows.len()
+            ),
+        ));
+    }
+    for (k, b) in bounds.iter().enumerate() {
+        if !(b.lower <= 0.0 && b.lower.is_finite()) {
+            return Err(bad(
+                format!("bounds[{k}].lower"),
+                format!("must be finite and <= 0 N·s, got {}", b.lower),
+            ));
+        }
+        if !(b.level >= 0.0 && b.level.is_finite()) {
+            return Err(bad(
+                format!("bounds[{k}].level"),
+                format!("must be finite and >= 0 m, got {}", b.level),
             ));
         }
     }
@@ -1218,6 +1325,32 @@ mod tests {
         // Rows between fixed nodes are inert: zero impulse, reported, no error.
         let stats = solver.solve(&[good], &[0.0], 1e-9, &mut p).unwrap();
         assert_eq!((stats.inert, p[0]), (1, 0.0));
+        // bounds: one per row, lower ≤ 0, level ≥ 0, all finite; an inert row gets no pull
+        let berr = |b: &[RowBound], solver: &mut LagrangeSolver, p: &mut Vec<f64>| match solver
+            .solve_bounded(&[good], b, &inv_mass, 1e-9, p)
+        {
+            Err(Error::InvalidArgument { name, .. }) => name,
+            other => panic!("expected an error, got {other:?}"),
+        };
+        let b = RowBound::default();
+        assert_eq!(berr(&[b, b], &mut solver, &mut p), "bounds");
+        let bad = RowBound { lower: 1e-20, ..b };
+        assert_eq!(berr(&[bad], &mut solver, &mut p), "bounds[0].lower");
+        let bad = RowBound { level: -1e-9, ..b };
+        assert_eq!(berr(&[bad], &mut solver, &mut p), "bounds[0].level");
+        let bad = RowBound {
+            level: f64::NAN,
+            ..b
+        };
+        assert_eq!(berr(&[bad], &mut solver, &mut p), "bounds[0].level");
+        let pull = RowBound {
+            lower: -1e-6,
+            level: 0.0,
+        };
+        solver
+            .solve_bounded(&[good], &[pull], &[0.0], 1e-9, &mut p)
+            .unwrap();
+        assert_eq!(p[0], 0.0);
     }
 
     /// Performance record (printed): ~1000 rows of two staggered 16×16 faces pressed together;
