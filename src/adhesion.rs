@@ -16,6 +16,8 @@ use std::collections::BTreeMap;
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
+use crate::contact::lagrange::RowBound;
+use crate::contact::ContactRow;
 use crate::Error;
 
 /// Dugdale cohesive law: constant stress up to a critical opening.
@@ -140,9 +142,18 @@ pub struct Links {
     /// the number of pinball pairs covering it. False (default, "pair"): seed eq. 1 per pair,
     /// which counts a node's disc once per partner.
     pub shared: bool,
-    /// Unbroken links per node (global index), rebuilt by [`Links::forces`] when `shared`.
+    /// Implicit links (`adhesion.integration = "implicit"`, multiplier contact with envelope
+    /// opening): the links are rows of the multiplier solve that may pull down to σ_adh·S
+    /// ([`Links::match_rows`], [`Links::bound`], [`Links::book_implicit`]) instead of forces
+    /// of the next force pass ([`Links::forces`]).
+    pub implicit: bool,
+    /// Unbroken links per node (global index), rebuilt by [`Links::forces`] and
+    /// [`Links::match_rows`] when `shared`.
     degree: Vec<u32>,
 }
+
+/// No link: an entry of [`Links::match_rows`]'s row list for a row without an unbroken link.
+pub const NO_LINK: usize = usize::MAX;
 
 #[derive(Serialize, Deserialize)]
 struct LinksRepr {
@@ -152,6 +163,8 @@ struct LinksRepr {
     envelope: bool,
     #[serde(default)]
     shared: bool,
+    #[serde(default)]
+    implicit: bool,
 }
 
 impl From<LinksRepr> for Links {
@@ -172,6 +185,7 @@ impl From<LinksRepr> for Links {
             onset_tolerance: r.onset_tolerance,
             envelope: r.envelope,
             shared: r.shared,
+            implicit: r.implicit,
             degree: Vec::new(),
         }
     }
@@ -184,6 +198,7 @@ impl From<Links> for LinksRepr {
             onset_tolerance: l.onset_tolerance,
             envelope: l.envelope,
             shared: l.shared,
+            implicit: l.implicit,
         }
     }
 }
@@ -196,6 +211,7 @@ impl Default for Links {
             onset_tolerance: DEFAULT_ONSET_TOLERANCE,
             envelope: false,
             shared: false,
+            implicit: false,
             degree: Vec::new(),
         }
     }
@@ -317,6 +333,103 @@ impl Links {
             total += work;
             if fraction > 0.0 {
                 out.push((link.a, link.b, n * (-fraction * law.stress * s)));
+            }
+        }
+        total
+    }
+
+    /// Implicit links, step 1: the unbroken link of each row between two nodes (its index, or
+    /// [`NO_LINK`]) into `row_link`, and the unbroken links no row covers, as (a, b, link
+    /// index), into `missing` (both cleared first): the caller adds a row for each, so that a
+    /// link keeps acting however far its pair has opened. Also counts the unbroken links per
+    /// node for a shared glued surface.
+    pub fn match_rows(
+        &mut self,
+        rows: &[ContactRow],
+        row_link: &mut Vec<usize>,
+        missing: &mut Vec<(u32, u32, usize)>,
+    ) {
+        row_link.clear();
+        missing.clear();
+        if self.shared {
+            unbroken_degrees(&self.links, &mut self.degree);
+        }
+        let mut covered = vec![false; self.links.len()];
+        for r in rows {
+            let li =
+                r.b.and_then(|b| self.index.get(&(r.a.min(b), r.a.max(b))).copied())
+                    .filter(|&li| !self.links[li].broken);
+            if let Some(li) = li {
+                covered[li] = true;
+            }
+            row_link.push(li.unwrap_or(NO_LINK));
+        }
+        for (li, l) in self.links.iter().enumerate() {
+            if !l.broken && !covered[li] {
+                missing.push((l.a, l.b, li));
+            }
+        }
+    }
+
+    /// Implicit links, step 2: the bounds of link `li`'s row in the multiplier solve
+    /// ([`RowBound`]): it may pull down to the impulse −σ_adh·S·Δt (S from the current `radii`,
+    /// m, as in [`Links::forces`]) and is held at its envelope max(0, peak gap) (m). A
+    /// broken link, or `li` = [`NO_LINK`], gives a plain contact row (0, 0).
+    pub fn bound(&self, law: &DugdaleLaw, li: usize, radii: &[f64], dt: f64) -> RowBound {
+        match self.links.get(li) {
+            Some(l) if !l.broken => RowBound {
+                lower: -law.stress * self.surface_of(l, radii) * dt,
+                level: l.peak_gap.max(0.0),
+            },
+            _ => RowBound::default(),
+        }
+    }
+
+    fn surface_of(&self, l: &Link, radii: &[f64]) -> f64 {
+        let (ra, rb) = (radii[l.a as usize], radii[l.b as usize]);
+        if self.shared {
+            let k = |i: u32| self.degree.get(i as usize).copied().unwrap_or(1);
+            shared_surface(ra, k(l.a), rb, k(l.b))
+        } else {
+            glued_surface(ra, rb)
+        }
+    }
+
+    /// Implicit links, step 3: after the multiplier solve, each linked row whose gap `gaps[k]`
+    /// (m, after the impulses) passed its envelope `bounds[k].level` opened by
+    /// Δu = gaps[k] − level under the full pull σ_adh·S: the envelope moves to the gap, the
+    /// opening grows by Δu, and the link dissipates σ_adh·S·Δu, capped at what it has left of
+    /// G_adh·S; it breaks once that is spent or the opening reaches u_c. Returns the energy
+    /// dissipated (J). (The pull acted over the whole step: in the step a link breaks it takes
+    /// up to one step's σ_adh·S·Δu more from the motion than the capped figure booked here;
+    /// the energy ledger, which books the impulses' work, has the exact figure.)
+    pub fn book_implicit(
+        &mut self,
+        law: &DugdaleLaw,
+        row_link: &[usize],
+        bounds: &[RowBound],
+        gaps: &[f64],
+        dt: f64,
+    ) -> f64 {
+        let u_c = law.critical_opening();
+        let mut total = 0.0;
+        for ((&li, b), &w) in row_link.iter().zip(bounds).zip(gaps) {
+            let Some(link) = self.links.get_mut(li) else {
+                continue;
+            };
+            let du = w - b.level;
+            if link.broken || du.is_nan() || du <= 0.0 {
+                continue;
+            }
+            let s = -b.lower / (law.stress * dt);
+            link.peak_gap = w;
+            link.opening += du;
+            let remaining = (law.energy * s - link.dissipated).max(0.0);
+            let work = (law.stress * s * du).min(remaining);
+            link.dissipated += work;
+            total += work;
+            if work >= remaining || link.opening >= u_c {
+                link.broken = true;
             }
         }
         total
@@ -790,5 +903,161 @@ mod tests {
             };
             assert!(rel(f.norm(), expected) <= 1e-12, "link ({a}, {b})");
         }
+    }
+
+    /// The free pair of [`free_pair`] with the links inside the multiplier solve
+    /// (`adhesion.integration = "implicit"`): each step one row between the two nodes, bounded
+    /// by the link ([`Links::match_rows`], [`Links::bound`]), solved by
+    /// [`LagrangeSolver::solve_bounded`], booked by [`Links::book_implicit`]. Returns (links,
+    /// relative speed at the end, ½ m* v_end²).
+    fn free_pair_implicit(energy_ratio: f64, dt: f64) -> (Links, f64, f64) {
+        use crate::contact::{apply_impulses, LagrangeSolver};
+        let (m1, m2) = (1.12e-15, 3.36e-15);
+        let inv_mass = [1.0 / m1, 1.0 / m2];
+        let m_red = m1 * m2 / (m1 + m2);
+        let s = glued_surface(R, R);
+        let v = (energy_ratio * 2.0 * G * s / m_red).sqrt();
+        let radii = [R, R];
+        let mut x = [Vector3::new(2.0 * R, 0.0, 0.0), Vector3::zeros()];
+        let mut vel = [
+            Vector3::new(v * m2 / (m1 + m2), 0.0, 0.0),
+            Vector3::new(-v * m1 / (m1 + m2), 0.0, 0.0),
+        ];
+        let p0 = vel[0] * m1 + vel[1] * m2;
+        let mut links = Links::new();
+        links.implicit = true;
+        links.envelope = true;
+        links.touch(0, 1);
+        let mut solver = LagrangeSolver::new();
+        let (mut row_link, mut missing, mut impulses) = (Vec::new(), Vec::new(), Vec::new());
+        let mut after_break = 0;
+        for _ in 0..1_000_000 {
+            let d = (x[0] + dt * vel[0]) - (x[1] + dt * vel[1]);
+            let rows = [ContactRow {
+                a: 0,
+                b: Some(1),
+                normal: d / d.norm(),
+                gap: d.norm() - 2.0 * R,
+            }];
+            links.match_rows(&rows, &mut row_link, &mut missing);
+            assert!(missing.is_empty());
+            let bounds: Vec<RowBound> = row_link
+                .iter()
+                .map(|&li| links.bound(&law(), li, &radii, dt))
+                .collect();
+            solver
+                .solve_bounded(&rows, &bounds, &inv_mass, dt, &mut impulses)
+                .unwrap();
+            apply_impulses(&rows, &impulses, &inv_mass, &mut vel);
+            links.book_implicit(&law(), &row_link, &bounds, solver.last_gaps(), dt);
+            x[0] += vel[0] * dt;
+            x[1] += vel[1] * dt;
+            let rel = (vel[0] - vel[1]).x;
+            if links.alive() == 1 && rel <= 1e-9 * v {
+                break;
+            }
+            if links.alive() == 0 {
+                after_break += 1;
+                if after_break == 50 {
+                    break;
+                }
+            }
+        }
+        // equal and opposite impulses: momentum to rounding
+        let p1 = vel[0] * m1 + vel[1] * m2;
+        assert!((p1 - p0).norm() <= 1e-11 * m1 * v);
+        let rel = (vel[0] - vel[1]).x;
+        (links, rel, 0.5 * m_red * rel * rel)
+    }
+
+    /// Physics §4 oracle for the implicit links: a free pair separating with reduced mass m*
+    /// and speed v stays glued iff ½ m* v² < G_adh·S. At 0.9 of the threshold the link holds
+    /// (the pair ends at rest relative to each other, having dissipated 0.9·G·S), at 1.1 it
+    /// breaks having dissipated G·S and the pair leaves with 0.1·G·S. The booked opening is
+    /// the end-of-step gap's, so the booked energy is off by ½ σ S v₀ Δt, a relative
+    /// v₀ Δt / (2 u_c) = 3.3e-5 at Δt = 1e-14 s and 3.3e-4 at 1e-13 s: tolerances 1e-4 and
+    /// 1e-3 of G·S; and the two steps agree on the outcome.
+    #[test]
+    fn implicit_free_pair_sticks_iff_kinetic_energy_below_adhesion_energy() {
+        let gs = G * glued_surface(R, R);
+        for (dt, tol) in [(1e-14, 1e-4), (1e-13, 1e-3)] {
+            let (links, rel, _) = free_pair_implicit(0.9, dt);
+            assert_eq!(links.alive(), 1, "dt {dt:e}: stuck below the threshold");
+            assert!(rel.abs() <= 1e-6 * 65.0, "dt {dt:e}: rel {rel:e} m/s");
+            let d = links.total_dissipated();
+            println!(
+                "dt {dt:e}: held, dissipated {:.3e} G·S off",
+                (d - 0.9 * gs) / gs
+            );
+            assert!(
+                (d - 0.9 * gs).abs() <= tol * gs,
+                "dt {dt:e}: dissipated {:.6} G·S",
+                d / gs
+            );
+            let (links, rel, ke_end) = free_pair_implicit(1.1, dt);
+            assert_eq!(links.alive(), 0, "dt {dt:e}: rebounds above the threshold");
+            assert!(rel > 0.0);
+            assert!((links.total_dissipated() - gs).abs() <= 1e-9 * gs);
+            // the step that breaks the link pulls for the whole step: ≤ σ S v Δt more
+            println!(
+                "dt {dt:e}: broken, KE_end {:.3e} G·S off",
+                (ke_end - 0.1 * gs) / gs
+            );
+            assert!(
+                (ke_end - 0.1 * gs).abs() <= tol * gs + SIGMA * glued_surface(R, R) * 70.0 * dt,
+                "dt {dt:e}: KE_end {:.6} G·S",
+                ke_end / gs
+            );
+        }
+    }
+
+    /// An implicit link holds its pair closed while the pull needed is below σ_adh·S: a pair
+    /// at rest at its envelope, pulled apart by less than σ·S, gets a negative impulse that
+    /// keeps the gap (no opening, nothing dissipated); a row without a link gets none.
+    #[test]
+    fn implicit_link_holds_below_its_strength() {
+        use crate::contact::LagrangeSolver;
+        let s = glued_surface(R, R);
+        let (m1, m2) = (1.12e-15, 3.36e-15);
+        let dt = 1e-12;
+        let mut links = Links::new();
+        links.implicit = true;
+        links.envelope = true;
+        links.touch(0, 1);
+        // separating at a speed that needs 0.5 σ S over one step to stop
+        let m_red = m1 * m2 / (m1 + m2);
+        let v = 0.5 * SIGMA * s * dt / m_red;
+        let rows = [ContactRow {
+            a: 0,
+            b: Some(1),
+            normal: Vector3::x(),
+            gap: v * dt,
+        }];
+        let (mut row_link, mut missing) = (Vec::new(), Vec::new());
+        links.match_rows(&rows, &mut row_link, &mut missing);
+        assert_eq!(row_link, vec![0]);
+        let bounds = vec![links.bound(&law(), 0, &[R, R], dt)];
+        assert!((bounds[0].lower + SIGMA * s * dt).abs() <= 1e-12 * SIGMA * s * dt);
+        assert_eq!(bounds[0].level, 0.0);
+        let mut solver = LagrangeSolver::new();
+        let mut p = Vec::new();
+        solver
+            .solve_bounded(&rows, &bounds, &[1.0 / m1, 1.0 / m2], dt, &mut p)
+            .unwrap();
+        assert!((p[0] + m_red * v).abs() <= 1e-9 * m_red * v, "{:e}", p[0]);
+        assert!(solver.last_gaps()[0].abs() <= 1e-9 * v * dt);
+        assert_eq!(
+            links.book_implicit(&law(), &row_link, &bounds, solver.last_gaps(), dt),
+            0.0
+        );
+        assert_eq!(links.get(0, 1).unwrap().opening, 0.0);
+        // the same row without the link: no pull
+        let plain = Links::new();
+        let b = plain.bound(&law(), NO_LINK, &[R, R], dt);
+        assert_eq!(b, RowBound::default());
+        solver
+            .solve_bounded(&rows, &[b], &[1.0 / m1, 1.0 / m2], dt, &mut p)
+            .unwrap();
+        assert_eq!(p[0], 0.0);
     }
 }

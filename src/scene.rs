@@ -245,6 +245,25 @@ pub struct AdhesionSpec {
     /// How a node's glued surface is counted when it has several partners: "pair" (default,
     /// seed eq. 1 per pair) or "shared".
     pub glued_surface: GluedSurface,
+    /// How the links act: "implicit" (default; with multiplier contact and envelope opening)
+    /// or "explicit".
+    pub integration: AdhesionIntegration,
+}
+
+/// How the Dugdale links act (`adhesion.integration`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum AdhesionIntegration {
+    /// Inside the multiplier solve: a linked pinball pair is a row that may pull as well as
+    /// push, down to σ_adh·S, held at its opening envelope (no opening while the pull it needs
+    /// is below σ_adh·S, opening under σ_adh·S beyond it): Dugdale's rigid-plastic law, solved
+    /// with the contact in the same step. Applies with `contact.method = "lagrange"` and
+    /// `adhesion.opening = "envelope"`; otherwise the links act explicitly. The default.
+    #[default]
+    Implicit,
+    /// As forces of the next force pass: σ_adh·S on every linked pair whose gap opens
+    /// (ġ > 0 at the end of the step), one step behind the contact impulses.
+    Explicit,
 }
 
 /// Glued surface of a link when its nodes have several partners (`adhesion.glued_surface`).
@@ -282,6 +301,7 @@ impl Default for AdhesionSpec {
             stress: 200e6,
             opening: AdhesionOpening::default(),
             glued_surface: GluedSurface::default(),
+            integration: AdhesionIntegration::default(),
         }
     }
 }

@@ -181,6 +181,11 @@ pub struct ContactStats {
     /// the two surfaces interlock (a frictionless flat or convex contact gives none).
     #[serde(default)]
     pub impulse_in: f64,
+    /// Implicit adhesion (`adhesion.integration = "implicit"`): the z impulse the links' pulls
+    /// have given the projectile so far, N·s (negative: towards the substrate). With it the
+    /// projectile's momentum change is `impulse_out − impulse_in + impulse_pull`.
+    #[serde(default)]
+    pub impulse_pull: f64,
 }
 
 /// Which nodes take part in contact and how.
@@ -253,6 +258,14 @@ pub struct Solver {
     pairs: Vec<(u32, u32)>,
     #[serde(skip)]
     ext_scratch: Vec<(u32, u32, V3)>,
+    /// Implicit adhesion: the link of each contact row, its bounds, and the links no row
+    /// covered (scratch of the step).
+    #[serde(skip)]
+    row_link: Vec<usize>,
+    #[serde(skip)]
+    row_bounds: Vec<crate::contact::lagrange::RowBound>,
+    #[serde(skip)]
+    missing_links: Vec<(u32, u32, usize)>,
     /// Current time, s.
     pub time: f64,
     /// Time step of the next step, s.
@@ -568,6 +581,10 @@ impl Solver {
                 let mut l = Links::default();
                 l.envelope = scene.adhesion.opening == crate::scene::AdhesionOpening::Envelope;
                 l.shared = scene.adhesion.glued_surface == crate::scene::GluedSurface::Shared;
+                l.implicit = scene.adhesion.integration
+                    == crate::scene::AdhesionIntegration::Implicit
+                    && scene.contact.method == ContactMethod::Lagrange
+                    && l.envelope;
                 l
             }),
             law: DugdaleLaw {
@@ -580,6 +597,9 @@ impl Solver {
             impulses: Vec::new(),
             pairs: Vec::new(),
             ext_scratch: Vec::new(),
+            row_link: Vec::new(),
+            row_bounds: Vec::new(),
+            missing_links: Vec::new(),
             time: 0.0,
             dt: dt0,
             dt0,
@@ -802,7 +822,7 @@ impl Solver {
             }
             self.last_contact_force = total;
         }
-        if let Some(links) = self.links.as_mut() {
+        if let Some(links) = self.links.as_mut().filter(|l| !l.implicit) {
             self.ext_scratch.clear();
             let d = links.forces(
                 &self.law,
@@ -1079,10 +1099,47 @@ impl Solver {
         if self.method == ContactMethod::Lagrange {
             self.rows.clear();
             self.current_rows(true);
+            self.row_bounds.clear();
+            if let Some(links) = self.links.as_mut().filter(|l| l.implicit) {
+                links.match_rows(&self.rows, &mut self.row_link, &mut self.missing_links);
+                // a link whose pair has left the search margin keeps its row
+                for &(a, b, li) in &self.missing_links {
+                    let p = &self.particles;
+                    let (ai, bi) = (a as usize, b as usize);
+                    let d = (p.x[ai] + dt * p.v[ai]) - (p.x[bi] + dt * p.v[bi]);
+                    let r = d.norm();
+                    if !(r > 0.0 && r.is_finite()) {
+                        continue;
+                    }
+                    let rad = |i: usize| {
+                        self.radius_rate
+                            .get(i)
+                            .map_or(self.radii[i], |&rate| self.radii[i] + dt * rate)
+                    };
+                    self.rows.push(ContactRow {
+                        a,
+                        b: Some(b),
+                        normal: d / r,
+                        gap: r - rad(ai) - rad(bi),
+                    });
+                    self.row_link.push(li);
+                }
+                self.row_bounds.extend(
+                    self.row_link
+                        .iter()
+                        .map(|&li| links.bound(&self.law, li, &self.radii, dt)),
+                );
+            }
             if !self.rows.is_empty() {
                 let now = self.time;
                 self.lagrange
-                    .solve(&self.rows, &self.particles.inv_mass, dt, &mut self.impulses)
+                    .solve_bounded(
+                        &self.rows,
+                        &self.row_bounds,
+                        &self.particles.inv_mass,
+                        dt,
+                        &mut self.impulses,
+                    )
                     .map_err(|e| match e {
                         // the contact solver does not know the time: name it here
                         Error::Numerical {
@@ -1099,15 +1156,17 @@ impl Solver {
                 let p = &mut self.particles;
                 let mut w = 0.0;
                 let mut total = 0.0;
-                let (mut j_out, mut j_in) = (0.0, 0.0);
+                let (mut j_out, mut j_in, mut j_pull) = (0.0, 0.0, 0.0);
                 for (r, &imp) in self.rows.iter().zip(&self.impulses) {
-                    if imp <= 0.0 {
+                    if imp == 0.0 {
                         continue;
                     }
-                    total += imp / dt;
+                    // (negative: the pull of an implicit adhesion link)
+                    total += imp.max(0.0) / dt;
                     // a is the projectile node (the rows run from its surface to the
                     // substrate's), the normal points from b to a
-                    let jz = imp * r.normal.z;
+                    let jz = imp.max(0.0) * r.normal.z;
+                    j_pull += imp.min(0.0) * r.normal.z;
                     if jz >= 0.0 {
                         j_out += jz;
                     } else {
@@ -1129,15 +1188,25 @@ impl Solver {
                                 * p.inv_mass[b];
                         w += p.mass[b] * dvb.dot(&(vn_b + 0.5 * dvb));
                         p.v[b] += dvb;
-                        if let Some(links) = self.links.as_mut() {
+                        if let Some(links) = self.links.as_mut().filter(|_| imp > 0.0) {
                             links.touch(r.a, r.b.unwrap_or_default());
                         }
                     }
                 }
                 self.ledger.contact_work += w;
+                if let Some(links) = self.links.as_mut().filter(|l| l.implicit) {
+                    self.ledger.adhesion_dissipated += links.book_implicit(
+                        &self.law,
+                        &self.row_link,
+                        &self.row_bounds,
+                        self.lagrange.last_gaps(),
+                        dt,
+                    );
+                }
                 self.last_contact_force = total;
                 self.contact.impulse_out += j_out;
                 self.contact.impulse_in += j_in;
+                self.contact.impulse_pull += j_pull;
             }
         }
         self.stage_times.contact += lap(&mut t);

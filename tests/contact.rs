@@ -184,6 +184,52 @@ fn projectile_momentum_changes_by_the_contact_impulse() {
     }
 }
 
+/// Dugdale links inside the multiplier solve (`adhesion.integration = "implicit"`, the
+/// default) give the same impact whatever the step: the default scene with adhesion at
+/// resolution 8, Courant numbers 0.15 and 0.9 (6× the step), rebounds at speeds within 3 %
+/// and dissipates adhesion energies within 2 % (measured 15.75 / 15.63 m/s, 0.8 %; 9.82 / 9.88
+/// nJ, 0.6 %; 15.85 m/s and 9.84 nJ at 0.45). The explicit links (forces of the next force
+/// pass) moved by 6.9 % and 3.4 % (20.81 / 22.24 m/s, 8.67 / 8.37 nJ), which at resolution 16
+/// moved the critical diameter from 26.8–27.6 to 21.3–21.9 µm. The projectile, touched only
+/// by the rows, changes momentum by exactly their impulses, pulls included
+/// (`impulse_out − impulse_in + impulse_pull`, 1e-9 of the initial momentum).
+#[test]
+fn implicit_adhesion_does_not_depend_on_the_step() {
+    let run = |cfl: f64| {
+        let mut s = Scene::default_scene();
+        s.numerics.resolution = 8;
+        s.numerics.cfl = cfl;
+        let mut imp = coldspray::Impact::new(&s).unwrap();
+        let momentum = |imp: &coldspray::Impact| {
+            let sv = imp.solver();
+            let p = &sv.particles;
+            (0..sv.n_projectile)
+                .map(|i| p.mass[i] * p.v[i].z)
+                .sum::<f64>()
+        };
+        let p0 = momentum(&imp);
+        let o = imp.run().unwrap();
+        let c = &imp.solver().contact;
+        assert!(c.impulse_pull < 0.0, "CFL {cfl}: no pull booked: {c:?}");
+        let dp = momentum(&imp) - p0;
+        let err = (dp - (c.impulse_out - c.impulse_in + c.impulse_pull)).abs() / p0.abs();
+        assert!(err < 1e-9, "CFL {cfl}: momentum error {err:e}");
+        assert_eq!(o.outcome.as_str(), "rebounded", "CFL {cfl}");
+        o
+    };
+    let (small, large) = (run(0.15), run(0.9));
+    let dv = (large.rebound_velocity / small.rebound_velocity - 1.0).abs();
+    let de = (large.adhesion_energy / small.adhesion_energy - 1.0).abs();
+    assert!(
+        dv < 0.03 && de < 0.02,
+        "rebound {} / {} m/s, adhesion {:e} / {:e} J",
+        small.rebound_velocity,
+        large.rebound_velocity,
+        small.adhesion_energy,
+        large.adhesion_energy
+    );
+}
+
 /// `Impact::is_finished`: a master stepping until it holds stops at `end_time` even though
 /// the solver's last internal step ends short of it (the next one would pass it), and the run
 /// is then exactly the one `Impact::run` gives (same steps, same time). Resolution 6, end time

@@ -178,15 +178,16 @@ fn stuck_hold_sets_when_sticking_is_decided() {
     assert!(e.contains("numerics.stuck_hold"), "{e}");
 }
 
-/// The stuck criterion's drift test (`numerics.stuck_drift`): a 7.3 µm particle at the draft
-/// preset is still creeping away (mean speed above 0.1 % of the impact speed over the hold) when
-/// the plain rule calls it stuck at ≈ 38 ns; with the drift test the decision waits until it is
-/// held (≈ 140 ns here), more than a further hold later. A rebound is untouched by the test.
+/// The stuck criterion's drift test (`numerics.stuck_drift`): a 13 µm particle at the draft
+/// preset (critical diameter 13.1–13.4 µm) is still creeping away (mean speed above 0.1 % of
+/// the impact speed over the hold) when the plain rule calls it stuck at ≈ 67 ns; with the
+/// drift test the decision waits (here it rebounds, at 2.2 m/s at 91 ns). A rebound (13.6 µm)
+/// is untouched by the test.
 #[test]
 fn stuck_drift_waits_until_the_particle_is_held() {
     let mut s = Scene::default_scene();
     s.set("numerics.accuracy", "draft").unwrap();
-    s.particle.diameter = 7.3e-6;
+    s.particle.diameter = 13.0e-6;
     let plain = Impact::new(&s).unwrap().run().unwrap();
     s.set("numerics.stuck_drift", "1e-3").unwrap();
     let drift = Impact::new(&s).unwrap().run().unwrap();
@@ -199,7 +200,7 @@ fn stuck_drift_waits_until_the_particle_is_held() {
         drift.outcome,
         drift.time
     );
-    s.particle.diameter = 7.8e-6;
+    s.particle.diameter = 13.6e-6;
     let mut a = Impact::new(&s).unwrap().run().unwrap();
     s.set("numerics.stuck_drift", "0").unwrap();
     let mut b = Impact::new(&s).unwrap().run().unwrap();
