@@ -586,22 +586,40 @@ mod tests {
         }
     }
 
+    /// The free pair's start: masses m1, m2 (kg: 8960 kg/m³ · (0.5 µm)³ and 3×), reduced mass
+    /// m*, relative speed v (m/s) with ½ m* v² = `energy_ratio` · G·S, positions (touching
+    /// pinballs of radius R) and velocities (zero total momentum).
+    #[allow(clippy::type_complexity)]
+    fn pair_start(energy_ratio: f64) -> (f64, f64, f64, f64, [Vector3<f64>; 2], [Vector3<f64>; 2]) {
+        let (m1, m2) = (1.12e-15, 3.36e-15);
+        let m_red = m1 * m2 / (m1 + m2);
+        let v = (energy_ratio * 2.0 * G * glued_surface(R, R) / m_red).sqrt();
+        let x = [Vector3::new(2.0 * R, 0.0, 0.0), Vector3::zeros()];
+        let vel = [
+            Vector3::new(v * m2 / (m1 + m2), 0.0, 0.0),
+            Vector3::new(-v * m1 / (m1 + m2), 0.0, 0.0),
+        ];
+        (m1, m2, m_red, v, x, vel)
+    }
+
+    /// The free pair's stop: glued and no longer opening (relative speed ≤ `at_rest`, m/s), or
+    /// 50 steps after the link broke.
+    fn pair_done(links: &Links, rel: f64, at_rest: f64, after_break: &mut u32) -> bool {
+        if links.alive() == 1 {
+            return rel <= at_rest;
+        }
+        *after_break += 1;
+        *after_break >= 50
+    }
+
     /// Integrates two free point masses (velocity Verlet, one force evaluation per step) that
     /// start touching and separate with relative speed v. Returns (links, relative speed when the
     /// run stops, steps): the run stops when the pair stops opening (glued) or 50 steps after the
     /// link breaks.
     fn free_pair(energy_ratio: f64) -> (Links, f64, f64) {
-        let (m1, m2) = (1.12e-15, 3.36e-15); // kg: 8960 kg/m³ · (0.5 µm)³ and 3×
-        let m_red = m1 * m2 / (m1 + m2);
-        let s = glued_surface(R, R);
-        let v = (energy_ratio * 2.0 * G * s / m_red).sqrt();
+        let (m1, m2, m_red, v, mut x, mut vel) = pair_start(energy_ratio);
         let m = [m1, m2];
         let radii = [R, R];
-        let mut x = [Vector3::new(2.0 * R, 0.0, 0.0), Vector3::zeros()];
-        let mut vel = [
-            Vector3::new(v * m2 / (m1 + m2), 0.0, 0.0),
-            Vector3::new(-v * m1 / (m1 + m2), 0.0, 0.0),
-        ];
         let p0 = vel[0] * m1 + vel[1] * m2;
         let dt = 1e-14; // s: ~30 000 steps to stop at 0.9 of the threshold
         let mut links = Links::new();
@@ -625,15 +643,8 @@ mod tests {
                 half[0] + f * (0.5 * dt / m[0]),
                 half[1] - f * (0.5 * dt / m[1]),
             ];
-            let rel = (vel[0] - vel[1]).x;
-            if links.alive() == 1 && rel <= 0.0 {
+            if pair_done(&links, (vel[0] - vel[1]).x, 0.0, &mut after_break) {
                 break;
-            }
-            if links.alive() == 0 {
-                after_break += 1;
-                if after_break == 50 {
-                    break;
-                }
             }
         }
         // Momentum is conserved by the equal and opposite link forces, up to the rounding of the
@@ -912,17 +923,9 @@ mod tests {
     /// relative speed at the end, ½ m* v_end²).
     fn free_pair_implicit(energy_ratio: f64, dt: f64) -> (Links, f64, f64) {
         use crate::contact::{apply_impulses, LagrangeSolver};
-        let (m1, m2) = (1.12e-15, 3.36e-15);
+        let (m1, m2, m_red, v, mut x, mut vel) = pair_start(energy_ratio);
         let inv_mass = [1.0 / m1, 1.0 / m2];
-        let m_red = m1 * m2 / (m1 + m2);
-        let s = glued_surface(R, R);
-        let v = (energy_ratio * 2.0 * G * s / m_red).sqrt();
         let radii = [R, R];
-        let mut x = [Vector3::new(2.0 * R, 0.0, 0.0), Vector3::zeros()];
-        let mut vel = [
-            Vector3::new(v * m2 / (m1 + m2), 0.0, 0.0),
-            Vector3::new(-v * m1 / (m1 + m2), 0.0, 0.0),
-        ];
         let p0 = vel[0] * m1 + vel[1] * m2;
         let mut links = Links::new();
         links.implicit = true;
@@ -952,15 +955,8 @@ mod tests {
             links.book_implicit(&law(), &row_link, &bounds, solver.last_gaps(), dt);
             x[0] += vel[0] * dt;
             x[1] += vel[1] * dt;
-            let rel = (vel[0] - vel[1]).x;
-            if links.alive() == 1 && rel <= 1e-9 * v {
+            if pair_done(&links, (vel[0] - vel[1]).x, 1e-9 * v, &mut after_break) {
                 break;
-            }
-            if links.alive() == 0 {
-                after_break += 1;
-                if after_break == 50 {
-                    break;
-                }
             }
         }
         // equal and opposite impulses: momentum to rounding

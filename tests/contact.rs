@@ -144,6 +144,15 @@ fn outcome_independent_of_block_size() {
     );
 }
 
+/// The projectile's normal momentum Σ m v_z (kg·m/s).
+fn projectile_pz(imp: &coldspray::Impact) -> f64 {
+    let sv = imp.solver();
+    let p = &sv.particles;
+    (0..sv.n_projectile)
+        .map(|i| p.mass[i] * p.v[i].z)
+        .sum::<f64>()
+}
+
 /// The projectile touches nothing but the substrate, so its momentum changes only by the
 /// multiplier contact impulses (Newton's third law at the interface; internal, hourglass and
 /// viscous pair forces cancel within the body): P_z(end) − P_z(0) = `impulse_out` −
@@ -158,18 +167,11 @@ fn projectile_momentum_changes_by_the_contact_impulse() {
         s.effects.adhesion = false;
         s.contact.pinball_radius = mode;
         let mut imp = coldspray::Impact::new(&s).unwrap();
-        let momentum = |imp: &coldspray::Impact| {
-            let sv = imp.solver();
-            let p = &sv.particles;
-            (0..sv.n_projectile)
-                .map(|i| p.mass[i] * p.v[i].z)
-                .sum::<f64>()
-        };
-        let p0 = momentum(&imp);
+        let p0 = projectile_pz(&imp);
         let o = imp.run().unwrap();
         assert_eq!(o.outcome.as_str(), "rebounded", "{mode:?}");
         let c = &imp.solver().contact;
-        let dp = momentum(&imp) - p0;
+        let dp = projectile_pz(&imp) - p0;
         assert!(
             c.impulse_out > 0.0 && c.impulse_in >= 0.0,
             "{mode:?}: {c:?}"
@@ -200,18 +202,11 @@ fn implicit_adhesion_does_not_depend_on_the_step() {
         s.numerics.resolution = 8;
         s.numerics.cfl = cfl;
         let mut imp = coldspray::Impact::new(&s).unwrap();
-        let momentum = |imp: &coldspray::Impact| {
-            let sv = imp.solver();
-            let p = &sv.particles;
-            (0..sv.n_projectile)
-                .map(|i| p.mass[i] * p.v[i].z)
-                .sum::<f64>()
-        };
-        let p0 = momentum(&imp);
+        let p0 = projectile_pz(&imp);
         let o = imp.run().unwrap();
         let c = &imp.solver().contact;
         assert!(c.impulse_pull < 0.0, "CFL {cfl}: no pull booked: {c:?}");
-        let dp = momentum(&imp) - p0;
+        let dp = projectile_pz(&imp) - p0;
         let err = (dp - (c.impulse_out - c.impulse_in + c.impulse_pull)).abs() / p0.abs();
         assert!(err < 1e-9, "CFL {cfl}: momentum error {err:e}");
         assert_eq!(o.outcome.as_str(), "rebounded", "CFL {cfl}");
