@@ -397,7 +397,7 @@ impl Links {
 
     /// Implicit links, step 3: after the multiplier solve, each linked row whose gap `gaps[k]`
     /// (m, after the impulses) passed its envelope `bounds[k].level` opened by
-    /// Δu = gaps[k] − level under the full pull σ_adh·S: the envelope moves to the gap, the
+    /// Δu = `gaps[k] − level` under the full pull σ_adh·S: the envelope moves to the gap, the
     /// opening grows by Δu, and the link dissipates σ_adh·S·Δu, capped at what it has left of
     /// G_adh·S; it breaks once that is spent or the opening reaches u_c. Returns the energy
     /// dissipated (J). (The pull acted over the whole step: in the step a link breaks it takes
