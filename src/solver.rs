@@ -887,22 +887,30 @@ impl Solver {
 
     /// Rows of the candidate pairs found by the last search, at x + Δt·v (Δt = `dt`).
     fn rows_from_pairs(&mut self, dt: f64) {
-        let p = &self.particles;
-        for &(a, b) in &self.pairs {
-            let (ai, bi) = (a as usize, b as usize);
-            let d = (p.x[ai] + dt * p.v[ai]) - (p.x[bi] + dt * p.v[bi]);
-            let r = d.norm();
-            if r <= 0.0 {
-                continue;
+        for k in 0..self.pairs.len() {
+            let (a, b) = self.pairs[k];
+            if let Some(row) = self.row_between(a, b, dt) {
+                self.rows.push(row);
             }
-            let gap = r - self.radius_at(ai, dt) - self.radius_at(bi, dt);
-            self.rows.push(ContactRow {
-                a,
-                b: Some(b),
-                normal: d / r,
-                gap,
-            });
         }
+    }
+
+    /// The contact row of nodes a (projectile) and b (substrate) at x + Δt·v (Δt = `dt`), or
+    /// None for coincident nodes (no normal).
+    fn row_between(&self, a: u32, b: u32, dt: f64) -> Option<ContactRow> {
+        let p = &self.particles;
+        let (ai, bi) = (a as usize, b as usize);
+        let d = (p.x[ai] + dt * p.v[ai]) - (p.x[bi] + dt * p.v[bi]);
+        let r = d.norm();
+        if r <= 0.0 {
+            return None;
+        }
+        Some(ContactRow {
+            a,
+            b: Some(b),
+            normal: d / r,
+            gap: r - self.radius_at(ai, dt) - self.radius_at(bi, dt),
+        })
     }
 
     /// Detaches particle i (distortion out of range, or failed by damage): no stress, no pair
@@ -1103,27 +1111,14 @@ impl Solver {
             if let Some(links) = self.links.as_mut().filter(|l| l.implicit) {
                 links.match_rows(&self.rows, &mut self.row_link, &mut self.missing_links);
                 // a link whose pair has left the search margin keeps its row
-                for &(a, b, li) in &self.missing_links {
-                    let p = &self.particles;
-                    let (ai, bi) = (a as usize, b as usize);
-                    let d = (p.x[ai] + dt * p.v[ai]) - (p.x[bi] + dt * p.v[bi]);
-                    let r = d.norm();
-                    if !(r > 0.0 && r.is_finite()) {
-                        continue;
+                for k in 0..self.missing_links.len() {
+                    let (a, b, li) = self.missing_links[k];
+                    if let Some(row) = self.row_between(a, b, dt) {
+                        self.rows.push(row);
+                        self.row_link.push(li);
                     }
-                    let rad = |i: usize| {
-                        self.radius_rate
-                            .get(i)
-                            .map_or(self.radii[i], |&rate| self.radii[i] + dt * rate)
-                    };
-                    self.rows.push(ContactRow {
-                        a,
-                        b: Some(b),
-                        normal: d / r,
-                        gap: r - rad(ai) - rad(bi),
-                    });
-                    self.row_link.push(li);
                 }
+                let links = self.links.as_ref().expect("implicit links, checked above");
                 self.row_bounds.extend(
                     self.row_link
                         .iter()
