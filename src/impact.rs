@@ -10,11 +10,17 @@
 //!
 //! Outcome criteria (decided as early as they are certain, then the solver stops):
 //! - **rebounded**: after contact, the projectile's centre of mass moves away from the substrate
-//!   (v_z > 0), no pinball pair is within 0.1 dx of touching and no adhesion link is left.
-//!   `rebound_velocity` is then the centre-of-mass velocity normal to the substrate.
+//!   (v_z > 0), no adhesion link is left, and either no pinball pair is within 0.1 dx of
+//!   touching or it has flown free (no active contact row, no contact force) for the hold time
+//!   below. `rebound_velocity` is then the centre-of-mass velocity normal to the substrate.
 //! - **stuck**: after the compression phase ended (centre-of-mass v_z ≥ 0 once), the projectile is
 //!   still touching or linked, and its centre-of-mass normal speed has stayed below 1 % of the
-//!   impact speed for a hold time of `numerics.stuck_hold` (default 6) acoustic transits d/c_L;
+//!   impact speed for a hold time of `numerics.stuck_hold` (default 6) acoustic transits d/c_L,
+//!   and something holds it at the decision (an active contact row, a contact force or an
+//!   adhesion link: a projectile moving away with none of them is in free flight and leaves),
+//!   and, if it is moving away, its links can still dissipate its centre-of-mass kinetic
+//!   energy (½ M v_z² ≤ Σ (G_adh·S − dissipated) over the unbroken links: only the links pull
+//!   it back, so one with more is leaving);
 //!   with `numerics.stuck_drift` > 0 its mean normal speed over that hold must also stay below
 //!   that fraction of the impact speed (a particle creeping away is not held).
 //! - **fragmented** (damage on): after contact, the projectile's largest intact fragment holds
@@ -152,6 +158,10 @@ struct Decision {
     /// Share of the projectile mass in `main_body` (None: nothing eroded yet).
     #[serde(default)]
     main_share: Option<f64>,
+    /// Start of the current free flight (moving away, no active row, no contact force, no
+    /// link), s.
+    #[serde(default)]
+    free_since: Option<f64>,
 }
 
 /// One impact simulation, steppable by physical time.
@@ -273,7 +283,7 @@ impl Impact {
         }
         let s = &self.solver;
         let v_impact = self.scene.particle.velocity;
-        let (z, vz) = self.com_height_and_velocity();
+        let (z, vz, mass) = self.com_height_velocity_mass();
         let drift_tol = self.scene.numerics.stuck_drift * v_impact;
         let d = &mut self.decision;
         let touching = s.contact.active > 0 || s.last_contact_force > 0.0;
@@ -297,6 +307,21 @@ impl Impact {
             d.rebound_velocity = vz;
             return;
         }
+        // Nothing acts on a projectile that neither touches (no active row, no contact force)
+        // nor is linked: moving away, it keeps its centre-of-mass velocity and leaves, however
+        // slowly. Still within 0.1 dx of the substrate it could touch again (its surface
+        // vibrates), so it is called rebounded once it has flown free for the hold time.
+        let free_flight = !touching && !linked && vz > 0.0;
+        if free_flight {
+            let since = *d.free_since.get_or_insert(s.time);
+            if s.time - since >= self.hold_time {
+                d.outcome = Some(Outcome::Rebounded);
+                d.rebound_velocity = vz;
+                return;
+            }
+        } else {
+            d.free_since = None;
+        }
         if d.compression_end.is_some() && (near || linked) && vz.abs() < 0.01 * v_impact {
             let since = match d.calm_since {
                 Some(t) => t,
@@ -307,7 +332,13 @@ impl Impact {
                 }
             };
             let held = s.time - since;
-            if held >= self.hold_time {
+            // a projectile in free flight (above) is not called stuck while it flies away
+            // Only the links pull a projectile back (the contact only pushes): one that moves
+            // away with more kinetic energy than its links can still dissipate, ½ M v_z² >
+            // Σ (G_adh·S − dissipated), is leaving, not held, however slowly; it is called stuck
+            // only once they can stop it (or it comes back), rebounded once they are gone.
+            let escaping = || vz > 0.0 && linked && 0.5 * mass * vz * vz > s.link_capacity();
+            if held >= self.hold_time && !free_flight && !escaping() {
                 // a projectile that creeps away (the links letting go one by one) is not held,
                 // however slowly: with a drift tolerance, its mean speed over the hold decides
                 let drift = (z - d.calm_z) / held;
@@ -327,12 +358,12 @@ impl Impact {
     /// projectile has fragmented, that of its largest fragment (of all its particles if no
     /// fragment is left).
     pub fn com_velocity_z(&self) -> f64 {
-        self.com_height_and_velocity().1
+        self.com_height_velocity_mass().1
     }
 
-    /// Centre-of-mass height (m) and normal velocity (m/s, positive away from the substrate)
-    /// of the projectile, or of its largest fragment once it has fragmented.
-    fn com_height_and_velocity(&self) -> (f64, f64) {
+    /// Centre-of-mass height (m), normal velocity (m/s, positive away from the substrate) and
+    /// mass (kg) of the projectile, or of its largest fragment once it has fragmented.
+    fn com_height_velocity_mass(&self) -> (f64, f64, f64) {
         let p = &self.solver.particles;
         let (mut m, mut mz, mut mv) = (0.0, 0.0, 0.0);
         let mut add = |i: usize| {
@@ -348,7 +379,7 @@ impl Impact {
                 .iter()
                 .for_each(|&i| add(i as usize));
         }
-        (mz / m, mv / m)
+        (mz / m, mv / m, m)
     }
 
     /// Current communication time, s.

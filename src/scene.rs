@@ -405,7 +405,9 @@ pub struct Numerics {
     /// Hold time of the "stuck" outcome, in acoustic transits d/c_L of the projectile
     /// (dimensionless), (0, 1000]: the projectile counts as stuck once, after the compression
     /// phase, it has stayed touching or linked with a normal speed below 1 % of the impact
-    /// speed for this long. Default 6.
+    /// speed for this long (and, moving away, its links can still dissipate its kinetic
+    /// energy); a projectile flying free (no contact, no link) for this long has rebounded.
+    /// Default 6.
     pub stuck_hold: f64,
     /// Drift tolerance of the "stuck" outcome, as a fraction of the impact speed
     /// (dimensionless), [0, 0.01]: with it, the projectile's mean normal speed over the hold

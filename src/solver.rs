@@ -1074,6 +1074,14 @@ impl Solver {
         self.links.as_ref()
     }
 
+    /// Energy the unbroken adhesion links can still dissipate, Σ (G_adh·S − dissipated) with S
+    /// from the current pinball radii, J (0 without adhesion).
+    pub fn link_capacity(&self) -> f64 {
+        self.links
+            .as_ref()
+            .map_or(0.0, |l| l.remaining_capacity(&self.law, &self.radii))
+    }
+
     /// Unbroken adhesion links.
     pub fn alive_links(&self) -> usize {
         self.links.as_ref().map_or(0, |l| l.alive())

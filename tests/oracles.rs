@@ -178,26 +178,131 @@ fn stuck_hold_sets_when_sticking_is_decided() {
     assert!(e.contains("numerics.stuck_hold"), "{e}");
 }
 
-/// The stuck criterion's drift test (`numerics.stuck_drift`): a 13 µm particle at the draft
-/// preset (critical diameter 13.1–13.4 µm) is still creeping away (mean speed above 0.1 % of
-/// the impact speed over the hold) when the plain rule calls it stuck at ≈ 67 ns; with the
-/// drift test the decision waits (here it rebounds, at 2.2 m/s at 91 ns). A rebound (13.6 µm)
-/// is untouched by the test.
+/// Free flight is not stuck (physics: only the contact and the links act on the projectile, so
+/// with neither its centre of mass keeps its velocity). A 13.0 µm particle at the draft preset
+/// (critical diameter 12.8–13.0 µm) loses its last link while it moves away at 2.2 m/s, below
+/// the stuck rule's 1 % of the impact speed, within 0.1 dx of the substrate: the rule before
+/// called it stuck at 67 ns. It rebounds, and from the step the last link let go with no
+/// contact acting its centre-of-mass velocity stays what it was, to 1e-9 relative (momentum
+/// is conserved in flight: the internal forces cancel pairwise).
+#[test]
+fn a_projectile_in_free_flight_is_not_stuck() {
+    let mut s = Scene::default_scene();
+    s.set("numerics.accuracy", "draft").unwrap();
+    s.particle.diameter = 13.0e-6;
+    let mut imp = Impact::new(&s).unwrap();
+    let mut free_since: Option<(f64, f64)> = None;
+    while !imp.is_finished() {
+        imp.step(1e-10).unwrap();
+        let sv = imp.solver();
+        let free = sv.time > sv.contact.first.unwrap_or(f64::INFINITY)
+            && sv.alive_links() == 0
+            && sv.contact.active == 0
+            && sv.last_contact_force == 0.0;
+        if !free {
+            free_since = None;
+        } else if free_since.is_none() {
+            free_since = Some((sv.time, imp.com_velocity_z()));
+        }
+    }
+    let o = imp.outputs();
+    assert_eq!(o.outcome, Outcome::Rebounded, "{o:?}");
+    let slow = 0.01 * s.particle.velocity;
+    assert!(
+        o.rebound_velocity > 0.0 && o.rebound_velocity < slow,
+        "rebound {} m/s: the case is a slow leaver (below {slow} m/s)",
+        o.rebound_velocity
+    );
+    let (t_free, v_free) = free_since.expect("the projectile flew free before the decision");
+    assert!(
+        t_free < o.time,
+        "free from {t_free:e} s, decided at {:e} s",
+        o.time
+    );
+    assert!(
+        (o.rebound_velocity - v_free).abs() <= 1e-9 * v_free,
+        "free-flight velocity {v_free} m/s at {t_free:e} s, rebound {} m/s",
+        o.rebound_velocity
+    );
+    // still within 0.1 dx of the substrate, it is called rebounded once it has flown free for
+    // the hold time (6 transits d/c_L), not left to run on to the end time
+    let hold = s.numerics.stuck_hold * s.particle.diameter / imp.solver().bodies[0].wave_speed;
+    assert!(
+        o.time <= t_free + hold + 2.0 * imp.solver().dt,
+        "free from {t_free:e} s, decided at {:e} s (hold {hold:e} s)",
+        o.time
+    );
+}
+
+/// A projectile that leaves with more kinetic energy than its links can still dissipate is not
+/// stuck (energy: only the links pull it back, the contact only pushes, so once ½ M v_z²
+/// exceeds Σ (G_adh·S − dissipated) over its unbroken links they cannot stop it). At
+/// resolution 12 a 14.7 µm particle moves away below the stuck rule's 1 % of the impact speed
+/// with links left; the rule without the energy test called it stuck at 81 ns. It rebounds
+/// (≈ 2.4 m/s), every link broken. A 14.2 µm particle, which its links do stop, still sticks.
+#[test]
+fn a_projectile_its_links_cannot_stop_is_not_stuck() {
+    let run = |d: f64| {
+        let mut s = Scene::default_scene();
+        s.numerics.resolution = 12;
+        s.particle.diameter = d;
+        let mut imp = Impact::new(&s).unwrap();
+        let mass: f64 = imp.solver().particles.mass[..imp.solver().n_projectile]
+            .iter()
+            .sum();
+        // the slow, linked, leaving steps whose kinetic energy the links could not take
+        let mut escaping = 0;
+        while !imp.is_finished() {
+            imp.step(1e-10).unwrap();
+            let vz = imp.com_velocity_z();
+            let sv = imp.solver();
+            if vz > 0.0
+                && vz < 0.01 * s.particle.velocity
+                && sv.alive_links() > 0
+                && 0.5 * mass * vz * vz > sv.link_capacity()
+            {
+                escaping += 1;
+            }
+        }
+        (imp.outputs(), imp.solver().alive_links(), escaping)
+    };
+    let (o, links, escaping) = run(14.7e-6);
+    assert_eq!(o.outcome, Outcome::Rebounded, "{o:?}");
+    assert!(
+        o.rebound_velocity > 0.0 && o.rebound_velocity < 5.0,
+        "{o:?}"
+    );
+    assert_eq!(links, 0);
+    assert!(
+        escaping > 0,
+        "the case must leave slowly with links its energy outruns"
+    );
+    let (o, links, _) = run(14.2e-6);
+    assert_eq!(o.outcome, Outcome::Stuck, "{o:?}");
+    assert!(links > 0, "stuck by its links");
+}
+
+/// The stuck criterion's drift test (`numerics.stuck_drift`): a 12.8 µm particle at the draft
+/// preset sticks; its hold window under the plain rule ends at ≈ 65 ns while it still settles
+/// (mean speed above 0.1 % of the impact speed over the window), so with the drift test the
+/// window starts again and the decision comes at least one hold later (≈ 82 ns). A rebound
+/// (13.6 µm) is untouched by the test.
 #[test]
 fn stuck_drift_waits_until_the_particle_is_held() {
     let mut s = Scene::default_scene();
     s.set("numerics.accuracy", "draft").unwrap();
-    s.particle.diameter = 13.0e-6;
-    let plain = Impact::new(&s).unwrap().run().unwrap();
+    s.particle.diameter = 12.8e-6;
+    let mut imp = Impact::new(&s).unwrap();
+    let hold = s.numerics.stuck_hold * s.particle.diameter / imp.solver().bodies[0].wave_speed;
+    let plain = imp.run().unwrap();
     s.set("numerics.stuck_drift", "1e-3").unwrap();
     let drift = Impact::new(&s).unwrap().run().unwrap();
     assert_eq!(plain.outcome, Outcome::Stuck, "{plain:?}");
+    assert_eq!(drift.outcome, Outcome::Stuck, "{drift:?}");
     assert!(
-        drift.outcome == Outcome::Rebounded
-            || drift.time > plain.time + 6.0 * s.particle.diameter / 5000.0,
-        "plain rule stuck at {:e} s, drift test {:?} at {:e} s",
+        drift.time >= plain.time + hold * (1.0 - 1e-3),
+        "plain rule stuck at {:e} s, drift test at {:e} s (hold {hold:e} s)",
         plain.time,
-        drift.outcome,
         drift.time
     );
     s.particle.diameter = 13.6e-6;
