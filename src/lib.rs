@@ -22,6 +22,7 @@ pub mod contact;
 pub mod deposition;
 pub mod error;
 pub mod impact;
+pub mod ladder;
 pub mod master;
 pub mod material;
 pub mod outcome;

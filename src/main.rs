@@ -68,18 +68,35 @@ enum Command {
     Critical {
         #[command(flatten)]
         scene: SceneArgs,
-        /// Diameter that sticks, m.
+        /// Diameter that sticks, m (a guess: see --expand).
         #[arg(long, default_value_t = 5e-6)]
         lo: f64,
-        /// Diameter that rebounds, m.
+        /// Diameter that rebounds, m (a guess: see --expand).
         #[arg(long, default_value_t = 50e-6)]
         hi: f64,
         /// Stop when the bracket's ratio is below 1 + TOL (dimensionless, ≥ 1e-9). A
         /// diameter that fragments (damage scenes) is an error: it neither sticks nor rebounds.
         #[arg(long, default_value_t = 0.02)]
         tol: f64,
+        /// If an end has the other outcome (--lo rebounds, --hi sticks), slide the bracket
+        /// away from it by its ratio hi/lo, at most this many times (0: an error at once).
+        #[arg(long, default_value_t = 3)]
+        expand: u32,
+        /// A ladder of resolutions (particles per diameter, e.g. 8,12,16): one bisection per
+        /// resolution, the first between --lo and --hi, each later one from a bracket of ratio
+        /// 1.25 around the one before's estimate; prints a markdown table (bracket, d_c, its
+        /// difference from the last rung, impacts, wall time).
+        #[arg(long)]
+        resolutions: Option<String>,
+        /// With --resolutions: the table as CSV (SI units), written atomically.
+        #[arg(long)]
+        output: Option<PathBuf>,
+        /// With --resolutions: a PNG of d_c (µm) against resolution, brackets as error bars.
+        #[arg(long)]
+        png: Option<PathBuf>,
         /// Print one JSON object on stdout: stuck, rebounded, estimate (m) and runs (each
-        /// impact's diameter m, outcome, rebound_velocity m/s, adhesion_energy J, wall_time s).
+        /// impact's diameter m, outcome, rebound_velocity m/s, adhesion_energy J, wall_time s,
+        /// particles, steps); with --resolutions an array of rungs (resolution, cfl, critical).
         #[arg(long)]
         json: bool,
     },
@@ -234,10 +251,62 @@ fn main() -> ExitCode {
             lo,
             hi,
             tol,
+            expand,
+            resolutions: Some(ladder),
+            output,
+            png,
             json,
+        } => match (
+            load_scene(&scene),
+            coldspray::study::parse_resolutions(&ladder),
+        ) {
+            (Ok(s), Ok(res)) => {
+                let r = coldspray::ladder::critical_ladder(
+                    &s,
+                    &res,
+                    lo,
+                    hi,
+                    tol,
+                    expand,
+                    &mut |r, run| {
+                        eprintln!("  res {r}: {run}");
+                    },
+                );
+                match r {
+                    Ok(rungs) => write_ladder(&rungs, &s, json, output.as_deref(), png.as_deref()),
+                    Err(e @ coldspray::Error::InvalidArgument { .. }) => {
+                        return usage(Usage(e.to_string()))
+                    }
+                    Err(e) => Err(e.into()),
+                }
+            }
+            (Err(u), _) => return usage(u),
+            (_, Err(e)) => return usage(Usage(e.to_string())),
+        },
+        Command::Critical {
+            resolutions: None,
+            output,
+            png,
+            ..
+        } if output.is_some() || png.is_some() => {
+            return usage(Usage(
+                "--output and --png go with --resolutions (a ladder); one bisection prints its \
+                 bracket"
+                    .into(),
+            ));
+        }
+        Command::Critical {
+            scene,
+            lo,
+            hi,
+            tol,
+            expand,
+            resolutions: None,
+            json,
+            ..
         } => match load_scene(&scene) {
             Ok(s) => {
-                let r = coldspray::sweep::critical_diameter(&s, lo, hi, tol, &mut |run| {
+                let r = coldspray::sweep::critical_diameter(&s, lo, hi, tol, expand, &mut |run| {
                     eprintln!("  {run}");
                 });
                 match r {
@@ -493,6 +562,34 @@ fn sweep_axes(
                 .map_err(|e| Usage(e.to_string()))
         })
         .collect()
+}
+
+/// Prints a critical-diameter ladder (markdown, or JSON with `json`) and writes its CSV and
+/// PNG where asked.
+fn write_ladder(
+    rungs: &[coldspray::ladder::Rung],
+    scene: &Scene,
+    json: bool,
+    csv: Option<&std::path::Path>,
+    png: Option<&std::path::Path>,
+) -> Result<()> {
+    use coldspray::ladder;
+    let v = scene.particle.velocity;
+    if json {
+        println!("{}", serde_json::to_string(rungs)?);
+    } else {
+        print!("{}", ladder::to_markdown(rungs, v));
+    }
+    if let Some(csv) = csv {
+        coldspray::vtk::write_atomic(csv, ladder::to_csv(rungs).as_bytes())
+            .with_context(|| format!("writing {}", csv.display()))?;
+        eprintln!("ladder → {}", csv.display());
+    }
+    if let Some(png) = png {
+        ladder::write_png(png, rungs, v)?;
+        eprintln!("plot → {}", png.display());
+    }
+    Ok(())
 }
 
 fn run_sweep(

@@ -114,7 +114,8 @@ pub struct Critical {
     pub rebounded: f64,
     /// Geometric midpoint of the bracket, m.
     pub estimate: f64,
-    /// Every impact run, in the order they ran (the two ends first).
+    /// Every impact run, in the order they ran (the ends first, with any slides of the
+    /// bracket, then the bisection).
     pub runs: Vec<CriticalRun>,
 }
 
@@ -131,6 +132,10 @@ pub struct CriticalRun {
     pub adhesion_energy: f64,
     /// Wall-clock time of the impact, s.
     pub wall_time: f64,
+    /// Particles of the model (projectile and substrate).
+    pub particles: usize,
+    /// Time steps the impact took.
+    pub steps: u64,
 }
 
 impl std::fmt::Display for CriticalRun {
@@ -156,15 +161,19 @@ impl std::fmt::Display for CriticalRun {
 }
 
 /// Critical diameter of a scene (all its keys as given, `particle.diameter` varied) by
-/// bisection in log d between `lo` (must stick) and `hi` (must rebound, m), until the bracket's
-/// ratio is below 1 + `rel_tol`. `progress` is called after each impact with its record. An
-/// undecided impact, or ends that do not bracket (lo rebounds or hi sticks), is an error saying
-/// so.
+/// bisection in log d between `lo` (should stick) and `hi` (should rebound, m), until the
+/// bracket's ratio is below 1 + `rel_tol`. `progress` is called after each impact with its
+/// record. An end with the other outcome is not wasted: it becomes the other end, and the
+/// bracket slides by its own ratio hi/lo away from it, up to `expand` times (a `lo` that
+/// rebounds is the new `hi`, `lo / r` the new `lo`; a `hi` that sticks the new `lo`, `hi · r`
+/// the new `hi`). An undecided or fragmenting impact, or ends that still do not bracket after
+/// `expand` slides, is an error saying so.
 pub fn critical_diameter(
     base: &Scene,
     lo: f64,
     hi: f64,
     rel_tol: f64,
+    expand: u32,
     progress: &mut dyn FnMut(&CriticalRun),
 ) -> Result<Critical, Error> {
     let bad = |name: &str, reason: String| Error::InvalidArgument {
@@ -193,6 +202,8 @@ pub fn critical_diameter(
             rebound_velocity: o.rebound_velocity,
             adhesion_energy: o.adhesion_energy,
             wall_time: o.wall_time,
+            particles: o.particles,
+            steps: o.steps,
         };
         progress(&run);
         runs.push(run);
@@ -216,19 +227,50 @@ pub fn critical_diameter(
             o => Ok(o),
         }
     };
-    if outcome_at(lo, &mut runs)? != Outcome::Stuck {
-        return Err(bad(
-            "--lo",
-            format!("a {lo:e} m particle rebounds: lower --lo"),
-        ));
-    }
-    if outcome_at(hi, &mut runs)? != Outcome::Rebounded {
-        return Err(bad(
-            "--hi",
-            format!("a {hi:e} m particle sticks: raise --hi"),
-        ));
-    }
+    let ratio = hi / lo;
+    // what an error says about the slides it took
+    let slid = |n: u32, way: &str, end: f64| match n {
+        0 => String::new(),
+        n => format!(
+            " ({n} slide{} {way} = {:.4} µm by the bracket's ratio {ratio:.3})",
+            if n == 1 { "" } else { "s" },
+            end * 1e6
+        ),
+    };
     let (mut a, mut b) = (lo, hi);
+    // the low end: slide down while it rebounds (each rebounding end is the new high end)
+    let mut slides = 0;
+    while outcome_at(a, &mut runs)? != Outcome::Stuck {
+        if slides == expand {
+            return Err(bad(
+                "--lo",
+                format!(
+                    "a {:.4} µm particle rebounds{}: lower --lo or raise --expand",
+                    a * 1e6,
+                    slid(slides, "down from --lo", lo)
+                ),
+            ));
+        }
+        slides += 1;
+        (a, b) = (a / ratio, a);
+    }
+    // the high end, unless a slide down has seen it rebound: slide up while it sticks
+    if slides == 0 {
+        while outcome_at(b, &mut runs)? != Outcome::Rebounded {
+            if slides == expand {
+                return Err(bad(
+                    "--hi",
+                    format!(
+                        "a {:.4} µm particle sticks{}: raise --hi or --expand",
+                        b * 1e6,
+                        slid(slides, "up from --hi", hi)
+                    ),
+                ));
+            }
+            slides += 1;
+            (a, b) = (b, b * ratio);
+        }
+    }
     while b / a > 1.0 + rel_tol {
         let m = (a * b).sqrt();
         if !(m > a && m < b) {

@@ -192,7 +192,7 @@ fn critical_bisects_and_reports_every_impact() {
         assert!(r["adhesion_energy"].as_f64().unwrap() >= 0.0, "{r}");
         assert!(r["wall_time"].as_f64().unwrap() > 0.0, "{r}");
     }
-    let out = critical("45e-6", "60e-6", &[]);
+    let out = critical("45e-6", "60e-6", &["--expand", "0"]);
     assert_eq!(out.status.code(), Some(2));
     let e = String::from_utf8_lossy(&out.stderr);
     assert!(e.contains("--lo") && e.contains("rebounds"), "{e}");
@@ -215,6 +215,166 @@ fn critical_bisects_and_reports_every_impact() {
     assert_eq!(out.status.code(), Some(2));
     let e = String::from_utf8_lossy(&out.stderr);
     assert!(e.contains("fragments"), "{e}");
+}
+
+/// A `critical` bracket that misses is not an error while it can slide: at resolution 6 the
+/// default scene's critical diameter lies between 12 µm (sticks) and 14 µm (rebounds at 6.2
+/// m/s), so 25–40 µm slides down twice by its ratio 1.6 (25 and 15.625 µm rebound, 9.766
+/// µm sticks) and 2.5–4 µm slides up three times (4, 6.4 and 10.24 µm stick, 16.384 µm
+/// rebounds); with one slide fewer the second is an error naming `--hi`. Every impact, the
+/// missed ends too, is in the runs.
+#[test]
+fn critical_slides_a_bracket_that_misses() {
+    let critical = |lo: &str, hi: &str, expand: &str| {
+        let out = coldspray()
+            .args(["critical", "--set", "numerics.resolution=6", "--tol", "0.7"])
+            .args(["--lo", lo, "--hi", hi, "--expand", expand, "--json"])
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr).to_string();
+        (out.status.code(), out.stdout, err)
+    };
+    let bracket = |stdout: &[u8]| {
+        let v: serde_json::Value = serde_json::from_slice(stdout).unwrap();
+        let runs: Vec<(f64, String)> = v["runs"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|r| {
+                let d = r["diameter"].as_f64().unwrap();
+                (
+                    (d * 1e9).round() / 1e3,
+                    r["outcome"].as_str().unwrap().to_string(),
+                )
+            })
+            .collect();
+        (
+            v["stuck"].as_f64().unwrap(),
+            v["rebounded"].as_f64().unwrap(),
+            runs,
+        )
+    };
+    let (code, out, err) = critical("25e-6", "40e-6", "3");
+    assert_eq!(code, Some(0), "{err}");
+    let (a, b, runs) = bracket(&out);
+    let names = |r: &[(f64, String)]| {
+        r.iter()
+            .map(|(d, o)| format!("{d} {o}"))
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(
+        names(&runs),
+        ["25 rebounded", "15.625 rebounded", "9.766 stuck"],
+        "{err}"
+    );
+    assert!(
+        (a - 9.765625e-6).abs() < 1e-15 && (b - 15.625e-6).abs() < 1e-15,
+        "{a:e} {b:e}"
+    );
+    let (code, out, err) = critical("2.5e-6", "4e-6", "3");
+    assert_eq!(code, Some(0), "{err}");
+    let (a, b, runs) = bracket(&out);
+    assert_eq!(
+        names(&runs),
+        [
+            "2.5 stuck",
+            "4 stuck",
+            "6.4 stuck",
+            "10.24 stuck",
+            "16.384 rebounded"
+        ],
+        "{err}"
+    );
+    assert!(
+        (a - 10.24e-6).abs() < 1e-15 && (b - 16.384e-6).abs() < 1e-15,
+        "{a:e} {b:e}"
+    );
+    let (code, _, err) = critical("2.5e-6", "4e-6", "2");
+    assert_eq!(code, Some(2), "{err}");
+    assert!(
+        err.contains("--hi") && err.contains("sticks") && err.contains("2 slides"),
+        "{err}"
+    );
+}
+
+/// `critical --resolutions` runs one bisection per resolution, the later ones from a bracket
+/// of ratio 1.25 around the rung before's estimate, and writes the table as markdown, CSV and
+/// PNG; `--output` without a ladder, or a resolution out of range, is refused naming the flag.
+#[test]
+fn critical_ladder_writes_table_csv_and_png() {
+    let dir = std::env::temp_dir().join(format!("cs_ladder_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (csv, png) = (dir.join("ladder.csv"), dir.join("ladder.png"));
+    let run = |extra: &[&str]| {
+        coldspray()
+            .args(["critical", "--lo", "5e-6", "--hi", "45e-6", "--tol", "0.3"])
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let out = run(&[
+        "--resolutions",
+        "6,8",
+        "--output",
+        csv.to_str().unwrap(),
+        "--png",
+        png.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(
+        err.contains("res 6: d = 5.0000 µm: stuck") && err.contains("res 8: d = "),
+        "{err}"
+    );
+    let md = String::from_utf8_lossy(&out.stdout);
+    let rows: Vec<&str> = md
+        .lines()
+        .filter(|l| l.starts_with("| 6 |") || l.starts_with("| 8 |"))
+        .collect();
+    assert_eq!(rows.len(), 2, "{md}");
+    assert!(
+        rows[0].contains(" % |") && rows[1].contains("| — |"),
+        "{md}"
+    );
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines.len(), 3, "{text}");
+    assert!(lines[0].starts_with("resolution,cfl,particles,stuck_m,rebounded_m,estimate_m"));
+    let cols = |l: &str| {
+        l.split(',')
+            .map(|c| c.parse::<f64>().unwrap())
+            .collect::<Vec<_>>()
+    };
+    let (r6, r8) = (cols(lines[1]), cols(lines[2]));
+    assert_eq!((r6[0], r8[0]), (6.0, 8.0));
+    for r in [&r6, &r8] {
+        // stuck < estimate < rebounded, within the tolerance, and a positive wall time
+        assert!(
+            r[3] < r[5] && r[5] < r[4] && r[4] / r[3] <= 1.3 && r[8] > 0.0,
+            "{r:?}"
+        );
+    }
+    assert_eq!(r8[6], 0.0);
+    assert!((r6[6] - (r6[5] - r8[5]) / r8[5]).abs() < 1e-12);
+    assert!(std::fs::metadata(&png).unwrap().len() > 1000);
+    // the second rung started from 1.25 around the first's estimate (its first two impacts)
+    let out = run(&["--resolutions", "6,8", "--json"]);
+    assert!(out.status.success());
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let est6 = v[0]["critical"]["estimate"].as_f64().unwrap();
+    let d8 = v[1]["critical"]["runs"][0]["diameter"].as_f64().unwrap();
+    assert!(
+        (d8 - est6 / 1.25f64.sqrt()).abs() < 1e-12 * est6,
+        "{d8:e} {est6:e}"
+    );
+    assert!(v[1]["critical"]["runs"][0]["particles"].as_u64().unwrap() > 0);
+    let out = run(&["--output", csv.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--resolutions"));
+    let out = run(&["--resolutions", "6,3"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--resolutions"));
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 /// A damaged copper particle at 1000 m/s (resolution 8): `impact` says the outcome is

@@ -1,0 +1,242 @@
+//! The critical diameter over a ladder of resolutions (`coldspray critical --resolutions
+//! 8,12,16`): one bisection per resolution, what each costs, and how far each rung is from the
+//! finest, as a markdown table, a CSV and a PNG.
+//!
+//! The first rung searches between the caller's `lo` and `hi`; every later rung starts from a
+//! bracket of ratio [`RUNG_RATIO`] around the rung before's estimate, and slides
+//! ([`critical_diameter`]) when the critical diameter has moved out of it, so that a rung costs
+//! two ends and a few bisections rather than a search over the whole range again.
+
+use crate::scene::Scene;
+use crate::sweep::{critical_diameter, write_png_atomic, Critical, CriticalRun};
+use crate::Error;
+use std::path::Path;
+
+/// Bracket ratio (hi / lo) a rung after the first starts from, centred on the rung before's
+/// estimate in log d. With the default three slides a rung finds a critical diameter within
+/// 0.51–1.95 times the one before.
+pub const RUNG_RATIO: f64 = 1.25;
+
+/// One rung of the ladder: its resolution and bisection.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct Rung {
+    /// Particles per projectile diameter (`numerics.resolution`).
+    pub resolution: u32,
+    /// Courant number of the rung's impacts (the scene's, or its preset's).
+    pub cfl: f64,
+    /// The bisection: bracket (m) and every impact.
+    pub critical: Critical,
+}
+
+impl Rung {
+    /// Wall-clock time of all the rung's impacts, s.
+    pub fn wall_time(&self) -> f64 {
+        self.critical.runs.iter().map(|r| r.wall_time).sum()
+    }
+
+    /// Particles of the model at the critical diameter (the same at every diameter: the
+    /// lattice is set in particles per diameter; the largest if a model varies).
+    pub fn particles(&self) -> usize {
+        self.critical
+            .runs
+            .iter()
+            .map(|r| r.particles)
+            .max()
+            .unwrap_or(0)
+    }
+}
+
+/// Critical diameters of `base` at each resolution of `resolutions` (in the order given; the
+/// last is "the finest" the table compares with), each to a bracket ratio of 1 + `rel_tol`
+/// with up to `expand` slides per rung. `progress` gets the resolution and each impact.
+pub fn critical_ladder(
+    base: &Scene,
+    resolutions: &[u32],
+    lo: f64,
+    hi: f64,
+    rel_tol: f64,
+    expand: u32,
+    progress: &mut dyn FnMut(u32, &CriticalRun),
+) -> Result<Vec<Rung>, Error> {
+    if resolutions.is_empty() {
+        return Err(Error::InvalidArgument {
+            name: "--resolutions".into(),
+            reason: "no resolution given".into(),
+        });
+    }
+    let mut rungs: Vec<Rung> = Vec::with_capacity(resolutions.len());
+    for &res in resolutions {
+        let mut s = base.clone();
+        s.set("numerics.resolution", &res.to_string())?;
+        s.validate()?;
+        let (a, b) = match rungs.last() {
+            None => (lo, hi),
+            Some(prev) => {
+                let half = RUNG_RATIO.sqrt();
+                (prev.critical.estimate / half, prev.critical.estimate * half)
+            }
+        };
+        let critical = critical_diameter(&s, a, b, rel_tol, expand, &mut |r| progress(res, r))
+            .map_err(|e| match e {
+                Error::InvalidArgument { name, reason } => Error::InvalidArgument {
+                    name,
+                    reason: format!("at resolution {res}: {reason}"),
+                },
+                e => e,
+            })?;
+        rungs.push(Rung {
+            resolution: res,
+            cfl: s.numerics.cfl,
+            critical,
+        });
+    }
+    Ok(rungs)
+}
+
+/// Each rung's estimate relative to the last (finest) rung's, `(d − d_last) / d_last`.
+pub fn relative_to_finest(rungs: &[Rung]) -> Vec<f64> {
+    let last = rungs.last().map_or(f64::NAN, |r| r.critical.estimate);
+    rungs
+        .iter()
+        .map(|r| (r.critical.estimate - last) / last)
+        .collect()
+}
+
+/// Markdown table of the ladder (diameters in µm, wall time in s).
+pub fn to_markdown(rungs: &[Rung], velocity: f64) -> String {
+    let mut s = format!(
+        "Critical diameter at {velocity} m/s by resolution (bracket: the largest diameter that \
+         stuck, the smallest that rebounded)\n\n\
+         | resolution | CFL | particles | stuck, µm | rebounded, µm | d_c, µm | vs finest | impacts | wall time, s |\n\
+         |---|---|---|---|---|---|---|---|---|\n"
+    );
+    for (i, (r, rel)) in rungs.iter().zip(relative_to_finest(rungs)).enumerate() {
+        let c = &r.critical;
+        // the finest rung is the reference, not a difference
+        let vs = if i + 1 == rungs.len() {
+            "—".to_string()
+        } else {
+            format!("{:+.1} %", 100.0 * rel)
+        };
+        s.push_str(&format!(
+            "| {} | {} | {} | {:.2} | {:.2} | {:.2} | {vs} | {} | {:.1} |\n",
+            r.resolution,
+            r.cfl,
+            r.particles(),
+            c.stuck * 1e6,
+            c.rebounded * 1e6,
+            c.estimate * 1e6,
+            c.runs.len(),
+            r.wall_time()
+        ));
+    }
+    s
+}
+
+/// CSV of the ladder, SI units.
+pub fn to_csv(rungs: &[Rung]) -> String {
+    let mut s = String::from(
+        "resolution,cfl,particles,stuck_m,rebounded_m,estimate_m,relative_to_finest,impacts,wall_time_s\n",
+    );
+    for (r, rel) in rungs.iter().zip(relative_to_finest(rungs)) {
+        let c = &r.critical;
+        s.push_str(&format!(
+            "{},{},{},{:e},{:e},{:e},{:e},{},{:e}\n",
+            r.resolution,
+            r.cfl,
+            r.particles(),
+            c.stuck,
+            c.rebounded,
+            c.estimate,
+            rel,
+            c.runs.len(),
+            r.wall_time()
+        ));
+    }
+    s
+}
+
+/// PNG of the ladder: the critical diameter (µm) against the resolution with its bracket as an
+/// error bar, each rung labelled with its wall time; written atomically. Labels need DejaVu
+/// Sans; without it the plot is unlabelled.
+pub fn write_png(path: &Path, rungs: &[Rung], velocity: f64) -> Result<(), Error> {
+    draw_png(path, rungs, velocity).map_err(|e| Error::Io(format!("{}: {e}", path.display())))
+}
+
+fn draw_png(path: &Path, rungs: &[Rung], velocity: f64) -> Result<(), String> {
+    use plotters::prelude::*;
+    let font = crate::sweep::register_font();
+    let x1 = rungs.iter().map(|r| r.resolution).max().unwrap_or(8) as f64 * 1.1 + 1.0;
+    let y1 = rungs
+        .iter()
+        .map(|r| r.critical.rebounded * 1e6)
+        .fold(0.0, f64::max)
+        * 1.15;
+    write_png_atomic(path, |tmp| {
+        let root = BitMapBackend::new(tmp, (900, 600)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| e.to_string())?;
+        let mut b = ChartBuilder::on(&root);
+        b.margin(20);
+        if font {
+            b.caption(
+                format!("Critical diameter at {velocity} m/s by resolution"),
+                ("sans-serif", 22),
+            )
+            .x_label_area_size(50)
+            .y_label_area_size(70);
+        }
+        let mut chart = b
+            .build_cartesian_2d(0.0..x1, 0.0..y1)
+            .map_err(|e| e.to_string())?;
+        if font {
+            chart
+                .configure_mesh()
+                .x_desc("resolution (particles per diameter)")
+                .y_desc("critical diameter (µm)")
+                .x_label_formatter(&|v| format!("{v:.0}"))
+                .draw()
+                .map_err(|e| e.to_string())?;
+        }
+        let pts: Vec<(f64, f64)> = rungs
+            .iter()
+            .map(|r| (r.resolution as f64, r.critical.estimate * 1e6))
+            .collect();
+        chart
+            .draw_series(std::iter::once(PathElement::new(
+                pts.clone(),
+                BLUE.stroke_width(2),
+            )))
+            .map_err(|e| e.to_string())?;
+        // each bracket as a bar from the largest stuck to the smallest rebounded diameter
+        chart
+            .draw_series(rungs.iter().map(|r| {
+                let x = r.resolution as f64;
+                PathElement::new(
+                    vec![(x, r.critical.stuck * 1e6), (x, r.critical.rebounded * 1e6)],
+                    BLUE.stroke_width(3),
+                )
+            }))
+            .map_err(|e| e.to_string())?;
+        chart
+            .draw_series(pts.iter().map(|&p| Circle::new(p, 4, BLUE.filled())))
+            .map_err(|e| e.to_string())?;
+        if font {
+            chart
+                .draw_series(rungs.iter().map(|r| {
+                    EmptyElement::at((r.resolution as f64, r.critical.estimate * 1e6))
+                        + Text::new(
+                            format!(
+                                "{:.1} µm, {:.0} s",
+                                r.critical.estimate * 1e6,
+                                r.wall_time()
+                            ),
+                            (8, 8),
+                            ("sans-serif", 14).into_font().color(&BLUE),
+                        )
+                }))
+                .map_err(|e| e.to_string())?;
+        }
+        root.present().map_err(|e| e.to_string())?;
+        Ok(())
+    })
+}
