@@ -19,7 +19,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     println!(
         "t_ns  vz_m/s  rows  links  gap_dx  ke_uJ  stress_uJ  plastic_uJ  hg_uJ  zmin_um  zmax_um  j_out_nNs  j_in_nNs"
     );
-    loop {
+    common::run_probe(&mut imp, every, |imp| {
         let sv = imp.solver();
         let np = sv.n_projectile;
         let p = &sv.particles;
@@ -45,18 +45,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             sv.contact.impulse_out * 1e9,
             sv.contact.impulse_in * 1e9
         );
-        if imp.is_finished() {
-            break;
-        }
-        imp.step(every)?;
-    }
+    })?;
     let o = imp.outputs();
-    println!(
-        "outcome {} at {:.1} ns, rebound {:.3} m/s",
-        o.outcome.as_str(),
-        o.time * 1e9,
-        o.rebound_velocity
-    );
     if let Some(links) = imp.solver().adhesion_links() {
         let mut nodes = std::collections::BTreeMap::<u32, usize>::new();
         for l in links.links() {

@@ -19,3 +19,28 @@ pub fn scene_and_interval(mut every: f64) -> Result<(Scene, f64), Box<dyn std::e
     s.validate()?;
     Ok((s, every))
 }
+
+/// Runs `imp` to its outcome, calling `row` at the start and after every `every` seconds of
+/// simulated time, then prints the outcome line (outcome, decision time ns, rebound m/s).
+#[allow(dead_code)] // not every probe uses it
+pub fn run_probe(
+    imp: &mut coldspray::Impact,
+    every: f64,
+    mut row: impl FnMut(&coldspray::Impact),
+) -> Result<(), Box<dyn std::error::Error>> {
+    loop {
+        row(imp);
+        if imp.is_finished() {
+            break;
+        }
+        imp.step(every)?;
+    }
+    let o = imp.outputs();
+    println!(
+        "outcome {} at {:.1} ns, rebound {:.3} m/s",
+        o.outcome.as_str(),
+        o.time * 1e9,
+        o.rebound_velocity
+    );
+    Ok(())
+}
