@@ -6,6 +6,12 @@
 //! bracket of ratio [`RUNG_RATIO`] around the rung before's estimate, and slides
 //! ([`critical_diameter`]) when the critical diameter has moved out of it, so that a rung costs
 //! two ends and a few bisections rather than a search over the whole range again.
+//!
+//! Under the table, [`trend`] says what the three finest rungs show: a Richardson
+//! extrapolation ([`crate::study::richardson`]) with its observed order when they converge
+//! monotonically, or why none is given (their brackets overlap, the differences change sign,
+//! or they do not shrink). The caller gets every rung as it finishes (`on_rung`), so a long
+//! ladder's files can be written rung by rung and an interrupted run loses only its last rung.
 
 use crate::scene::Scene;
 use crate::sweep::{critical_diameter, write_png_atomic, Critical, CriticalRun};
@@ -48,7 +54,9 @@ impl Rung {
 
 /// Critical diameters of `base` at each resolution of `resolutions` (in the order given; the
 /// last is "the finest" the table compares with), each to a bracket ratio of 1 + `rel_tol`
-/// with up to `expand` slides per rung. `progress` gets the resolution and each impact.
+/// with up to `expand` slides per rung. `progress` gets the resolution and each impact,
+/// `on_rung` the rungs so far after each rung.
+#[allow(clippy::too_many_arguments)]
 pub fn critical_ladder(
     base: &Scene,
     resolutions: &[u32],
@@ -57,6 +65,7 @@ pub fn critical_ladder(
     rel_tol: f64,
     expand: u32,
     progress: &mut dyn FnMut(u32, &CriticalRun),
+    on_rung: &mut dyn FnMut(&[Rung]) -> Result<(), Error>,
 ) -> Result<Vec<Rung>, Error> {
     if resolutions.is_empty() {
         return Err(Error::InvalidArgument {
@@ -89,8 +98,101 @@ pub fn critical_ladder(
             cfl: s.numerics.cfl,
             critical,
         });
+        on_rung(&rungs)?;
     }
     Ok(rungs)
+}
+
+/// What the three finest rungs of a ladder say about convergence in the spacing h ∝ 1/res.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Trend {
+    /// Monotone with shrinking differences: Richardson's extrapolation (m) at the observed
+    /// order (in h).
+    Converging { extrapolated: f64, order: f64 },
+    /// The two finest rungs' brackets overlap: their difference is within the bisection
+    /// tolerance, too small to extrapolate from.
+    Unresolved,
+    /// The differences change sign.
+    NotMonotone,
+    /// Monotone, but the differences do not shrink (observed order below 0.1 in h, or above 8).
+    NotShrinking,
+}
+
+/// Trend of the three finest rungs (None with fewer than three, or with resolutions not
+/// increasing down the ladder).
+pub fn trend(rungs: &[Rung]) -> Option<Trend> {
+    let n = rungs.len();
+    if n < 3 {
+        return None;
+    }
+    let r = &rungs[n - 3..];
+    if !(r[0].resolution < r[1].resolution && r[1].resolution < r[2].resolution) {
+        return None;
+    }
+    let (fine, mid) = (&r[2].critical, &r[1].critical);
+    if fine.stuck < mid.rebounded && mid.stuck < fine.rebounded {
+        return Some(Trend::Unresolved);
+    }
+    let h = [0, 1, 2].map(|i| 1.0 / r[i].resolution as f64);
+    let f = [0, 1, 2].map(|i| r[i].critical.estimate);
+    if (f[0] - f[1]) * (f[1] - f[2]) <= 0.0 {
+        return Some(Trend::NotMonotone);
+    }
+    match crate::study::richardson(h, f) {
+        Ok(x) if x.observed => Some(Trend::Converging {
+            extrapolated: x.value,
+            order: x.order,
+        }),
+        _ => Some(Trend::NotShrinking),
+    }
+}
+
+/// One line on the ladder's trend (empty with fewer than three rungs).
+pub fn trend_line(rungs: &[Rung]) -> String {
+    let n = rungs.len();
+    let names = || {
+        rungs[n.saturating_sub(3)..]
+            .iter()
+            .map(|r| r.resolution.to_string())
+            .collect::<Vec<_>>()
+            .join(" / ")
+    };
+    let steps = || {
+        let e: Vec<f64> = rungs[n - 3..]
+            .iter()
+            .map(|r| r.critical.estimate * 1e6)
+            .collect();
+        format!("{:+.2} then {:+.2} µm", e[1] - e[0], e[2] - e[1])
+    };
+    match trend(rungs) {
+        None => String::new(),
+        Some(Trend::Converging {
+            extrapolated,
+            order,
+        }) => format!(
+            "Trend of resolutions {}: converging at order {order:.2} in the spacing; \
+             Richardson extrapolation {:.2} µm (finest rung {:+.1} % from it).\n",
+            names(),
+            extrapolated * 1e6,
+            100.0 * (rungs[n - 1].critical.estimate - extrapolated) / extrapolated
+        ),
+        Some(Trend::Unresolved) => format!(
+            "Trend of resolutions {}: the two finest brackets overlap (their difference is \
+             within the bisection tolerance): no extrapolation.\n",
+            names()
+        ),
+        Some(Trend::NotMonotone) => format!(
+            "Trend of resolutions {}: not monotone ({}): no extrapolation.\n",
+            names(),
+            steps()
+        ),
+        Some(Trend::NotShrinking) => format!(
+            "Trend of resolutions {}: the differences do not shrink ({}): not converging, \
+             no extrapolation.\n",
+            names(),
+            steps()
+        ),
+    }
 }
 
 /// Each rung's estimate relative to the last (finest) rung's, `(d − d_last) / d_last`.
@@ -129,6 +231,11 @@ pub fn to_markdown(rungs: &[Rung], velocity: f64) -> String {
             c.runs.len(),
             r.wall_time()
         ));
+    }
+    let t = trend_line(rungs);
+    if !t.is_empty() {
+        s.push('\n');
+        s.push_str(&t);
     }
     s
 }
@@ -239,4 +346,63 @@ fn draw_png(path: &Path, rungs: &[Rung], velocity: f64) -> Result<(), String> {
         root.present().map_err(|e| e.to_string())?;
         Ok(())
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A rung whose bracket is `d · (1 ± w)` (m).
+    fn rung(resolution: u32, d: f64, w: f64) -> Rung {
+        Rung {
+            resolution,
+            cfl: 0.45,
+            critical: Critical {
+                stuck: d * (1.0 - w),
+                rebounded: d * (1.0 + w),
+                estimate: d,
+                runs: Vec::new(),
+            },
+        }
+    }
+
+    /// d = d∞ + C h² on three rungs is recognised as converging at order 2 and extrapolated to
+    /// d∞ (Richardson is exact for a pure power); growing, sign-changing and within-tolerance
+    /// differences give no extrapolation; fewer than three rungs, or a ladder not refining,
+    /// no trend.
+    #[test]
+    fn trend_of_the_finest_rungs() {
+        let d = |res: u32, p: f64, c: f64| 20e-6 + c * (1.0 / res as f64).powf(p);
+        let ladder: Vec<Rung> = [12, 16, 24].map(|r| rung(r, d(r, 2.0, 2e-3), 1e-3)).into();
+        match trend(&ladder) {
+            Some(Trend::Converging {
+                extrapolated,
+                order,
+            }) => {
+                assert!((order - 2.0).abs() < 1e-6, "{order}");
+                assert!((extrapolated - 20e-6).abs() < 1e-12, "{extrapolated}");
+            }
+            t => panic!("{t:?}"),
+        }
+        assert!(trend_line(&ladder).contains("converging at order 2.00"));
+        assert!(to_markdown(&ladder, 500.0).contains("Richardson extrapolation 20.00 µm"));
+        // the measured ladder's shape (res 20 / 24 / 28: 27.9, 35.3, 47.3 µm): growing steps
+        let grow: Vec<Rung> = [(20, 27.9e-6), (24, 35.3e-6), (28, 47.3e-6)]
+            .map(|(r, x)| rung(r, x, 0.01))
+            .into();
+        assert_eq!(trend(&grow), Some(Trend::NotShrinking));
+        assert!(trend_line(&grow).contains("+7.40 then +12.00 µm"));
+        let zigzag: Vec<Rung> = [(12, 14.7e-6), (16, 29.0e-6), (20, 27.9e-6)]
+            .map(|(r, x)| rung(r, x, 0.01))
+            .into();
+        assert_eq!(trend(&zigzag), Some(Trend::NotMonotone));
+        let close: Vec<Rung> = [(12, 20e-6), (16, 24e-6), (20, 24.3e-6)]
+            .map(|(r, x)| rung(r, x, 0.015))
+            .into();
+        assert_eq!(trend(&close), Some(Trend::Unresolved));
+        assert_eq!(trend(&ladder[1..]), None);
+        assert_eq!(trend_line(&ladder[1..]), "");
+        let coarsening: Vec<Rung> = [24, 16, 12].map(|r| rung(r, d(r, 2.0, 2e-3), 1e-3)).into();
+        assert_eq!(trend(&coarsening), None);
+    }
 }

@@ -271,9 +271,14 @@ fn main() -> ExitCode {
                     &mut |r, run| {
                         eprintln!("  res {r}: {run}");
                     },
+                    // the files after every rung: an interrupted ladder keeps the rungs done
+                    &mut |rungs| {
+                        write_ladder_files(rungs, &s, output.as_deref(), png.as_deref())
+                            .map_err(|e| coldspray::Error::Io(format!("{e:#}")))
+                    },
                 );
                 match r {
-                    Ok(rungs) => write_ladder(&rungs, &s, json, output.as_deref(), png.as_deref()),
+                    Ok(rungs) => print_ladder(&rungs, &s, json),
                     Err(e @ coldspray::Error::InvalidArgument { .. }) => {
                         return usage(Usage(e.to_string()))
                     }
@@ -564,21 +569,38 @@ fn sweep_axes(
         .collect()
 }
 
-/// Prints a critical-diameter ladder (markdown, or JSON with `json`) and writes its CSV and
-/// PNG where asked.
-fn write_ladder(
+/// Prints a critical-diameter ladder: markdown with its trend line, or JSON with `json`.
+fn print_ladder(rungs: &[coldspray::ladder::Rung], scene: &Scene, json: bool) -> Result<()> {
+    if json {
+        println!("{}", serde_json::to_string(rungs)?);
+    } else {
+        print!(
+            "{}",
+            coldspray::ladder::to_markdown(rungs, scene.particle.velocity)
+        );
+    }
+    Ok(())
+}
+
+/// Writes the ladder's CSV and PNG where asked (called after each rung) and reports the rung
+/// just finished on stderr.
+fn write_ladder_files(
     rungs: &[coldspray::ladder::Rung],
     scene: &Scene,
-    json: bool,
     csv: Option<&std::path::Path>,
     png: Option<&std::path::Path>,
 ) -> Result<()> {
     use coldspray::ladder;
-    let v = scene.particle.velocity;
-    if json {
-        println!("{}", serde_json::to_string(rungs)?);
-    } else {
-        print!("{}", ladder::to_markdown(rungs, v));
+    if let Some(r) = rungs.last() {
+        eprintln!(
+            "res {}: d_c = {:.2} µm (stuck {:.2}, rebounded {:.2} µm), {} impacts, {:.1} s",
+            r.resolution,
+            r.critical.estimate * 1e6,
+            r.critical.stuck * 1e6,
+            r.critical.rebounded * 1e6,
+            r.critical.runs.len(),
+            r.wall_time()
+        );
     }
     if let Some(csv) = csv {
         coldspray::vtk::write_atomic(csv, ladder::to_csv(rungs).as_bytes())
@@ -586,7 +608,7 @@ fn write_ladder(
         eprintln!("ladder → {}", csv.display());
     }
     if let Some(png) = png {
-        ladder::write_png(png, rungs, v)?;
+        ladder::write_png(png, rungs, scene.particle.velocity)?;
         eprintln!("plot → {}", png.display());
     }
     Ok(())

@@ -228,49 +228,67 @@ pub fn critical_diameter(
         }
     };
     let ratio = hi / lo;
-    // what an error says about the slides it took
-    let slid = |n: u32, way: &str, end: f64| match n {
-        0 => String::new(),
-        n => format!(
-            " ({n} slide{} {way} = {:.4} µm by the bracket's ratio {ratio:.3})",
-            if n == 1 { "" } else { "s" },
-            end * 1e6
-        ),
-    };
-    let (mut a, mut b) = (lo, hi);
-    // the low end: slide down while it rebounds (each rebounding end is the new high end)
+    // One end: while its impact has not the outcome `want`, the end just run becomes the other
+    // end and this one moves on by `factor` (1/ratio down, ratio up), up to `expand` slides in
+    // all. Returns the end with `want` and the last end seen with the other outcome.
     let mut slides = 0;
-    while outcome_at(a, &mut runs)? != Outcome::Stuck {
-        if slides == expand {
-            return Err(bad(
-                "--lo",
-                format!(
-                    "a {:.4} µm particle rebounds{}: lower --lo or raise --expand",
-                    a * 1e6,
-                    slid(slides, "down from --lo", lo)
-                ),
-            ));
-        }
-        slides += 1;
-        (a, b) = (a / ratio, a);
-    }
-    // the high end, unless a slide down has seen it rebound: slide up while it sticks
-    if slides == 0 {
-        while outcome_at(b, &mut runs)? != Outcome::Rebounded {
+    let mut slide = |start: f64,
+                     want: Outcome,
+                     factor: f64,
+                     (flag, seen, fix, way): (&str, &str, &str, &str),
+                     runs: &mut Vec<CriticalRun>|
+     -> Result<(f64, Option<f64>), Error> {
+        let (mut end, mut other) = (start, None);
+        while outcome_at(end, runs)? != want {
             if slides == expand {
-                return Err(bad(
-                    "--hi",
-                    format!(
-                        "a {:.4} µm particle sticks{}: raise --hi or --expand",
-                        b * 1e6,
-                        slid(slides, "up from --hi", hi)
+                let slid = match slides {
+                    0 => String::new(),
+                    n => format!(
+                        " ({n} slide{} {way} {flag} = {:.4} µm by the bracket's ratio {ratio:.3})",
+                        if n == 1 { "" } else { "s" },
+                        start * 1e6
                     ),
+                };
+                return Err(bad(
+                    flag,
+                    format!("a {:.4} µm particle {seen}{slid}: {fix}", end * 1e6),
                 ));
             }
             slides += 1;
-            (a, b) = (b, b * ratio);
+            (end, other) = (end * factor, Some(end));
         }
-    }
+        Ok((end, other))
+    };
+    // the low end: slide down while it rebounds; unless a slide down has seen one rebound,
+    // the high end: slide up while it sticks
+    let (mut a, rebounded) = slide(
+        lo,
+        Outcome::Stuck,
+        1.0 / ratio,
+        (
+            "--lo",
+            "rebounds",
+            "lower --lo or raise --expand",
+            "down from",
+        ),
+        &mut runs,
+    )?;
+    let mut b = match rebounded {
+        Some(b) => b,
+        None => {
+            let (b, stuck) = slide(
+                hi,
+                Outcome::Rebounded,
+                ratio,
+                ("--hi", "sticks", "raise --hi or --expand", "up from"),
+                &mut runs,
+            )?;
+            if let Some(s) = stuck {
+                a = s;
+            }
+            b
+        }
+    };
     while b / a > 1.0 + rel_tol {
         let m = (a * b).sqrt();
         if !(m > a && m < b) {

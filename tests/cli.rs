@@ -299,7 +299,8 @@ fn critical_slides_a_bracket_that_misses() {
 
 /// `critical --resolutions` runs one bisection per resolution, the later ones from a bracket
 /// of ratio 1.25 around the rung before's estimate, and writes the table as markdown, CSV and
-/// PNG; `--output` without a ladder, or a resolution out of range, is refused naming the flag.
+/// PNG (the files after every rung, so an interrupted ladder keeps the rungs done); `--output`
+/// without a ladder, or a resolution out of range, is refused naming the flag.
 #[test]
 fn critical_ladder_writes_table_csv_and_png() {
     let dir = std::env::temp_dir().join(format!("cs_ladder_{}", std::process::id()));
@@ -324,6 +325,15 @@ fn critical_ladder_writes_table_csv_and_png() {
     assert!(out.status.success(), "{err}");
     assert!(
         err.contains("res 6: d = 5.0000 µm: stuck") && err.contains("res 8: d = "),
+        "{err}"
+    );
+    // the files are written after each rung: the first time before the second rung starts
+    let (first_write, second_rung) = (
+        err.find("ladder → ").unwrap(),
+        err.find("res 8: d = ").unwrap(),
+    );
+    assert!(
+        err.contains("res 6: d_c = ") && first_write < second_rung,
         "{err}"
     );
     let md = String::from_utf8_lossy(&out.stdout);
