@@ -332,11 +332,13 @@ impl Impact {
                 }
             };
             let held = s.time - since;
-            // a projectile in free flight (above) is not called stuck while it flies away
+            // A projectile in free flight (above) is not called stuck while it flies away.
             // Only the links pull a projectile back (the contact only pushes): one that moves
             // away with more kinetic energy than its links can still dissipate, ½ M v_z² >
             // Σ (G_adh·S − dissipated), is leaving, not held, however slowly; it is called stuck
             // only once they can stop it (or it comes back), rebounded once they are gone.
+            // (M is the largest fragment's once fragments form, the sum over all unbroken
+            // links: with damage the test is approximate until the fragmented rule decides.)
             let escaping = || vz > 0.0 && linked && 0.5 * mass * vz * vz > s.link_capacity();
             if held >= self.hold_time && !free_flight && !escaping() {
                 // a projectile that creeps away (the links letting go one by one) is not held,

@@ -10,7 +10,8 @@
 //! Under the table, [`trend`] says what the three finest rungs show: a Richardson
 //! extrapolation ([`crate::study::richardson`]) with its observed order when they converge
 //! monotonically, or why none is given (their brackets overlap, the differences change sign,
-//! or they do not shrink). The caller gets every rung as it finishes (`on_rung`), so a long
+//! they do not shrink, they shrink so fast the finest rung has settled, or the extrapolation
+//! is not a positive diameter). Resolutions must increase down the ladder. The caller gets every rung as it finishes (`on_rung`), so a long
 //! ladder's files can be written rung by rung and an interrupted run loses only its last rung.
 
 use crate::scene::Scene;
@@ -20,7 +21,7 @@ use std::path::Path;
 
 /// Bracket ratio (hi / lo) a rung after the first starts from, centred on the rung before's
 /// estimate in log d. With the default three slides a rung finds a critical diameter within
-/// 0.51–1.95 times the one before.
+/// 0.46–2.18 times the one before (1.25^±3.5: the start ends are 1.25^±½ from it).
 pub const RUNG_RATIO: f64 = 1.25;
 
 /// One rung of the ladder: its resolution and bisection.
@@ -40,8 +41,9 @@ impl Rung {
         self.critical.runs.iter().map(|r| r.wall_time).sum()
     }
 
-    /// Particles of the model at the critical diameter (the same at every diameter: the
-    /// lattice is set in particles per diameter; the largest if a model varies).
+    /// Particles of the model: the largest over the rung's impacts (the same at every
+    /// diameter when the substrate is sized in diameters, as by default; with a substrate
+    /// sized in metres the largest diameter's).
     pub fn particles(&self) -> usize {
         self.critical
             .runs
@@ -73,6 +75,17 @@ pub fn critical_ladder(
             reason: "no resolution given".into(),
         });
     }
+    // the last rung is the one the others are compared with, and the trend reads the three
+    // finest: a ladder refines from rung to rung
+    if let Some(w) = resolutions.windows(2).find(|w| w[1] <= w[0]) {
+        return Err(Error::InvalidArgument {
+            name: "--resolutions".into(),
+            reason: format!(
+                "must increase from coarse to fine (the last rung is the reference), got {} after {}",
+                w[1], w[0]
+            ),
+        });
+    }
     let mut rungs: Vec<Rung> = Vec::with_capacity(resolutions.len());
     for &res in resolutions {
         let mut s = base.clone();
@@ -85,11 +98,22 @@ pub fn critical_ladder(
                 (prev.critical.estimate / half, prev.critical.estimate * half)
             }
         };
+        // a later rung's ends are not the caller's --lo/--hi: say where they came from
+        let origin = match rungs.last() {
+            None => String::new(),
+            Some(prev) => format!(
+                " (this rung's ends {:.4}–{:.4} µm are a bracket of ratio {RUNG_RATIO} around \
+                 resolution {}'s estimate, not --lo/--hi: raise --expand)",
+                a * 1e6,
+                b * 1e6,
+                prev.resolution
+            ),
+        };
         let critical = critical_diameter(&s, a, b, rel_tol, expand, &mut |r| progress(res, r))
             .map_err(|e| match e {
                 Error::InvalidArgument { name, reason } => Error::InvalidArgument {
                     name,
-                    reason: format!("at resolution {res}: {reason}"),
+                    reason: format!("at resolution {res}: {reason}{origin}"),
                 },
                 e => e,
             })?;
@@ -114,8 +138,15 @@ pub enum Trend {
     Unresolved,
     /// The differences change sign.
     NotMonotone,
-    /// Monotone, but the differences do not shrink (observed order below 0.1 in h, or above 8).
+    /// Monotone, but the differences do not shrink with the spacing (observed order below 0.1
+    /// in h, or growing).
     NotShrinking,
+    /// Monotone with differences shrinking faster than order 8 in h: the finest rung is the
+    /// converged value to within its last difference (no extrapolation needed).
+    Settled,
+    /// Monotone and shrinking, but the extrapolation is not a positive diameter (the rungs
+    /// are too far from the asymptotic range): none given.
+    NotAsymptotic,
 }
 
 /// Trend of the three finest rungs (None with fewer than three, or with resolutions not
@@ -139,11 +170,20 @@ pub fn trend(rungs: &[Rung]) -> Option<Trend> {
         return Some(Trend::NotMonotone);
     }
     match crate::study::richardson(h, f) {
-        Ok(x) if x.observed => Some(Trend::Converging {
+        Ok(x) if x.observed && x.value > 0.0 => Some(Trend::Converging {
             extrapolated: x.value,
             order: x.order,
         }),
-        _ => Some(Trend::NotShrinking),
+        Ok(x) if x.observed => Some(Trend::NotAsymptotic),
+        // no observed order in (0.1, 8): which end of that range the differences fall past
+        _ => {
+            let g8 = (h[0].powi(8) - h[1].powi(8)) / (h[1].powi(8) - h[2].powi(8));
+            if (f[0] - f[1]) / (f[1] - f[2]) > g8 {
+                Some(Trend::Settled)
+            } else {
+                Some(Trend::NotShrinking)
+            }
+        }
     }
 }
 
@@ -189,6 +229,18 @@ pub fn trend_line(rungs: &[Rung]) -> String {
         Some(Trend::NotShrinking) => format!(
             "Trend of resolutions {}: the differences do not shrink ({}): not converging, \
              no extrapolation.\n",
+            names(),
+            steps()
+        ),
+        Some(Trend::Settled) => format!(
+            "Trend of resolutions {}: the differences shrink faster than order 8 ({}): \
+             settled at the finest rung.\n",
+            names(),
+            steps()
+        ),
+        Some(Trend::NotAsymptotic) => format!(
+            "Trend of resolutions {}: shrinking ({}), but the extrapolation is not a positive \
+             diameter: not yet in the asymptotic range, no extrapolation.\n",
             names(),
             steps()
         ),
@@ -404,5 +456,33 @@ mod tests {
         assert_eq!(trend_line(&ladder[1..]), "");
         let coarsening: Vec<Rung> = [24, 16, 12].map(|r| rung(r, d(r, 2.0, 2e-3), 1e-3)).into();
         assert_eq!(trend(&coarsening), None);
+        // a fast settle (−5 then −0.4 µm at 12 / 16 / 24: beyond order 8) is not "not
+        // shrinking", and an extrapolation below zero is not given
+        let settle: Vec<Rung> = [(12, 30e-6), (16, 25e-6), (24, 24.6e-6)]
+            .map(|(r, x)| rung(r, x, 0.005))
+            .into();
+        assert_eq!(trend(&settle), Some(Trend::Settled));
+        assert!(trend_line(&settle).contains("settled at the finest rung"));
+        // a ladder that does not refine is refused before any impact runs
+        let e = critical_ladder(
+            &Scene::default_scene(),
+            &[16, 8],
+            5e-6,
+            40e-6,
+            0.1,
+            3,
+            &mut |_, _| panic!("no impact runs"),
+            &mut |_| Ok(()),
+        )
+        .unwrap_err();
+        assert!(
+            matches!(&e, Error::InvalidArgument { name, reason }
+                if name == "--resolutions" && reason.contains("8 after 16")),
+            "{e}"
+        );
+        let plunge: Vec<Rung> = [(12, 30e-6), (16, 20e-6), (24, 10.5e-6)]
+            .map(|(r, x)| rung(r, x, 0.005))
+            .into();
+        assert_eq!(trend(&plunge), Some(Trend::NotAsymptotic));
     }
 }

@@ -198,7 +198,8 @@ fn a_projectile_in_free_flight_is_not_stuck() {
         let free = sv.time > sv.contact.first.unwrap_or(f64::INFINITY)
             && sv.alive_links() == 0
             && sv.contact.active == 0
-            && sv.last_contact_force == 0.0;
+            && sv.last_contact_force == 0.0
+            && imp.com_velocity_z() > 0.0;
         if !free {
             free_since = None;
         } else if free_since.is_none() {
@@ -224,11 +225,20 @@ fn a_projectile_in_free_flight_is_not_stuck() {
         "free-flight velocity {v_free} m/s at {t_free:e} s, rebound {} m/s",
         o.rebound_velocity
     );
-    // still within 0.1 dx of the substrate, it is called rebounded once it has flown free for
-    // the hold time (6 transits d/c_L), not left to run on to the end time
-    let hold = s.numerics.stuck_hold * s.particle.diameter / imp.solver().bodies[0].wave_speed;
+    // still within 0.1 dx of the substrate (so the free-flight rule decided, not the rule for
+    // a projectile clear of it), it is called rebounded once it has flown free for the hold
+    // time (6 transits d/c_L), not earlier and not left to run on to the end time; t_free is
+    // sampled every 0.1 ns, so the flight began up to that much before it
+    let sv = imp.solver();
     assert!(
-        o.time <= t_free + hold + 2.0 * imp.solver().dt,
+        sv.min_gap() < 0.1 * sv.particles.spacing,
+        "gap {:e} m at the decision, 0.1 dx = {:e} m",
+        sv.min_gap(),
+        0.1 * sv.particles.spacing
+    );
+    let hold = s.numerics.stuck_hold * s.particle.diameter / sv.bodies[0].wave_speed;
+    assert!(
+        o.time >= t_free - 1e-10 + hold - 2.0 * sv.dt && o.time <= t_free + hold + 2.0 * sv.dt,
         "free from {t_free:e} s, decided at {:e} s (hold {hold:e} s)",
         o.time
     );
