@@ -316,7 +316,8 @@ pub fn to_csv(rungs: &[Rung]) -> String {
 }
 
 /// PNG of the ladder: the critical diameter (µm) against the resolution with its bracket as an
-/// error bar, each rung labelled with its wall time; written atomically. Labels need DejaVu
+/// error bar, each rung labelled with its wall time, and the trend line ([`trend_line`]) at
+/// the top; written atomically. Labels need DejaVu
 /// Sans; without it the plot is unlabelled.
 pub fn write_png(path: &Path, rungs: &[Rung], velocity: f64) -> Result<(), Error> {
     draw_png(path, rungs, velocity).map_err(|e| Error::Io(format!("{}: {e}", path.display())))
@@ -330,7 +331,7 @@ fn draw_png(path: &Path, rungs: &[Rung], velocity: f64) -> Result<(), String> {
         .iter()
         .map(|r| r.critical.rebounded * 1e6)
         .fold(0.0, f64::max)
-        * 1.15;
+        * 1.25; // headroom for the labels above the points and the trend line
     write_png_atomic(path, |tmp| {
         let root = BitMapBackend::new(tmp, (900, 600)).into_drawing_area();
         root.fill(&WHITE).map_err(|e| e.to_string())?;
@@ -389,11 +390,24 @@ fn draw_png(path: &Path, rungs: &[Rung], velocity: f64) -> Result<(), String> {
                                 r.critical.estimate * 1e6,
                                 r.wall_time()
                             ),
-                            (8, 8),
+                            // above the point: the ladder's line leaves it to the right
+                            (-40, -24),
                             ("sans-serif", 14).into_font().color(&BLUE),
                         )
                 }))
                 .map_err(|e| e.to_string())?;
+            // the trend line, split after its "Trend of resolutions …:" head, top left
+            let trend = trend_line(rungs);
+            if let Some((head, verdict)) = trend.trim_end().split_once(": ") {
+                for (k, text) in [format!("{head}:"), verdict.to_string()].iter().enumerate() {
+                    root.draw(&Text::new(
+                        text.clone(),
+                        (110, 60 + 18 * k as i32),
+                        ("sans-serif", 14).into_font().color(&BLACK),
+                    ))
+                    .map_err(|e| e.to_string())?;
+                }
+            }
         }
         root.present().map_err(|e| e.to_string())?;
         Ok(())
