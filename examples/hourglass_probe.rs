@@ -11,7 +11,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let (s, every) = common::scene_and_interval(4e-9)?; // s
     let mut imp = Impact::new(&s)?;
     println!("t_ns  vz  ledger_hg_nJ  spring_nJ | P_surf P_int S_surf S_int | eps<0.1 0.1-0.5 >0.5 | elastic_nJ");
-    loop {
+    common::run_probe(&mut imp, every, |imp| {
         let sv = imp.solver();
         let np = sv.n_projectile;
         let p = &sv.particles;
@@ -70,16 +70,5 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             by_eps[2] * 1e9,
             (l.stress_energy - l.plastic_work) * 1e9
         );
-        if imp.is_finished() {
-            break;
-        }
-        imp.step(every)?;
-    }
-    let o = imp.outputs();
-    println!(
-        "outcome {} rebound {:.3} m/s",
-        o.outcome.as_str(),
-        o.rebound_velocity
-    );
-    Ok(())
+    })
 }

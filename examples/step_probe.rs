@@ -18,7 +18,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     println!(
         "t_ns  steps  dt/dt0  updates | body  lambda  J  eps_p  z_um  r_um | n(l<0.5) n(l<0.7)"
     );
-    loop {
+    common::run_probe(&mut imp, every, |imp| {
         let sv = imp.solver();
         let p = &sv.particles;
         let mut best = (f64::INFINITY, 0usize, 1.0);
@@ -56,18 +56,5 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             n5,
             n7
         );
-        if imp.is_finished() {
-            break;
-        }
-        imp.step(every)?;
-    }
-    let o = imp.outputs();
-    println!(
-        "outcome {} at {:.1} ns, {} steps, rebound {:.3} m/s",
-        o.outcome.as_str(),
-        o.time * 1e9,
-        o.steps,
-        o.rebound_velocity
-    );
-    Ok(())
+    })
 }

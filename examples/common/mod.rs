@@ -21,7 +21,8 @@ pub fn scene_and_interval(mut every: f64) -> Result<(Scene, f64), Box<dyn std::e
 }
 
 /// Runs `imp` to its outcome, calling `row` at the start and after every `every` seconds of
-/// simulated time, then prints the outcome line (outcome, decision time ns, rebound m/s).
+/// simulated time, then prints the outcome line (outcome, decision time ns, steps, rebound
+/// m/s).
 #[allow(dead_code)] // not every probe uses it
 pub fn run_probe(
     imp: &mut coldspray::Impact,
@@ -37,9 +38,10 @@ pub fn run_probe(
     }
     let o = imp.outputs();
     println!(
-        "outcome {} at {:.1} ns, rebound {:.3} m/s",
+        "outcome {} at {:.1} ns, {} steps, rebound {:.3} m/s",
         o.outcome.as_str(),
         o.time * 1e9,
+        o.steps,
         o.rebound_velocity
     );
     Ok(())
