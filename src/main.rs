@@ -252,65 +252,48 @@ fn main() -> ExitCode {
             hi,
             tol,
             expand,
-            resolutions: Some(ladder),
+            resolutions,
             output,
             png,
             json,
-        } => match (
-            load_scene(&scene),
-            coldspray::study::parse_resolutions(&ladder),
-        ) {
-            (Ok(s), Ok(res)) => {
-                let r = coldspray::ladder::critical_ladder(
-                    &s,
-                    &res,
-                    lo,
-                    hi,
-                    tol,
-                    expand,
-                    &mut |r, run| {
-                        eprintln!("  res {r}: {run}");
-                    },
-                    // the files after every rung: an interrupted ladder keeps the rungs done
-                    &mut |rungs| {
-                        write_ladder_files(rungs, &s, output.as_deref(), png.as_deref())
-                            .map_err(|e| coldspray::Error::Io(format!("{e:#}")))
-                    },
-                );
-                match r {
-                    Ok(rungs) => print_ladder(&rungs, &s, json),
-                    Err(e @ coldspray::Error::InvalidArgument { .. }) => {
-                        return usage(Usage(e.to_string()))
-                    }
-                    Err(e) => Err(e.into()),
-                }
+        } => match (resolutions, load_scene(&scene)) {
+            (None, _) if output.is_some() || png.is_some() => {
+                return usage(Usage(
+                    "--output and --png go with --resolutions (a ladder); one bisection prints \
+                     its bracket"
+                        .into(),
+                ));
             }
-            (Err(u), _) => return usage(u),
-            (_, Err(e)) => return usage(Usage(e.to_string())),
-        },
-        Command::Critical {
-            resolutions: None,
-            output,
-            png,
-            ..
-        } if output.is_some() || png.is_some() => {
-            return usage(Usage(
-                "--output and --png go with --resolutions (a ladder); one bisection prints its \
-                 bracket"
-                    .into(),
-            ));
-        }
-        Command::Critical {
-            scene,
-            lo,
-            hi,
-            tol,
-            expand,
-            resolutions: None,
-            json,
-            ..
-        } => match load_scene(&scene) {
-            Ok(s) => {
+            (_, Err(u)) => return usage(u),
+            (Some(ladder), Ok(s)) => match coldspray::study::parse_resolutions(&ladder) {
+                Err(e) => return usage(Usage(e.to_string())),
+                Ok(res) => {
+                    let r = coldspray::ladder::critical_ladder(
+                        &s,
+                        &res,
+                        lo,
+                        hi,
+                        tol,
+                        expand,
+                        &mut |r, run| {
+                            eprintln!("  res {r}: {run}");
+                        },
+                        // the files after every rung: an interrupted ladder keeps the rungs done
+                        &mut |rungs| {
+                            write_ladder_files(rungs, &s, output.as_deref(), png.as_deref())
+                                .map_err(|e| coldspray::Error::Io(format!("{e:#}")))
+                        },
+                    );
+                    match r {
+                        Ok(rungs) => print_ladder(&rungs, &s, json),
+                        Err(e @ coldspray::Error::InvalidArgument { .. }) => {
+                            return usage(Usage(e.to_string()))
+                        }
+                        Err(e) => Err(e.into()),
+                    }
+                }
+            },
+            (None, Ok(s)) => {
                 let r = coldspray::sweep::critical_diameter(&s, lo, hi, tol, expand, &mut |run| {
                     eprintln!("  {run}");
                 });
@@ -336,7 +319,6 @@ fn main() -> ExitCode {
                     Err(e) => Err(e.into()),
                 }
             }
-            Err(u) => return usage(u),
         },
         Command::Sweep {
             scene,
