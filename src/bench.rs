@@ -576,10 +576,8 @@ pub fn bench(opts: &BenchOptions) -> Result<BenchReport, Error> {
         None => None,
     };
     let resolutions: Vec<u32> = match &opts.scaling {
-        Some(t) => parse_counts("--scaling", t)?
-            .into_iter()
-            .map(|r| r as u32)
-            .collect(),
+        // (checked before anything is timed)
+        Some(t) => crate::study::parse_resolutions_of("--scaling", t)?,
         None => vec![],
     };
     let (runs, machine_speedup): (Vec<StepBench>, Vec<f64>) = match &counts {

@@ -138,8 +138,8 @@ pub enum Trend {
     Unresolved,
     /// The differences change sign.
     NotMonotone,
-    /// Monotone, but the differences do not shrink with the spacing (observed order below 0.1
-    /// in h, or growing).
+    /// Monotone, but the differences do not shrink with the spacing, or shrink slower than
+    /// order 0.1 in h (the trend line says which).
     NotShrinking,
     /// Monotone with differences shrinking faster than order 8 in h: the finest rung is the
     /// converged value to within its last difference (no extrapolation needed).
@@ -169,21 +169,17 @@ pub fn trend(rungs: &[Rung]) -> Option<Trend> {
     if (f[0] - f[1]) * (f[1] - f[2]) <= 0.0 {
         return Some(Trend::NotMonotone);
     }
+    use crate::study::Fallback;
     match crate::study::richardson(h, f) {
-        Ok(x) if x.observed && x.value > 0.0 => Some(Trend::Converging {
+        Ok(x) if x.observed() && x.value > 0.0 => Some(Trend::Converging {
             extrapolated: x.value,
             order: x.order,
         }),
-        Ok(x) if x.observed => Some(Trend::NotAsymptotic),
-        // no observed order in (0.1, 8): which end of that range the differences fall past
-        _ => {
-            let g8 = (h[0].powi(8) - h[1].powi(8)) / (h[1].powi(8) - h[2].powi(8));
-            if (f[0] - f[1]) / (f[1] - f[2]) > g8 {
-                Some(Trend::Settled)
-            } else {
-                Some(Trend::NotShrinking)
-            }
-        }
+        Ok(x) if x.observed() => Some(Trend::NotAsymptotic),
+        Ok(x) if x.fallback == Some(Fallback::Settled) => Some(Trend::Settled),
+        Ok(x) if x.fallback == Some(Fallback::NotShrinking) => Some(Trend::NotShrinking),
+        // (monotone: checked above; the spacings and values are finite and decreasing)
+        _ => Some(Trend::NotMonotone),
     }
 }
 
@@ -226,12 +222,19 @@ pub fn trend_line(rungs: &[Rung]) -> String {
             names(),
             steps()
         ),
-        Some(Trend::NotShrinking) => format!(
-            "Trend of resolutions {}: the differences do not shrink ({}): not converging, \
-             no extrapolation.\n",
-            names(),
-            steps()
-        ),
+        Some(Trend::NotShrinking) => {
+            let e: Vec<f64> = rungs[n - 3..].iter().map(|r| r.critical.estimate).collect();
+            let how = if (e[2] - e[1]).abs() >= (e[1] - e[0]).abs() {
+                "the differences do not shrink"
+            } else {
+                "the differences shrink slower than order 0.1 in the spacing"
+            };
+            format!(
+                "Trend of resolutions {}: {how} ({}): not converging, no extrapolation.\n",
+                names(),
+                steps()
+            )
+        }
         Some(Trend::Settled) => format!(
             "Trend of resolutions {}: the differences shrink faster than order 8 ({}): \
              settled at the finest rung.\n",
@@ -458,6 +461,18 @@ mod tests {
             .into();
         assert_eq!(trend(&grow), Some(Trend::NotShrinking));
         assert!(trend_line(&grow).contains("+7.40 then +12.00 µm"));
+        assert!(trend_line(&grow).contains("the differences do not shrink"));
+        // shrinking, but slower than order 0.1 (+5 then +4 µm at 8 / 12 / 16, where order 0.1
+        // would shrink them by 1.46×): said so, not "do not shrink"
+        let slow: Vec<Rung> = [(8, 20e-6), (12, 25e-6), (16, 29e-6)]
+            .map(|(r, x)| rung(r, x, 0.01))
+            .into();
+        assert_eq!(trend(&slow), Some(Trend::NotShrinking));
+        assert!(
+            trend_line(&slow).contains("shrink slower than order 0.1"),
+            "{}",
+            trend_line(&slow)
+        );
         let zigzag: Vec<Rung> = [(12, 14.7e-6), (16, 29.0e-6), (20, 27.9e-6)]
             .map(|(r, x)| rung(r, x, 0.01))
             .into();

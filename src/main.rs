@@ -385,8 +385,13 @@ fn main() -> ExitCode {
     match r {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            if let Some(Error::InvalidScene { .. } | Error::Parse(_) | Error::TooLarge(_)) =
-                e.downcast_ref::<Error>()
+            // a bad scene or argument of any command: exit code 2, as `critical`'s
+            if let Some(
+                Error::InvalidScene { .. }
+                | Error::InvalidArgument { .. }
+                | Error::Parse(_)
+                | Error::TooLarge(_),
+            ) = e.downcast_ref::<Error>()
             {
                 return usage(Usage(e.to_string()));
             }

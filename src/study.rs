@@ -25,8 +25,10 @@
 //! Richardson extrapolation ([`richardson`]): from the three finest runs h1 > h2 > h3
 //! (h = 1/resolution) with values f1, f2, f3, the observed order p solves
 //! (f1 − f2)/(f2 − f3) = (h1^p − h2^p)/(h2^p − h3^p); then f∞ = f3 + (f3 − f2)/((h2/h3)^p − 1).
-//! When the sequence is not monotone (the differences change sign) or p falls outside
-//! [0.1, 8], order 1 is used instead (flagged `observed = false`).
+//! When the sequence is not monotone (the differences change sign) or the differences shrink
+//! slower than order 0.1 (or grow), order 1 is used instead; when they shrink faster than order
+//! 8 the sequence has settled and the finest value is the reference. Both are flagged with the
+//! reason ([`Fallback`]).
 //!
 //! Flattening ratio: the final largest lateral extent of the projectile (twice the largest
 //! distance of a projectile particle from the impact axis through the centre of mass, plus one
@@ -158,10 +160,12 @@ impl Plan {
     }
 }
 
-/// 0.5× and 1.5× the base Courant number, capped at 1.
+/// 0.5× and 1.5× the base Courant number, capped at 1, rounded to 12 significant digits (1.5 ×
+/// 0.3 is 0.44999999999999996 in binary: the files say 0.45).
 fn extra_cfls(cfl: f64) -> Vec<f64> {
-    let mut v = vec![0.5 * cfl];
-    let hi = (1.5 * cfl).min(1.0);
+    let round = |x: f64| format!("{x:.11e}").parse::<f64>().unwrap_or(x);
+    let mut v = vec![round(0.5 * cfl)];
+    let hi = round((1.5 * cfl).min(1.0));
     if hi > cfl * (1.0 + 1e-9) {
         v.push(hi);
     }
@@ -228,12 +232,52 @@ pub struct Run {
 /// Result of a Richardson extrapolation.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Richardson {
-    /// Extrapolated value at h → 0.
+    /// Extrapolated value at h → 0 (the finest value when the sequence has settled).
     pub value: f64,
-    /// Order used.
+    /// Order used (in h): the observed one, 1 for the order-1 fallbacks, infinite for three
+    /// equal values or a settled sequence.
     pub order: f64,
-    /// True if `order` is the observed order; false if the fallback order 1 was used.
-    pub observed: bool,
+    /// Why the observed order was not used (None: it was).
+    pub fallback: Option<Fallback>,
+}
+
+impl Richardson {
+    /// True when `order` is the observed order (no fallback).
+    pub fn observed(&self) -> bool {
+        self.fallback.is_none()
+    }
+
+    /// What the order says, for a table's reference line.
+    pub fn describe(&self) -> String {
+        match self.fallback {
+            None if self.order.is_infinite() => {
+                "the three values are equal: converged to the digits run".into()
+            }
+            None => format!("observed order p = {:.2}", self.order),
+            Some(Fallback::NotMonotone) => "not monotone: order 1 assumed, unreliable".into(),
+            Some(Fallback::NotShrinking) => {
+                "the differences shrink slower than order 0.1 or grow: order 1 assumed, unreliable"
+                    .into()
+            }
+            Some(Fallback::Settled) => {
+                "the differences shrink faster than order 8: settled, the finest run is the reference"
+                    .into()
+            }
+        }
+    }
+}
+
+/// Why a Richardson extrapolation did not use the observed order.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Fallback {
+    /// The differences change sign (or the finest one is zero): order 1 assumed.
+    NotMonotone,
+    /// Monotone, but the differences shrink slower than order 0.1 in h, or grow: order 1
+    /// assumed.
+    NotShrinking,
+    /// Monotone with the differences shrinking faster than order 8 in h: the finest value is
+    /// the reference (no extrapolation).
+    Settled,
 }
 
 /// Richardson extrapolation from three runs, coarse to fine: spacings `h` (h1 > h2 > h3 > 0,
@@ -255,23 +299,32 @@ pub fn richardson(h: [f64; 3], f: [f64; 3]) -> Result<Richardson, Error> {
         return Ok(Richardson {
             value: f[2],
             order: f64::INFINITY,
-            observed: true,
+            fallback: None,
         });
     }
-    let fallback = Ok(Richardson {
-        value: extrapolate(1.0),
-        order: 1.0,
-        observed: false,
-    });
+    let order_one = |why| {
+        Ok(Richardson {
+            value: extrapolate(1.0),
+            order: 1.0,
+            fallback: Some(why),
+        })
+    };
     if d23 == 0.0 || d12 * d23 <= 0.0 {
-        return fallback;
+        return order_one(Fallback::NotMonotone);
     }
     let ratio = d12 / d23;
     // g(p) = (h1^p − h2^p)/(h2^p − h3^p) increases with p: bisection in ln p-free form.
     let g = |p: f64| (h[0].powf(p) - h[1].powf(p)) / (h[1].powf(p) - h[2].powf(p));
     let (mut lo, mut hi) = (0.1_f64, 8.0_f64);
-    if !(g(lo) <= ratio && ratio <= g(hi)) {
-        return fallback;
+    if ratio > g(hi) {
+        return Ok(Richardson {
+            value: f[2],
+            order: f64::INFINITY,
+            fallback: Some(Fallback::Settled),
+        });
+    }
+    if !(g(lo) <= ratio) {
+        return order_one(Fallback::NotShrinking);
     }
     for _ in 0..200 {
         let mid = 0.5 * (lo + hi);
@@ -288,7 +341,7 @@ pub fn richardson(h: [f64; 3], f: [f64; 3]) -> Result<Richardson, Error> {
     Ok(Richardson {
         value: extrapolate(p),
         order: p,
-        observed: true,
+        fallback: None,
     })
 }
 
@@ -679,13 +732,12 @@ impl CaseStudy {
                             method_name(*m),
                             r.value,
                             res.join(", "),
-                            if r.observed && r.order.is_infinite() {
-                                "the three values are equal: converged to the digits run".into()
-                            } else if r.observed {
-                                format!("observed order p = {:.2}", r.order)
-                            } else {
-                                "not monotone: order 1 assumed, unreliable".into()
-                            }
+                            r.describe()
+                        )),
+                        None if self.plan.resolutions.len() < 3 => s.push_str(&format!(
+                            "Reference ({}): none (a Richardson extrapolation needs three resolutions; the study ran {}).\n",
+                            method_name(*m),
+                            self.plan.resolutions.len()
                         )),
                         None => s.push_str(&format!(
                             "Reference ({}): none (the three finest runs did not all rebound; rebounded at resolutions {}).\n",
@@ -967,6 +1019,11 @@ pub fn load_scene(
 
 /// Parses a ladder `8,12,16` (particles per diameter, 4..=200) for `--resolutions`.
 pub fn parse_resolutions(text: &str) -> Result<Vec<u32>, Error> {
+    parse_resolutions_of("--resolutions", text)
+}
+
+/// [`parse_resolutions`] for the flag `flag` (the name its errors give).
+pub fn parse_resolutions_of(flag: &str, text: &str) -> Result<Vec<u32>, Error> {
     text.split(',')
         .map(|t| {
             t.trim()
@@ -974,8 +1031,11 @@ pub fn parse_resolutions(text: &str) -> Result<Vec<u32>, Error> {
                 .ok()
                 .filter(|r| (4..=200).contains(r))
                 .ok_or_else(|| Error::InvalidArgument {
-                    name: "--resolutions".into(),
-                    reason: format!("`{}` is not a resolution in 4..=200", t.trim()),
+                    name: flag.into(),
+                    reason: format!(
+                        "`{}` is not a resolution in 4..=200 (particles per diameter)",
+                        t.trim()
+                    ),
                 })
         })
         .collect()
@@ -1095,7 +1155,7 @@ mod tests {
         let h = [1.0 / 8.0, 1.0 / 12.0, 1.0 / 16.0];
         let f = h.map(|h| 1.0 + h * h);
         let r = richardson(h, f).unwrap();
-        assert!(r.observed);
+        assert!(r.observed());
         assert!((r.order - 2.0).abs() < 1e-9, "p = {}", r.order);
         assert!((r.value - 1.0).abs() < 1e-9, "f∞ = {}", r.value);
         // order 1 with uniform ratio 2
@@ -1105,14 +1165,27 @@ mod tests {
         assert!((r.order - 1.0).abs() < 1e-9 && (r.value - 3.0).abs() < 1e-9);
     }
 
-    /// A non-monotone sequence falls back to order 1 and says so; bad spacings are errors.
+    /// A non-monotone sequence and one whose differences do not shrink fall back to order 1
+    /// and say why; one that settled faster than order 8 (the study's multiplier default
+    /// case, 24.65 / 16.741 / 16.725 m/s at 12 / 16 / 24) takes its finest value; bad spacings
+    /// are errors.
     #[test]
     fn richardson_fallback_and_errors() {
         let r = richardson([0.3, 0.2, 0.1], [1.0, 2.0, 1.5]).unwrap();
-        assert!(!r.observed);
+        assert_eq!(r.fallback, Some(Fallback::NotMonotone));
         assert_eq!(r.order, 1.0);
         // f∞ = f3 + (f3 − f2)/((h2/h3) − 1) = 1.5 − 0.5
         assert!((r.value - 1.0).abs() < 1e-12);
+        // growing differences (+1 then +2)
+        let r = richardson([0.3, 0.2, 0.1], [1.0, 2.0, 4.0]).unwrap();
+        assert_eq!(r.fallback, Some(Fallback::NotShrinking));
+        assert!((r.value - 6.0).abs() < 1e-12);
+        assert!(r.describe().contains("slower than order 0.1"));
+        let h = [1.0 / 12.0, 1.0 / 16.0, 1.0 / 24.0];
+        let r = richardson(h, [24.65, 16.741, 16.725]).unwrap();
+        assert_eq!(r.fallback, Some(Fallback::Settled));
+        assert_eq!(r.value, 16.725);
+        assert!(r.describe().contains("settled"));
         assert!(richardson([0.1, 0.2, 0.3], [1.0, 2.0, 3.0]).is_err());
         assert!(richardson([0.3, 0.2, 0.1], [1.0, f64::NAN, 3.0]).is_err());
     }
@@ -1135,7 +1208,8 @@ mod tests {
         assert_eq!(p.resolutions, vec![5, 6, 8]);
         assert_eq!(p.cfl_rungs, vec![6]);
         assert_eq!(p.points().len(), 5);
-        assert!((p.extra_cfls[0] - 0.15).abs() < 1e-12 && (p.extra_cfls[1] - 0.45).abs() < 1e-12);
+        // (the files say 0.45, not 1.5 × 0.3 = 0.44999999999999996)
+        assert_eq!(p.extra_cfls, vec![0.15, 0.45]);
         let p = Plan::with_resolutions(vec![16, 8, 8, 12], true, 0.3);
         assert_eq!(p.resolutions, vec![8, 12, 16]);
         assert_eq!(p.cfl_rungs, vec![12]);

@@ -94,6 +94,35 @@ fn bad_scene_exits_2_naming_the_field() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("colour"));
 }
 
+/// A bad argument of `bench` or `study` exits with code 2 like a bad scene, naming the flag and
+/// the allowed range, before anything runs (`--scaling 4294967304` once wrapped to resolution 8).
+#[test]
+fn bad_bench_and_study_arguments_exit_2_naming_the_flag() {
+    for (args, flag, why) in [
+        (
+            &["bench", "--scaling", "4294967304"][..],
+            "--scaling",
+            "4..=200",
+        ),
+        (&["bench", "--scaling", "2,8"][..], "--scaling", "4..=200"),
+        (&["bench", "--threads", "0"][..], "--threads", "≥ 1"),
+        (
+            &["study", "--resolutions", "2"][..],
+            "--resolutions",
+            "4..=200",
+        ),
+        (&["study", "--case", "foo"][..], "--case", "hertz"),
+    ] {
+        let t = std::time::Instant::now();
+        let out = coldspray().args(args).output().unwrap();
+        let e = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {e}");
+        assert!(e.contains(flag) && e.contains(why), "{args:?}: {e}");
+        // refused up front: no impact or timing ran (those take seconds)
+        assert!(t.elapsed().as_secs_f64() < 5.0, "{args:?}");
+    }
+}
+
 /// `sweep` runs the grid, writes one CSV row per point and a PNG map, and brackets the critical
 /// diameter (5 µm sticks, 45 µm rebounds at 500 m/s with the default adhesion; the size effect).
 #[test]

@@ -100,7 +100,7 @@ fn quick_hertz_study_writes_csv_png_and_markdown() {
 fn richardson_extrapolates_a_known_sequence() {
     let h = [1.0 / 8.0, 1.0 / 12.0, 1.0 / 16.0];
     let r = coldspray::study::richardson(h, h.map(|h| 1.0 + h * h)).unwrap();
-    assert!(r.observed);
+    assert!(r.observed());
     assert!((r.value - 1.0).abs() < 1e-9, "f∞ = {}", r.value);
     assert!((r.order - 2.0).abs() < 1e-9, "p = {}", r.order);
 }
