@@ -323,7 +323,7 @@ pub fn richardson(h: [f64; 3], f: [f64; 3]) -> Result<Richardson, Error> {
             fallback: Some(Fallback::Settled),
         });
     }
-    if !(g(lo) <= ratio) {
+    if ratio < g(lo) {
         return order_one(Fallback::NotShrinking);
     }
     for _ in 0..200 {
