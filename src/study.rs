@@ -397,6 +397,8 @@ pub enum Reference {
     /// Richardson extrapolation of the rebound velocity (m/s) per contact method, from the
     /// listed resolutions; `None` where fewer than three finest runs rebounded.
     Richardson(Vec<(ContactMethod, Option<Richardson>, Vec<u32>)>),
+    /// No reference could be computed for the case's scene (why; no errors are given).
+    Unavailable(String),
 }
 
 /// One case of a study: its scene, plan, runs and reference.
@@ -494,7 +496,7 @@ impl CaseStudy {
                     contact_time,
                     peak_force,
                 }),
-                Err(_) => None,
+                Err(e) => Some(Reference::Unavailable(format!("Hertz: {e}"))),
             },
             Case::Taylor => Some(Reference::Taylor {
                 final_length: TAYLOR_FINAL_LENGTH,
@@ -537,7 +539,7 @@ impl CaseStudy {
                             }
                         }
                     }
-                    None => {}
+                    Some(Reference::Unavailable(_)) | None => {}
                 }
             }
             run.errors = e;
@@ -750,6 +752,9 @@ impl CaseStudy {
                     "\n`hg back / E_reb`: the energy the hourglass springs gave back during unloading (peak − final hourglass energy) over the rebound's kinetic energy ½ m v²; well above 1, the rebound velocity is set by numerical (hourglass) energy rather than by the material's elastic spring-back.\n",
                 );
                 s.push('\n');
+            }
+            Some(Reference::Unavailable(why)) => {
+                s.push_str(&format!("Reference: none ({why}): no errors.\n\n"))
             }
             None => s.push_str("Reference: none.\n\n"),
         }
