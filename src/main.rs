@@ -127,7 +127,8 @@ enum Command {
     Deposition(coldspray::deposition::DepositionArgs),
     /// Time a fixed number of steps: µs per particle-step and the share of each stage (threads
     /// from RAYON_NUM_THREADS, or one run per count of --threads with the speed-up), and with
-    /// --scaling the wall time of one full impact per resolution and its exponent in N.
+    /// --scaling the wall time of one full impact per resolution and its exponent in N (the
+    /// particle count).
     Bench {
         #[command(flatten)]
         scene: SceneArgs,
@@ -144,8 +145,8 @@ enum Command {
         /// penalty contact, no heating/damage/adhesion; ≈ 28 neighbours per particle).
         #[arg(long, default_value = "default")]
         case: String,
-        /// Resolutions (particles per diameter), e.g. `8,12,16`: time one full impact at each
-        /// and fit wall time ∝ N^k.
+        /// Resolutions (particles per diameter, 4..=200), e.g. `8,12,16`: time one full impact
+        /// at each and fit wall time ∝ N^k (N the particle count; particle-steps too).
         #[arg(long, value_name = "R1,R2,...")]
         scaling: Option<String>,
         /// Times the same steps this often per thread count, in blocks of 20 steps, and
