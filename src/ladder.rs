@@ -193,12 +193,14 @@ pub fn trend_line(rungs: &[Rung]) -> String {
             .collect::<Vec<_>>()
             .join(" / ")
     };
+    // the three finest rungs' estimates (m; only called with a trend, n ≥ 3)
+    let est = |k: usize| rungs[n - 3 + k].critical.estimate;
     let steps = || {
-        let e: Vec<f64> = rungs[n - 3..]
-            .iter()
-            .map(|r| r.critical.estimate * 1e6)
-            .collect();
-        format!("{:+.2} then {:+.2} µm", e[1] - e[0], e[2] - e[1])
+        format!(
+            "{:+.2} then {:+.2} µm",
+            (est(1) - est(0)) * 1e6,
+            (est(2) - est(1)) * 1e6
+        )
     };
     match trend(rungs) {
         None => String::new(),
@@ -223,8 +225,7 @@ pub fn trend_line(rungs: &[Rung]) -> String {
             steps()
         ),
         Some(Trend::NotShrinking) => {
-            let e: Vec<f64> = rungs[n - 3..].iter().map(|r| r.critical.estimate).collect();
-            let how = if (e[2] - e[1]).abs() >= (e[1] - e[0]).abs() {
+            let how = if (est(2) - est(1)).abs() >= (est(1) - est(0)).abs() {
                 "the differences do not shrink"
             } else {
                 "the differences shrink slower than order 0.1 in the spacing"

@@ -95,7 +95,7 @@ fn bad_scene_exits_2_naming_the_field() {
 }
 
 /// A bad argument of `bench` or `study` exits with code 2 like a bad scene, naming the flag and
-/// the allowed range, before anything runs (`--scaling 4294967304` once wrapped to resolution 8).
+/// the allowed range (`--scaling 4294967304` once wrapped to resolution 8).
 #[test]
 fn bad_bench_and_study_arguments_exit_2_naming_the_flag() {
     for (args, flag, why) in [
@@ -113,13 +113,13 @@ fn bad_bench_and_study_arguments_exit_2_naming_the_flag() {
         ),
         (&["study", "--case", "foo"][..], "--case", "hertz"),
     ] {
-        let t = std::time::Instant::now();
         let out = coldspray().args(args).output().unwrap();
         let e = String::from_utf8_lossy(&out.stderr);
         assert_eq!(out.status.code(), Some(2), "{args:?}: {e}");
+        // the flag's own check (a resolution refused only by the impact after the timed steps
+        // named the scene key instead), and nothing reported
         assert!(e.contains(flag) && e.contains(why), "{args:?}: {e}");
-        // refused up front: no impact or timing ran (those take seconds)
-        assert!(t.elapsed().as_secs_f64() < 5.0, "{args:?}");
+        assert!(out.stdout.is_empty(), "{args:?}");
     }
 }
 
