@@ -421,6 +421,12 @@ pub struct ScalingPoint {
     pub time: f64,
     /// Wall time of the full impact, s.
     pub wall_time: f64,
+    /// Wall time per particle per step over the full impact, µs: with `steps` it splits the
+    /// wall time's growth with N into the step count's and the cost per step's.
+    pub us_per_particle_step: f64,
+    /// Share of each stage over the full impact (contact and adhesion included, which the
+    /// timed steps of a bench that starts before contact do not see).
+    pub stage_share: StageShare,
     /// Outcome.
     pub outcome: String,
 }
@@ -432,13 +438,17 @@ pub fn scaling(scene: &Scene, resolutions: &[u32]) -> Result<Vec<ScalingPoint>, 
         .map(|&r| {
             let mut s = scene.clone();
             s.numerics.resolution = r;
-            let o = Impact::new(&s)?.run()?;
+            let mut imp = Impact::new(&s)?;
+            let o = imp.run()?;
+            let particle_steps = (o.particles as f64 * o.steps as f64).max(1.0);
             Ok(ScalingPoint {
                 resolution: r,
                 particles: o.particles,
                 steps: o.steps,
                 time: o.time,
                 wall_time: o.wall_time,
+                us_per_particle_step: o.wall_time / particle_steps * 1e6,
+                stage_share: StageShare::of(&imp.solver().stage_times),
                 outcome: o.outcome.as_str().to_string(),
             })
         })
@@ -708,16 +718,27 @@ impl BenchReport {
         }
         if !self.scaling.is_empty() {
             s.push_str("full impact per resolution:\n");
-            s.push_str("  resolution  particles   steps  wall time (s)  outcome\n");
+            s.push_str(
+                "  resolution  particles   steps  wall time (s)  µs per particle-step  outcome\n",
+            );
             for p in &self.scaling {
                 s.push_str(&format!(
-                    "  {:>10}  {:>9}  {:>6}  {:>13.3}  {} at {:.2} ns\n",
+                    "  {:>10}  {:>9}  {:>6}  {:>13.3}  {:>20.4}  {} at {:.2} ns\n",
                     p.resolution,
                     p.particles,
                     p.steps,
                     p.wall_time,
+                    p.us_per_particle_step,
                     p.outcome,
                     p.time * 1e9
+                ));
+            }
+            s.push_str("stage shares over the full impact:\n");
+            for p in &self.scaling {
+                s.push_str(&format!(
+                    "  {:>10}  {}\n",
+                    p.resolution,
+                    p.stage_share.line()
                 ));
             }
             match self.scaling_exponent {

@@ -146,7 +146,8 @@ enum Command {
         #[arg(long, default_value = "default")]
         case: String,
         /// Resolutions (particles per diameter, 4..=200), e.g. `8,12,16`: time one full impact
-        /// at each and fit wall time ∝ N^k (N the particle count; particle-steps too).
+        /// at each and fit wall time ∝ N^k (N the particle count; particle-steps too); each
+        /// impact's µs per particle-step and stage shares are printed beside it.
         #[arg(long, value_name = "R1,R2,...")]
         scaling: Option<String>,
         /// Times the same steps this often per thread count, in blocks of 20 steps, and

@@ -166,8 +166,8 @@ fn bench_threads_json_has_both_entries() {
 
 /// `bench --case lammps --scaling 4,5,6 --json`: the LAMMPS-comparable case has two SPH bodies
 /// (more particles than the projectile alone) with 20–40 reference neighbours per particle, and
-/// the scaling has one full impact per resolution with growing particle counts and a finite
-/// fitted exponent.
+/// the scaling has one full impact per resolution with growing particle counts, a finite
+/// fitted exponent, and per rung the cost per particle-step and the stage shares.
 #[test]
 fn bench_lammps_case_and_scaling() {
     let out = coldspray()
@@ -224,6 +224,25 @@ fn bench_lammps_case_and_scaling() {
         "work exponent {kw}, slope {slope}"
     );
     assert!(kw >= 1.0, "the work grows at least as N: {kw}");
+    // per rung: the cost per particle-step is the wall time over N × steps, and the stage
+    // shares over the full impact sum to 1, contact included (the impact has one)
+    for p in pts {
+        let f = |k: &str| p[k].as_f64().unwrap();
+        let us = f("wall_time") / (f("particles") * f("steps")) * 1e6;
+        assert!((f("us_per_particle_step") - us).abs() <= 1e-9 * us, "{p}");
+        let share = &p["stage_share"];
+        let keys = [
+            "stress",
+            "forces",
+            "external",
+            "contact",
+            "integrate",
+            "stats",
+        ];
+        let sum: f64 = keys.iter().map(|k| share[*k].as_f64().unwrap()).sum();
+        assert!((sum - 1.0).abs() < 1e-9, "{share}");
+        assert!(share["contact"].as_f64().unwrap() > 0.0, "{share}");
+    }
 }
 
 /// `effects` prints a row for every switch of the issue (baseline, rigid substrate, thermal,
