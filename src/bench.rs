@@ -424,8 +424,8 @@ pub struct ScalingPoint {
     /// Wall time per particle per step over the full impact, µs: with `steps` it splits the
     /// wall time's growth with N into the step count's and the cost per step's.
     pub us_per_particle_step: f64,
-    /// Share of each stage over the full impact (contact and adhesion included, which the
-    /// timed steps of a bench that starts before contact do not see).
+    /// Share of each stage over the full impact, contact and adhesion included (the timed
+    /// steps start 10 steps into the impact and see little of them).
     pub stage_share: StageShare,
     /// Outcome.
     pub outcome: String,

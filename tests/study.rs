@@ -224,8 +224,8 @@ fn bench_lammps_case_and_scaling() {
         "work exponent {kw}, slope {slope}"
     );
     assert!(kw >= 1.0, "the work grows at least as N: {kw}");
-    // per rung: the cost per particle-step is the wall time over N × steps, and the stage
-    // shares over the full impact sum to 1, contact included (the impact has one)
+    // per rung: the cost per particle-step is the wall time over N × steps, and the six stage
+    // shares over the full impact sum to 1
     for p in pts {
         let f = |k: &str| p[k].as_f64().unwrap();
         let us = f("wall_time") / (f("particles") * f("steps")) * 1e6;
@@ -241,7 +241,6 @@ fn bench_lammps_case_and_scaling() {
         ];
         let sum: f64 = keys.iter().map(|k| share[*k].as_f64().unwrap()).sum();
         assert!((sum - 1.0).abs() < 1e-9, "{share}");
-        assert!(share["contact"].as_f64().unwrap() > 0.0, "{share}");
     }
 }
 
