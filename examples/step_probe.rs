@@ -10,6 +10,7 @@
 
 mod common;
 
+use coldspray::sph::tlsph::signal_speed;
 use coldspray::Impact;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -32,7 +33,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             n5 += usize::from(lam < 0.5);
             n7 += usize::from(lam < 0.7);
             let c0 = sv.bodies[p.body[i] as usize].wave_speed;
-            let c = c0 * (1.0f64).max(1.0 / p.det_f[i].max(0.05));
+            let c = signal_speed(c0, p.det_f[i]);
             let dt = lam / (c + p.v[i].norm());
             if dt < best.0 {
                 best = (dt, i, lam);

@@ -18,6 +18,7 @@
 
 mod common;
 
+use coldspray::sph::tlsph::signal_speed;
 use coldspray::Impact;
 
 /// Per-particle step limits (s, up to the common Courant × dx factor) of the live particles;
@@ -42,7 +43,7 @@ fn own_limits(imp: &Impact) -> Vec<f64> {
                 lam2 = lam2.min(r / r0);
             }
             let lam = lam2.sqrt().min(1.0);
-            let c = sv.bodies[p.body[i] as usize].wave_speed * (1.0f64).max(1.0 / p.det_f[i]);
+            let c = signal_speed(sv.bodies[p.body[i] as usize].wave_speed, p.det_f[i]);
             lam / (c + p.v[i].norm())
         })
         .collect()

@@ -286,13 +286,9 @@ fn main() -> ExitCode {
                                 .map_err(|e| coldspray::Error::Io(format!("{e:#}")))
                         },
                     );
-                    match r {
-                        Ok(rungs) => print_ladder(&rungs, &s, json),
-                        Err(e @ coldspray::Error::InvalidArgument { .. }) => {
-                            return usage(Usage(e.to_string()))
-                        }
-                        Err(e) => Err(e.into()),
-                    }
+                    // (a bad argument exits 2 through the final match)
+                    r.map_err(Into::into)
+                        .and_then(|rungs| print_ladder(&rungs, &s, json))
                 }
             },
             (None, Ok(s)) => {
@@ -315,9 +311,7 @@ fn main() -> ExitCode {
                         );
                         Ok(())
                     }
-                    Err(e @ coldspray::Error::InvalidArgument { .. }) => {
-                        return usage(Usage(e.to_string()))
-                    }
+                    // (a bad argument exits 2 through the final match)
                     Err(e) => Err(e.into()),
                 }
             }

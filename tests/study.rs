@@ -241,6 +241,10 @@ fn bench_lammps_case_and_scaling() {
         ];
         let sum: f64 = keys.iter().map(|k| share[*k].as_f64().unwrap()).sum();
         assert!((sum - 1.0).abs() < 1e-9, "{share}");
+        // the two SPH passes are most of a step (≈ 90 % in this case's runs): a stage split
+        // that booked them elsewhere would fail here
+        let passes = share["stress"].as_f64().unwrap() + share["forces"].as_f64().unwrap();
+        assert!(passes > 0.5, "{share}");
     }
 }
 

@@ -26,6 +26,13 @@ pub const J_MIN: f64 = 0.2;
 /// Upper end of the admissible det F range.
 pub const J_MAX: f64 = 5.0;
 
+/// Wave speed of the stable-step limit, m/s: c0 (the body's longitudinal wave speed, m/s)
+/// × max(1, 1/J), J clamped at [`J_MIN`] (compression stiffens); the step adds |v| to it.
+#[inline]
+pub fn signal_speed(c0: f64, det_f: f64) -> f64 {
+    c0 * (1.0f64).max(1.0 / det_f.max(J_MIN))
+}
+
 /// The lanes of the wide kernels' pair loop: AVX registers on x86-64 (the wide kernels run
 /// only where the CPU has AVX2), arrays elsewhere.
 #[cfg(target_arch = "x86_64")]
@@ -1232,9 +1239,7 @@ fn step_chunk<T: F4>(
         let stretch_sq = least.to_array()[3];
         least_sq = least_sq.min(stretch_sq as f32);
         let bp = &bodies[p.body[i] as usize];
-        let c0 = bp.wave_speed;
-        let j_det = p.det_f[i];
-        let c = c0 * (1.0f64).max(1.0 / j_det.max(J_MIN));
+        let c = signal_speed(bp.wave_speed, p.det_f[i]);
         let lam = if stretch_sq.is_finite() {
             stretch_sq.sqrt().min(1.0)
         } else {
