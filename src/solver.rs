@@ -238,6 +238,10 @@ pub struct Solver {
     /// ([`tlsph::ForceSums::hourglass_work`]).
     #[serde(default)]
     hourglass_scalar: Vec<f32>,
+    /// Scratch of the force pass: the viscous hourglass form's damper per pair slot, kg/s, for
+    /// the step limit (empty when the form is off).
+    #[serde(skip)]
+    pair_damping: Vec<f32>,
     f_int_prev: Vec<V3>,
     f_other_prev: Vec<V3>,
     /// Relative speed bound for the contact search margin (2 × impact speed), m/s.
@@ -573,6 +577,7 @@ impl Solver {
             f_other: vec![V3::zeros(); n],
             pair_force: Vec::new(),
             hourglass_scalar: Vec::new(),
+            pair_damping: Vec::new(),
             f_int_prev: vec![V3::zeros(); n],
             f_other_prev: vec![V3::zeros(); n],
             speed_scale: 2.0 * scene.particle.velocity,
@@ -777,6 +782,7 @@ impl Solver {
                 &mut self.f_other,
                 &mut self.pair_force,
                 &mut self.hourglass_scalar,
+                &mut self.pair_damping,
             )
         }
     }

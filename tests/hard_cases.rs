@@ -151,6 +151,39 @@ fn hard_cases_with_reference_updates() {
     }
 }
 
+/// The viscous hourglass form on plastic pairs (`numerics.hourglass_plastic = "viscous"`) in
+/// hard cases. Its damper grows with the pair error, so the step limit counts it
+/// (`sph::tlsph`, the force pass's step loop). Without that, a 30 µm copper particle at
+/// 500 m/s onto a rigid wall at resolution 16 and the default CFL 0.3 lost its energy balance
+/// at 83 ns (error 1.6 of the initial energy); with it the energy error is 9.3e-5 (measured),
+/// asserted below 1e-3. And three of the SPH-substrate hard cases with the form: copper at
+/// 1000 m/s, the particle at 1220 K, resolution 6 at CFL 0.9.
+#[test]
+fn hard_cases_with_the_viscous_hourglass_form() {
+    let viscous = ("numerics.hourglass_plastic", "viscous");
+    let rigid = hard(&[
+        viscous,
+        ("substrate.kind", "rigid"),
+        ("effects.adhesion", "false"),
+        ("particle.diameter", "30e-6"),
+        ("numerics.resolution", "16"),
+    ]);
+    assert!(
+        rigid.energy_error < 1e-3,
+        "rigid wall, resolution 16: energy error {}",
+        rigid.energy_error
+    );
+    for set in [
+        &[("particle.velocity", "1000")][..],
+        &[("particle.temperature", "1220")],
+        &[("numerics.resolution", "6"), ("numerics.cfl", "0.9")],
+    ] {
+        let mut with = set.to_vec();
+        with.push(viscous);
+        hard(&with);
+    }
+}
+
 /// Determinism: the same scene gives bit-identical outputs on 1 and 2 threads and from run to run
 /// (gathers over fixed chunks, partial sums combined in chunk order, serial multiplier solve).
 #[test]

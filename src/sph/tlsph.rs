@@ -854,13 +854,15 @@ pub unsafe fn force_pass(
     f_other: &mut [V3],
     pair_f: &mut Vec<PairSlot>,
     hg: &mut Vec<f32>,
+    damp: &mut Vec<f32>,
 ) -> ForceSums {
     let a = (p, nb, bodies, pp);
+    let s = (pair_f, hg, damp);
     match (k.plasticity, k.damage) {
-        (false, false) => force_pass_impl::<false, false>(a, f_int, f_other, pair_f, hg),
-        (false, true) => force_pass_impl::<false, true>(a, f_int, f_other, pair_f, hg),
-        (true, false) => force_pass_impl::<true, false>(a, f_int, f_other, pair_f, hg),
-        (true, true) => force_pass_impl::<true, true>(a, f_int, f_other, pair_f, hg),
+        (false, false) => force_pass_impl::<false, false>(a, f_int, f_other, s),
+        (false, true) => force_pass_impl::<false, true>(a, f_int, f_other, s),
+        (true, false) => force_pass_impl::<true, false>(a, f_int, f_other, s),
+        (true, true) => force_pass_impl::<true, true>(a, f_int, f_other, s),
     }
 }
 
@@ -875,6 +877,9 @@ struct ForceCtx<'a> {
     pf_s: Slots<PairSlot>,
     /// The hourglass scalars per pair slot: the previous pass's, replaced by this pass's.
     hg_s: Slots<f32>,
+    /// The viscous hourglass form's damping coefficient per owned pair slot (kg/s), for the
+    /// step limit; null when the form is off (no array).
+    damp_s: Slots<f32>,
 }
 
 /// [`force_chunk`] compiled for AVX2 + FMA (bit-identical results, see [`wide_kernels`]).
@@ -909,6 +914,7 @@ unsafe fn force_chunk<T: F4, const PLAST: bool, const DMG: bool>(
         fi_s,
         pf_s,
         hg_s,
+        damp_s,
     } = *ctx;
     let dmg = p.effects.damage.as_deref();
     let eps_p = p.effects.plastic_strain.as_deref();
@@ -976,7 +982,16 @@ unsafe fn force_chunk<T: F4, const PLAST: bool, const DMG: bool>(
             let count = (list.end - q).min(LANES);
             // SAFETY: the pairs q..q + count are i's owned pairs (the caller's).
             unsafe {
-                pair_block::<T, PLAST, DMG>(p, nb, pp, &owner, q, count, (pf_s, hg_s), &mut out)
+                pair_block::<T, PLAST, DMG>(
+                    p,
+                    nb,
+                    pp,
+                    &owner,
+                    q,
+                    count,
+                    (pf_s, hg_s, damp_s),
+                    &mut out,
+                )
             };
         }
     }
@@ -1044,7 +1059,7 @@ unsafe fn pair_block<T: F4, const PLAST: bool, const DMG: bool>(
     o: &PairOwner,
     q0: usize,
     count: usize,
-    (pf_s, hg_s): (Slots<PairSlot>, Slots<f32>),
+    (pf_s, hg_s, damp_s): (Slots<PairSlot>, Slots<f32>, Slots<f32>),
     out: &mut ForceSums,
 ) {
     debug_assert!((1..=LANES).contains(&count));
@@ -1097,25 +1112,6 @@ unsafe fn pair_block<T: F4, const PLAST: bool, const DMG: bool>(
     } else {
         one
     };
-    // hourglass, elastic form: the factor of dx in the pair force
-    let sd = T::select_gt(delta, zero, one, scale_dmg);
-    let khg = sd * T::splat(o.hg_i) * vol0j * w * inv_r0sq;
-    let elastic = -(khg * delta * inv_r * inv_r);
-    let s_hg = if viscous_form {
-        let e_max = T::new(|l| o.eps_i.max(eps_p.map_or(0.0, |e| unsafe { get(e, jl[l]) })));
-        let err = (dot(&gamma, &gamma) * inv_r0sq).sqrt().max(T::splat(0.05));
-        let mag = T::splat(pp.hourglass) * err * T::splat(o.c0) * mu * T::splat(o.inv_rho0);
-        let sd = T::select_lt(vr, zero, one, scale_dmg);
-        let viscous = sd * T::splat(o.mi) * mj * mag * (-dw) * inv_r;
-        let viscous = T::select_lt(vr * delta, zero, viscous, zero);
-        T::select_gt(e_max, T::splat(HG_PLASTIC_STRAIN), viscous, elastic)
-    } else {
-        elastic
-    };
-    // Monaghan viscosity on approaching pairs: the factor of dx
-    let pi = (T::splat(-o.q1c0) * mu + T::splat(pp.q2) * mu * mu) * T::splat(o.inv_rho0);
-    let s_v = -(T::splat(o.mi) * mj * pi * (-dw) * inv_r);
-    let s_v = T::select_lt(vr, zero, s_v, zero);
     // A pair detached by erosion (W = 0) or of coincident particles has no force and no
     // step limit; a fully damaged one no step limit.
     // (as `!(w == 0 || r² <= near²)`: W ≥ 0, and a NaN distance keeps its NaN force)
@@ -1127,6 +1123,43 @@ unsafe fn pair_block<T: F4, const PLAST: bool, const DMG: bool>(
             dead,
         )
     };
+    // hourglass, elastic form: the factor of dx in the pair force
+    let sd = T::select_gt(delta, zero, one, scale_dmg);
+    let khg = sd * T::splat(o.hg_i) * vol0j * w * inv_r0sq;
+    let elastic = -(khg * delta * inv_r * inv_r);
+    let s_hg = if viscous_form {
+        let e_max = T::new(|l| o.eps_i.max(eps_p.map_or(0.0, |e| unsafe { get(e, jl[l]) })));
+        let err = (dot(&gamma, &gamma) * inv_r0sq).sqrt().max(T::splat(0.05));
+        let mag = T::splat(pp.hourglass) * err * T::splat(o.c0) * mu * T::splat(o.inv_rho0);
+        let sd = T::select_lt(vr, zero, one, scale_dmg);
+        let viscous = sd * T::splat(o.mi) * mj * mag * (-dw) * inv_r;
+        let viscous = T::select_lt(vr * delta, zero, viscous, zero);
+        // The damper's coefficient for the step limit (`step_chunk` sums it per particle):
+        // η = ∂f/∂v_n along the pair (kg/s, v_n = v_r / r) where it acts in this pass (as the
+        // stretch, the step reads the last pass), undamaged:
+        // m_i m_j α err c0 h (−W') r / (ρ0 (r² + 0.01 h²)).
+        let eta = T::splat(o.mi * pp.hourglass * o.c0 * o.h * o.inv_rho0)
+            * mj
+            * err
+            * (-dw)
+            * (r_sq * inv_r)
+            / (r_sq + T::splat(o.h2));
+        let eta = T::select_lt(vr * delta, zero, eta, zero);
+        let eta = T::select_gt(e_max, T::splat(HG_PLASTIC_STRAIN), eta, zero);
+        let eta = live(eta, zero).to_array();
+        for (l, &e) in eta.iter().enumerate().take(count) {
+            // SAFETY: the owner slot q0 + l is this chunk's (as the pair slot below); the
+            // array has one entry per slot when the form is on (the pass sizes it).
+            unsafe { *damp_s.at(q0 + l) = e as f32 };
+        }
+        T::select_gt(e_max, T::splat(HG_PLASTIC_STRAIN), viscous, elastic)
+    } else {
+        elastic
+    };
+    // Monaghan viscosity on approaching pairs: the factor of dx
+    let pi = (T::splat(-o.q1c0) * mu + T::splat(pp.q2) * mu * mu) * T::splat(o.inv_rho0);
+    let s_v = -(T::splat(o.mi) * mj * pi * (-dw) * inv_r);
+    let s_v = T::select_lt(vr, zero, s_v, zero);
     // powers of the pair: f_ij · v_i + f_ji · v_j = f_ij · (v_i − v_j) = s v_r
     let p_hg = live(s_hg * vr, zero).to_array();
     let s_hg = live(s_hg, zero);
@@ -1185,23 +1218,37 @@ unsafe fn step_chunk_wide(
     nb: &Neighbors,
     bodies: &[BodyParams],
     pp: &PassParams,
-    pair: &[PairSlot],
+    slots: (&[PairSlot], &[f32]),
     c: usize,
     out: &mut [V3],
 ) -> ChunkStep {
-    step_chunk::<WideLanes>(p, nb, bodies, pp, pair, c, out)
+    step_chunk::<WideLanes>(p, nb, bodies, pp, slots, c, out)
 }
 
 /// The force pass's second loop over chunk `c` of the particles: the sum of each particle's
 /// pair slots into `out`, the smallest stable step of the chunk and, with mass scaling, the
 /// masses to raise.
+///
+/// The step is the Courant limit `cfl · dx · λ / (c + |v|)` over the smallest pair stretch λ.
+/// With the viscous hourglass form (`damp` not empty: each pair's damper coefficient η, kg/s,
+/// where the damper acts) the particle's damping rate ζ = Σ_j η_ij / m_i (1/s) enters as a
+/// third speed, `dx λ ζ`: where damping dominates, the step is `cfl / ζ`. Central differences
+/// damp the lattice-scale mode (neighbours moving against each other, ζ_mode ≈ ζ_i + ζ_j ≈ 2ζ)
+/// stably only for Δt ζ_mode ≤ 2, i.e. Δt ≤ 1/ζ; with the sum of the two speeds the
+/// oscillator x″ + ζ_mode x′ + ω² x = 0 is stable at every damping ratio for CFL ≤ 1 (the
+/// condition ω Δt ≤ 2(√(1 + ξ²) − ξ) against ω Δt = 2 cfl / (1 + 2ξ), ξ = ζ_mode / 2ω). That
+/// form's coefficient grows with the pair error (α err, unbounded above): without this term a
+/// 30 µm copper particle at 500 m/s onto a rigid wall lost its energy balance at resolution 16
+/// and the default CFL 0.3 (test `hard_cases_with_the_viscous_hourglass_form`). The pair
+/// viscosity's dampers, of bounded coefficient (Q1 = 0.2 of the wave speed by default, plus
+/// Q2 |μ|), are left out in either form: the hard cases pass at CFL 0.9 without them.
 #[inline(always)]
 fn step_chunk<T: F4>(
     p: &Particles,
     nb: &Neighbors,
     bodies: &[BodyParams],
     pp: &PassParams,
-    pair: &[PairSlot],
+    (pair, damp): (&[PairSlot], &[f32]),
     c: usize,
     out: &mut [V3],
 ) -> ChunkStep {
@@ -1246,7 +1293,18 @@ fn step_chunk<T: F4>(
             1.0
         };
         let reach = pp.cfl * p.spacing * lam;
-        let speed = p.v[i].norm();
+        // the dampers' speed dx λ ζ (0 without the viscous hourglass form)
+        let damping = if damp.is_empty() {
+            0.0
+        } else {
+            let eta: f64 = nb.rev[list.start..own]
+                .iter()
+                .map(|&b| damp[b as usize] as f64)
+                .chain(damp[own..list.end].iter().map(|&e| e as f64))
+                .sum();
+            p.spacing * lam * eta * p.inv_mass[i]
+        };
+        let speed = p.v[i].norm() + damping;
         let mut dt_i = reach / (c + speed);
         if floor > 0.0 && p.inv_mass[i] > 0.0 {
             // A mass m = s m0 lowers the wave speed to c/√s: the step of the
@@ -1294,8 +1352,7 @@ fn force_pass_impl<const PLAST: bool, const DMG: bool>(
     (p, nb, bodies, pp): (&Particles, &Neighbors, &[BodyParams], &PassParams),
     f_int: &mut [V3],
     f_other: &mut [V3],
-    pair: &mut Vec<PairSlot>,
-    hg: &mut Vec<f32>,
+    (pair, hg, damp): (&mut Vec<PairSlot>, &mut Vec<f32>, &mut Vec<f32>),
 ) -> ForceSums {
     let n = p.len();
     let m = nb.index.len();
@@ -1342,6 +1399,16 @@ fn force_pass_impl<const PLAST: bool, const DMG: bool>(
         hg.clear();
         hg.resize(m, 0.0);
     }
+    // the viscous hourglass form's dampers (this pass's, for its step limit): an array only
+    // when the form can act; every slot a pair block owns is written before pass 2 reads it,
+    // the others (non-plastic pairs, detached ones) stay zero
+    let viscous_form = PLAST && pp.hourglass_viscous_plastic && p.effects.plastic_strain.is_some();
+    if viscous_form {
+        damp.clear();
+        damp.resize(m, 0.0);
+    } else if !damp.is_empty() {
+        *damp = Vec::new();
+    }
     // Pass 1: internal force of every particle (all its pairs) and the pair terms of the pairs
     // it owns (j > i: a suffix of its sorted list), written to the owner's slot.
     let ctx = ForceCtx {
@@ -1352,6 +1419,7 @@ fn force_pass_impl<const PLAST: bool, const DMG: bool>(
         fi_s: Slots::new(f_int),
         pf_s: Slots::new(pair),
         hg_s: Slots::new(hg),
+        damp_s: Slots::new(damp),
     };
     let wide = wide_kernels();
     let parts: Vec<ForceSums> = chunks(n)
@@ -1375,15 +1443,16 @@ fn force_pass_impl<const PLAST: bool, const DMG: bool>(
     }
     // Pass 2: per particle, the sum of its pair slots and its stable step.
     let pair: &[PairSlot] = pair;
+    let damp: &[f32] = damp;
     let steps: Vec<ChunkStep> = f_other
         .par_chunks_mut(CHUNK)
         .enumerate()
         .map(|(c, out)| {
             if wide {
                 // SAFETY: the CPU has the features (`wide_kernels`).
-                unsafe { step_chunk_wide(p, nb, bodies, pp, pair, c, out) }
+                unsafe { step_chunk_wide(p, nb, bodies, pp, (pair, damp), c, out) }
             } else {
-                step_chunk::<Scalar>(p, nb, bodies, pp, pair, c, out)
+                step_chunk::<Scalar>(p, nb, bodies, pp, (pair, damp), c, out)
             }
         })
         .collect();
