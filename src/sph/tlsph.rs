@@ -1065,7 +1065,7 @@ unsafe fn pair_block<T: F4, const PLAST: bool, const DMG: bool>(
     debug_assert!((1..=LANES).contains(&count));
     let dmg = p.effects.damage.as_deref();
     let eps_p = p.effects.plastic_strain.as_deref();
-    let viscous_form = PLAST && pp.hourglass_viscous_plastic && eps_p.is_some();
+    let viscous_form = viscous_form::<PLAST>(p, pp);
     let q = |l: usize| if l < count { q0 + l } else { q0 };
     // SAFETY (all gathers): q(l) is a pair slot, its index a particle and its kernel entry in
     // the table (the caller's: the checked table).
@@ -1329,6 +1329,14 @@ fn step_chunk<T: F4>(
     (best, rescale, least_sq)
 }
 
+/// Whether the viscous hourglass form acts in a pass compiled with plasticity `PLAST`: the
+/// scene asks for it and the particles carry plastic strain. The force pass sizes the dampers'
+/// array and the pair blocks write it under this one condition.
+#[inline(always)]
+fn viscous_form<const PLAST: bool>(p: &Particles, pp: &PassParams) -> bool {
+    PLAST && pp.hourglass_viscous_plastic && p.effects.plastic_strain.is_some()
+}
+
 /// Plastic strain above which a pair's hourglass control switches from the elastic stiffness
 /// form to the viscous form when the scene asks for it (`numerics.hourglass_plastic =
 /// "viscous"`, as LAMMPS MACHDYN's smd/tlsph always does): a stiffness scaled with Young's
@@ -1400,10 +1408,9 @@ fn force_pass_impl<const PLAST: bool, const DMG: bool>(
         hg.resize(m, 0.0);
     }
     // the viscous hourglass form's dampers (this pass's, for its step limit): an array only
-    // when the form can act; every slot a pair block owns is written before pass 2 reads it,
-    // the others (non-plastic pairs, detached ones) stay zero
-    let viscous_form = PLAST && pp.hourglass_viscous_plastic && p.effects.plastic_strain.is_some();
-    if viscous_form {
+    // when the form can act (the pair blocks write it under the same condition), zeroed each
+    // pass so that a slot no pair block writes reads as no damper
+    if viscous_form::<PLAST>(p, pp) {
         damp.clear();
         damp.resize(m, 0.0);
     } else if !damp.is_empty() {
