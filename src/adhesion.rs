@@ -276,6 +276,22 @@ impl Links {
         dt: f64,
         out: &mut Vec<(u32, u32, Vector3<f64>)>,
     ) -> f64 {
+        self.forces_with(law, positions, velocities, radii, None, dt, out)
+    }
+
+    /// [`Links::forces`] with the gaps of ellipsoidal pinballs when `ellipsoids` is given
+    /// (g = |x_a − x_b| minus the two extents along the pair; S still from `radii`).
+    #[allow(clippy::too_many_arguments)]
+    pub fn forces_with(
+        &mut self,
+        law: &DugdaleLaw,
+        positions: &[Vector3<f64>],
+        velocities: &[Vector3<f64>],
+        radii: &[f64],
+        ellipsoids: Option<&crate::contact::Ellipsoids>,
+        dt: f64,
+        out: &mut Vec<(u32, u32, Vector3<f64>)>,
+    ) -> f64 {
         out.clear();
         if law.validate().is_err() || !(dt > 0.0 && dt.is_finite()) {
             return 0.0;
@@ -295,7 +311,10 @@ impl Links {
             }
             let n = d / dist;
             let (ra, rb) = (radii[a], radii[b]);
-            let gap = dist - (ra + rb);
+            let gap = match ellipsoids {
+                Some(e) => dist - e.extent(a, &n) - e.extent(b, &n),
+                None => dist - (ra + rb),
+            };
             let rate = n.dot(&(velocities[a] - velocities[b]));
             if !(rate > 0.0 && gap > -self.onset_tolerance * (ra + rb)) {
                 continue; // closing, or still in compression

@@ -193,7 +193,8 @@ pub struct ContactSpec {
     /// Penalty stiffness as a multiple of the reference stiffness E*·R (dimensionless).
     pub penalty_factor: f64,
     /// How the pinball radii follow the deformation: "auto" (default: "area" on an SPH
-    /// substrate, "volume" against a rigid one), "area" or "volume".
+    /// substrate, "volume" against a rigid one), "area", "volume" or "ellipsoid" (the
+    /// reference pinball mapped by F; gaps from its extent along each pair).
     pub pinball_radius: PinballRadius,
 }
 
@@ -225,6 +226,13 @@ pub enum PinballRadius {
     /// the two surfaces interlock (`ContactStats::impulse_in`); from resolution 28 on the
     /// default scene's particle is held in its crater without adhesion.
     Volume,
+    /// The reference pinball (radius ½ dx) mapped by the node's deformation gradient F, an
+    /// ellipsoid: a pair's gap is taken along the line of centres n with each ellipsoid's
+    /// extent along it, ½ dx |Fᵀ n| (its support distance). A surface layer flattened to λ dx
+    /// has pinballs ½ dx λ thick across it, so the two surfaces meet where the layers' material
+    /// ends, and as wide along it as its nodes are apart, so the skin has no holes. The glued
+    /// surface S of the adhesion links takes the area radii (the patch's current area).
+    Ellipsoid,
     /// "area" where two pinball skins meet (SPH substrate: only there can one skin's holes
     /// let the other's pinballs through), "volume" against a rigid substrate (a plane cannot
     /// pass through holes, and J barely changes, so the radius does not breathe). The default.

@@ -17,7 +17,7 @@
 //! Δt²/8 Σ m (|aₙ|² − |a₀|²), which does not accumulate.
 
 use crate::adhesion::{DugdaleLaw, Links};
-use crate::contact::{ContactGrid, ContactRow, LagrangeSolver};
+use crate::contact::{ContactGrid, ContactRow, Ellipsoids, LagrangeSolver};
 use crate::scene::{ContactMethod, Scene, Shape, SubstrateKind};
 use crate::sph::tlsph::{self, BodyParams, Kernel, PassParams};
 use crate::sph::{lattice, EffectState, Neighbors, Particles, Wendland, M3, V3};
@@ -197,6 +197,19 @@ enum Substrate {
     Sph { surface: Vec<u32> },
 }
 
+/// The ellipsoidal pinballs of `p` (None unless `on`), at the current F: the rows predict the
+/// positions x + Δt·v but not F + Δt·Ḟ, whose one-step rate at a surface node is mostly its
+/// lattice-scale vibration (measured: with the prediction a 15 µm particle at resolution 12
+/// rebounded at 10.8 / 17.4 / 18.0 m/s at CFL 0.15 / 0.3 / 0.45, a step dependence the
+/// current F does not have: stuck at every CFL from 0.15 to 0.9).
+fn ellipsoids_of(on: bool, p: &Particles) -> Option<Ellipsoids<'_>> {
+    on.then(|| Ellipsoids {
+        radius: 0.5 * p.spacing,
+        def_grad: &p.def_grad,
+        reference: p.reference.as_ref().map(|r| r.def_grad.as_slice()),
+    })
+}
+
 /// The state of one simulation.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Solver {
@@ -214,6 +227,15 @@ pub struct Solver {
     /// Pinball radii (m), R = ½ dx J^{1/3} at the surface nodes (the only ones that carry
     /// pinballs); interior entries keep their initial ½ dx.
     pub radii: Vec<f64>,
+    /// Ellipsoidal pinballs (`contact.pinball_radius = "ellipsoid"`): the contact gaps take
+    /// each node's extent ½ dx |Fᵀ n| along the pair (`radii`, the area radii, give the glued
+    /// surface).
+    #[serde(default)]
+    ellipsoid: bool,
+    /// Scratch of the contact search with ellipsoids: each surface node's bounding-sphere
+    /// radius (m); empty without them.
+    #[serde(skip)]
+    ellipsoid_bound: Vec<f64>,
     /// Rate of the pinball radii over the last step (m/s), kept only with area radii
     /// (`PassParams::pinball_area`; empty otherwise): the multiplier rows between the two SPH
     /// bodies predict the gap at the end of the next step with R + Δt·Ṙ, as they do the
@@ -543,11 +565,12 @@ impl Solver {
                 == crate::scene::HourglassForm::Viscous,
             dt_floor: 0.0,
             pinball_area: match scene.contact.pinball_radius {
-                crate::scene::PinballRadius::Area => true,
+                crate::scene::PinballRadius::Area | crate::scene::PinballRadius::Ellipsoid => true,
                 crate::scene::PinballRadius::Volume => false,
                 crate::scene::PinballRadius::Auto => sub_kind == SubstrateKind::Sph,
             },
         };
+        let ellipsoid = scene.contact.pinball_radius == crate::scene::PinballRadius::Ellipsoid;
         let vmax = scene.particle.velocity;
         let cmax = bodies.iter().map(|b| b.wave_speed).fold(0.0, f64::max);
         let dt0 = pass.cfl * dx / (cmax + vmax);
@@ -556,7 +579,9 @@ impl Solver {
         let ke = particles.kinetic_energy();
         let mut s = Solver {
             radii: vec![0.5 * dx; n],
-            radius_rate: if pass.pinball_area {
+            ellipsoid,
+            ellipsoid_bound: Vec::new(),
+            radius_rate: if pass.pinball_area && !ellipsoid {
                 vec![0.0; n]
             } else {
                 Vec::new()
@@ -829,12 +854,14 @@ impl Solver {
             self.last_contact_force = total;
         }
         if let Some(links) = self.links.as_mut().filter(|l| !l.implicit) {
+            let ellipsoids = ellipsoids_of(self.ellipsoid, &self.particles);
             self.ext_scratch.clear();
-            let d = links.forces(
+            let d = links.forces_with(
                 &self.law,
                 &self.particles.x,
                 &self.particles.v,
                 &self.radii,
+                ellipsoids.as_ref(),
                 dt,
                 &mut self.ext_scratch,
             );
@@ -853,10 +880,14 @@ impl Solver {
         let p = &self.particles;
         match &self.substrate {
             Substrate::Wall => {
+                let ellipsoids = ellipsoids_of(self.ellipsoid, p);
                 for &a in &self.projectile_surface {
                     let ai = a as usize;
                     let z = p.x[ai].z + dt * p.v[ai].z;
-                    let gap = z - self.radii[ai];
+                    let gap = z - match &ellipsoids {
+                        Some(e) => e.extent(ai, &V3::z()),
+                        None => self.radii[ai],
+                    };
                     if gap < 0.25 * p.spacing {
                         self.rows.push(ContactRow {
                             a,
@@ -870,17 +901,35 @@ impl Solver {
             Substrate::Sph { surface } => {
                 let margin = 0.25 * p.spacing;
                 self.pairs.clear();
+                let mut bound = std::mem::take(&mut self.ellipsoid_bound);
+                if let Some(e) = ellipsoids_of(self.ellipsoid, p) {
+                    // the search takes each ellipsoid's bounding sphere
+                    bound.resize(p.len(), 0.0);
+                    for &i in self.projectile_surface.iter().chain(surface.iter()) {
+                        bound[i as usize] = e.bound(i as usize);
+                    }
+                }
                 self.grid.find_pairs(
                     &self.projectile_surface,
                     surface,
                     &p.x,
-                    &self.radii,
+                    if bound.is_empty() {
+                        &self.radii
+                    } else {
+                        &bound
+                    },
                     margin + dt * self.speed_scale,
                     &mut self.pairs,
                 );
+                self.ellipsoid_bound = bound;
                 self.rows_from_pairs(dt);
             }
         }
+    }
+
+    /// The ellipsoidal pinballs (None without them).
+    fn ellipsoids(&self) -> Option<Ellipsoids<'_>> {
+        ellipsoids_of(self.ellipsoid, &self.particles)
     }
 
     /// Pinball radius of node i predicted Δt = `dt` ahead (m): R + Δt·Ṙ with area radii, R
@@ -907,6 +956,15 @@ impl Solver {
         let p = &self.particles;
         let (ai, bi) = (a as usize, b as usize);
         let d = (p.x[ai] + dt * p.v[ai]) - (p.x[bi] + dt * p.v[bi]);
+        if let Some(e) = self.ellipsoids() {
+            let (normal, gap) = e.gap(ai, bi, &d)?;
+            return Some(ContactRow {
+                a,
+                b: Some(b),
+                normal,
+                gap,
+            });
+        }
         let r = d.norm();
         if r <= 0.0 {
             return None;

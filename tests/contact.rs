@@ -156,12 +156,16 @@ fn projectile_pz(imp: &coldspray::Impact) -> f64 {
 /// The projectile touches nothing but the substrate, so its momentum changes only by the
 /// multiplier contact impulses (Newton's third law at the interface; internal, hourglass and
 /// viscous pair forces cancel within the body): P_z(end) − P_z(0) = `impulse_out` −
-/// `impulse_in` (`ContactStats`). Default scene, adhesion off, resolution 8, both pinball radius
+/// `impulse_in` (`ContactStats`). Default scene, adhesion off, resolution 8, the three pinball
 /// rules. Tolerance 1e-9 of the initial momentum (round-off of the sums over ~10⁵ steps × rows).
 #[test]
 fn projectile_momentum_changes_by_the_contact_impulse() {
     use coldspray::scene::PinballRadius;
-    for mode in [PinballRadius::Volume, PinballRadius::Area] {
+    for mode in [
+        PinballRadius::Volume,
+        PinballRadius::Area,
+        PinballRadius::Ellipsoid,
+    ] {
         let mut s = Scene::default_scene();
         s.numerics.resolution = 8;
         s.effects.adhesion = false;

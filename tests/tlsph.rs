@@ -301,7 +301,9 @@ fn stretched_surface_keeps_its_pinballs_closed_with_area_radii() {
         let expected = match mode {
             PinballRadius::Area => 0.5 * dx * lam,
             PinballRadius::Volume => 0.5 * dx,
-            PinballRadius::Auto => unreachable!("the loop runs the two explicit rules"),
+            PinballRadius::Auto | PinballRadius::Ellipsoid => {
+                unreachable!("the loop runs the two sphere rules")
+            }
         };
         for &i in &face {
             let r = solver.radii[i];
@@ -316,7 +318,7 @@ fn stretched_surface_keeps_its_pinballs_closed_with_area_radii() {
         match mode {
             PinballRadius::Area => assert!(hole < 0.5 * dx, "area radii leave a hole {hole:e}"),
             PinballRadius::Volume => assert!(hole > 0.5 * dx, "volume radii: hole {hole:e}"),
-            PinballRadius::Auto => unreachable!(),
+            PinballRadius::Auto | PinballRadius::Ellipsoid => unreachable!(),
         }
     }
 }

@@ -9,6 +9,7 @@
 //!   multipliers (active-set solve of the complementarity problem, sparse Cholesky from faer with a
 //!   cached symbolic factorization) — [`LagrangeSolver`].
 //! - [`penalty`]: the cheaper linear penalty alternative ([`penalty_force`]).
+//! - [`pinball`]: ellipsoidal pinballs, the reference sphere mapped by F ([`Ellipsoids`]).
 //!
 //! Units: SI (m, s, kg, N, N·s). Node indices are global `u32` indices into the position,
 //! velocity, inverse-mass and radius arrays.
@@ -16,7 +17,9 @@
 pub mod detect;
 pub mod lagrange;
 pub mod penalty;
+pub mod pinball;
 
 pub use detect::ContactGrid;
 pub use lagrange::{apply_impulses, ContactRow, LagrangeSolver, SolveStats};
 pub use penalty::{penalty_force, penalty_stiffness};
+pub use pinball::Ellipsoids;
