@@ -197,16 +197,18 @@ enum Substrate {
     Sph { surface: Vec<u32> },
 }
 
-/// The ellipsoidal pinballs of `p` (None unless `on`), at the current F: the rows predict the
+/// The ellipsoidal pinballs of `p` (None unless `on`; an eroded particle keeps its sphere of
+/// radius `radii`), at the current F: the rows predict the
 /// positions x + Δt·v but not F + Δt·Ḟ, whose one-step rate at a surface node is mostly its
 /// lattice-scale vibration (measured: with the prediction a 15 µm particle at resolution 12
 /// rebounded at 10.8 / 17.4 / 18.0 m/s at CFL 0.15 / 0.3 / 0.45, a step dependence the
 /// current F does not have: stuck at every CFL from 0.15 to 0.9).
-fn ellipsoids_of(on: bool, p: &Particles) -> Option<Ellipsoids<'_>> {
+fn ellipsoids_of<'a>(on: bool, p: &'a Particles, radii: &'a [f64]) -> Option<Ellipsoids<'a>> {
     on.then(|| Ellipsoids {
         radius: 0.5 * p.spacing,
         def_grad: &p.def_grad,
         reference: p.reference.as_ref().map(|r| r.def_grad.as_slice()),
+        spheres: Some((&p.eroded, radii)),
     })
 }
 
@@ -854,7 +856,7 @@ impl Solver {
             self.last_contact_force = total;
         }
         if let Some(links) = self.links.as_mut().filter(|l| !l.implicit) {
-            let ellipsoids = ellipsoids_of(self.ellipsoid, &self.particles);
+            let ellipsoids = ellipsoids_of(self.ellipsoid, &self.particles, &self.radii);
             self.ext_scratch.clear();
             let d = links.forces_with(
                 &self.law,
@@ -880,7 +882,7 @@ impl Solver {
         let p = &self.particles;
         match &self.substrate {
             Substrate::Wall => {
-                let ellipsoids = ellipsoids_of(self.ellipsoid, p);
+                let ellipsoids = ellipsoids_of(self.ellipsoid, p, &self.radii);
                 for &a in &self.projectile_surface {
                     let ai = a as usize;
                     let z = p.x[ai].z + dt * p.v[ai].z;
@@ -902,7 +904,7 @@ impl Solver {
                 let margin = 0.25 * p.spacing;
                 self.pairs.clear();
                 let mut bound = std::mem::take(&mut self.ellipsoid_bound);
-                if let Some(e) = ellipsoids_of(self.ellipsoid, p) {
+                if let Some(e) = ellipsoids_of(self.ellipsoid, p, &self.radii) {
                     // the search takes each ellipsoid's bounding sphere
                     bound.resize(p.len(), 0.0);
                     for &i in self.projectile_surface.iter().chain(surface.iter()) {
@@ -929,7 +931,7 @@ impl Solver {
 
     /// The ellipsoidal pinballs (None without them).
     fn ellipsoids(&self) -> Option<Ellipsoids<'_>> {
-        ellipsoids_of(self.ellipsoid, &self.particles)
+        ellipsoids_of(self.ellipsoid, &self.particles, &self.radii)
     }
 
     /// Pinball radius of node i predicted Δt = `dt` ahead (m): R + Δt·Ṙ with area radii, R

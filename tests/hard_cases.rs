@@ -184,29 +184,39 @@ fn hard_cases_with_the_viscous_hourglass_form() {
     }
 }
 
-/// A rigid wall at 1000 m/s with ellipsoidal pinballs (`contact.pinball_radius =
-/// "ellipsoid"`). The particle spreads into a sheet thinner than the lattice spacing; with
-/// sphere pinballs (volume radii, ½ dx) the sheet's nodes sit half a spacing off the wall while
-/// their layer is a twentieth of it thick, and the run lost its energy balance at resolution 8
+/// Ellipsoidal pinballs (`contact.pinball_radius = "ellipsoid"`) in hard cases. A rigid wall
+/// at 1000 m/s: the particle spreads into a sheet thinner than the lattice spacing; with sphere
+/// pinballs (volume radii, ½ dx) the sheet's nodes sit half a spacing off the wall while their
+/// layer is a twentieth of it thick, and the run lost its energy balance at resolution 8
 /// (94 ns, error 2.7 of the initial energy) and 10 (48 ns, error 4.8). The ellipsoid's extent
 /// across the sheet, ½ dx |Fᵀ e_z|, follows the sheet's thickness: measured energy errors
-/// 3.8e-4 / 2.9e-4 at 8 / 10, asserted below 1e-3.
+/// 3.8e-4 / 2.9e-4 at 8 / 10, asserted below 1e-3. And two SPH-substrate hard cases with
+/// them: copper at 1000 m/s, and the brittle particle at 600 m/s, whose fragments' surfaces
+/// carry ellipsoids of cracked material (eroded particles keep spheres).
 #[test]
-fn rigid_wall_at_1000_m_s_with_ellipsoidal_pinballs() {
+fn hard_cases_with_ellipsoidal_pinballs() {
+    let ellipsoid = ("contact.pinball_radius", "ellipsoid");
     for res in ["8", "10"] {
         let o = hard(&[
+            ellipsoid,
             ("substrate.kind", "rigid"),
             ("effects.adhesion", "false"),
             ("particle.velocity", "1000"),
-            ("contact.pinball_radius", "ellipsoid"),
             ("numerics.resolution", res),
         ]);
         assert!(
             o.energy_error < 1e-3,
-            "resolution {res}: energy error {}",
+            "rigid wall, resolution {res}: energy error {}",
             o.energy_error
         );
     }
+    hard(&[ellipsoid, ("particle.velocity", "1000")]);
+    hard(&[
+        ellipsoid,
+        ("effects.damage", "true"),
+        ("damage.model", "brittle"),
+        ("particle.velocity", "600"),
+    ]);
 }
 
 /// Determinism: the same scene gives bit-identical outputs on 1 and 2 threads and from run to run

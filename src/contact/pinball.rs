@@ -27,6 +27,9 @@ pub struct Ellipsoids<'a> {
     /// F of the reference configuration from the initial one, once the reference was moved
     /// (`numerics.reference_update`): the pinball is the initial sphere mapped by the product.
     pub reference: Option<&'a [Matrix3<f64>]>,
+    /// Nodes that keep a sphere instead, and its radius (m), both indexed by global node index:
+    /// eroded particles, whose F froze when they failed (it may be any distortion).
+    pub spheres: Option<(&'a [bool], &'a [f64])>,
 }
 
 impl Ellipsoids<'_> {
@@ -42,7 +45,10 @@ impl Ellipsoids<'_> {
     /// Extent of node i's ellipsoid along the unit vector n (m): r |Fᵀ n|.
     #[inline]
     pub fn extent(&self, i: usize, n: &Vector3<f64>) -> f64 {
-        self.radius * self.total(i).tr_mul(n).norm()
+        match self.spheres {
+            Some((flag, r)) if flag[i] => r[i],
+            _ => self.radius * self.total(i).tr_mul(n).norm(),
+        }
     }
 
     /// Gap of nodes a and b at separation d = x_a − x_b (m), along the line of centres; None
@@ -61,6 +67,11 @@ impl Ellipsoids<'_> {
     /// above r σ_max(F) (Gershgorin: every eigenvalue of FᵀF is at most its largest absolute
     /// row sum), so at or above every extent.
     pub fn bound(&self, i: usize) -> f64 {
+        if let Some((flag, r)) = self.spheres {
+            if flag[i] {
+                return r[i];
+            }
+        }
         let f = self.total(i);
         let c = f.tr_mul(&f);
         let row = |k: usize| c[(k, 0)].abs() + c[(k, 1)].abs() + c[(k, 2)].abs();
@@ -89,6 +100,7 @@ mod tests {
                 radius: 0.5 * dx,
                 def_grad: &def_grad,
                 reference: None,
+                spheres: None,
             };
             for dir in [Vector3::x(), Vector3::y(), Vector3::z()] {
                 let d = f * dir * dx;
@@ -114,6 +126,7 @@ mod tests {
             radius: r,
             def_grad: &def_grad,
             reference: None,
+            spheres: None,
         };
         let fb_inv = fb.try_inverse().unwrap();
         let sphere = |k: usize, m: usize| {
@@ -144,6 +157,7 @@ mod tests {
             radius: r,
             def_grad: &same,
             reference: None,
+            spheres: None,
         };
         let mut below = 0;
         for dir in [Vector3::x(), Vector3::y(), Vector3::z()] {
@@ -168,11 +182,13 @@ mod tests {
             radius: 0.7,
             def_grad: &inc,
             reference: Some(&reference),
+            spheres: None,
         };
         let direct = Ellipsoids {
             radius: 0.7,
             def_grad: &total,
             reference: None,
+            spheres: None,
         };
         for n in [Vector3::x(), Vector3::new(0.6, 0.0, 0.8), Vector3::z()] {
             let (a, b) = (moved.extent(0, &n), direct.extent(0, &n));
@@ -189,6 +205,7 @@ mod tests {
             radius: 1.0,
             def_grad: &def_grad,
             reference: None,
+            spheres: None,
         };
         let mut worst: f64 = 0.0;
         for k in 0..2000 {
