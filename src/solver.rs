@@ -202,7 +202,8 @@ enum Substrate {
 /// positions x + Δt·v but not F + Δt·Ḟ, whose one-step rate at a surface node is mostly its
 /// lattice-scale vibration (measured: with the prediction a 15 µm particle at resolution 12
 /// rebounded at 10.8 / 17.4 / 18.0 m/s at CFL 0.15 / 0.3 / 0.45, a step dependence the
-/// current F does not have: stuck at every CFL from 0.15 to 0.9).
+/// current F does not have: stuck at every CFL from 0.15 to 0.9;
+/// docs/experiments/ellipsoid_extent_prediction.patch).
 fn ellipsoids_of<'a>(on: bool, p: &'a Particles, radii: &'a [f64]) -> Option<Ellipsoids<'a>> {
     on.then(|| Ellipsoids {
         radius: 0.5 * p.spacing,
@@ -239,7 +240,7 @@ pub struct Solver {
     #[serde(skip)]
     ellipsoid_bound: Vec<f64>,
     /// Rate of the pinball radii over the last step (m/s), kept only with area radii
-    /// (`PassParams::pinball_area`; empty otherwise): the multiplier rows between the two SPH
+    /// (`PassParams::pinball_area` without ellipsoids; empty otherwise): the multiplier rows between the two SPH
     /// bodies predict the gap at the end of the next step with R + Δt·Ṙ, as they do the
     /// positions with x + Δt·v (rigid-wall rows use R).
     #[serde(default)]

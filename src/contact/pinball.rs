@@ -35,20 +35,24 @@ pub struct Ellipsoids<'a> {
 impl Ellipsoids<'_> {
     /// F of node i from its initial configuration.
     #[inline]
-    pub fn total(&self, i: usize) -> Matrix3<f64> {
+    fn total(&self, i: usize) -> Matrix3<f64> {
         match self.reference {
             Some(r) => self.def_grad[i] * r[i],
             None => self.def_grad[i],
         }
     }
 
+    /// The radius of node i's sphere, when it keeps one (see `spheres`).
+    #[inline]
+    fn sphere(&self, i: usize) -> Option<f64> {
+        self.spheres.and_then(|(flag, r)| flag[i].then(|| r[i]))
+    }
+
     /// Extent of node i's ellipsoid along the unit vector n (m): r |Fᵀ n|.
     #[inline]
     pub fn extent(&self, i: usize, n: &Vector3<f64>) -> f64 {
-        match self.spheres {
-            Some((flag, r)) if flag[i] => r[i],
-            _ => self.radius * self.total(i).tr_mul(n).norm(),
-        }
+        self.sphere(i)
+            .unwrap_or_else(|| self.radius * self.total(i).tr_mul(n).norm())
     }
 
     /// Gap of nodes a and b at separation d = x_a − x_b (m), along the line of centres; None
@@ -67,10 +71,8 @@ impl Ellipsoids<'_> {
     /// above r σ_max(F) (Gershgorin: every eigenvalue of FᵀF is at most its largest absolute
     /// row sum), so at or above every extent.
     pub fn bound(&self, i: usize) -> f64 {
-        if let Some((flag, r)) = self.spheres {
-            if flag[i] {
-                return r[i];
-            }
+        if let Some(r) = self.sphere(i) {
+            return r;
         }
         let f = self.total(i);
         let c = f.tr_mul(&f);
@@ -82,6 +84,24 @@ impl Ellipsoids<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Ellipsoids of radius `radius` with these F, no reference, no spheres.
+    fn ellipsoids(radius: f64, def_grad: &[Matrix3<f64>]) -> Ellipsoids<'_> {
+        Ellipsoids {
+            radius,
+            def_grad,
+            reference: None,
+            spheres: None,
+        }
+    }
+
+    /// Point k of m on the unit sphere, spread evenly (a Fibonacci lattice).
+    fn fibonacci(k: usize, m: usize) -> Vector3<f64> {
+        let t = k as f64 * 0.618_033_988_75 * std::f64::consts::TAU;
+        let z = 1.0 - 2.0 * (k as f64 + 0.5) / m as f64;
+        let s = (1.0 - z * z).sqrt();
+        Vector3::new(s * t.cos(), s * t.sin(), z)
+    }
 
     /// A lattice under a homogeneous F that stretches along the lattice axes (a flattening,
     /// a rotation, both): two nodes one spacing apart in the reference, along a lattice
@@ -96,12 +116,7 @@ mod tests {
         let flat = Matrix3::from_diagonal(&Vector3::new(1.8, 1.8, 0.31));
         for f in [flat, rot, rot * flat] {
             let def_grad = [f, f];
-            let e = Ellipsoids {
-                radius: 0.5 * dx,
-                def_grad: &def_grad,
-                reference: None,
-                spheres: None,
-            };
+            let e = ellipsoids(0.5 * dx, &def_grad);
             for dir in [Vector3::x(), Vector3::y(), Vector3::z()] {
                 let d = f * dir * dx;
                 let (n, g) = e.gap(0, 1, &d).unwrap();
@@ -122,21 +137,10 @@ mod tests {
         let fa = Matrix3::new(1.2, 0.4, -0.1, 0.05, 0.9, 0.3, 0.2, -0.15, 0.6);
         let fb = Matrix3::new(0.7, -0.3, 0.0, 0.2, 1.6, 0.1, 0.0, 0.4, 0.35);
         let def_grad = [fa, fb];
-        let e = Ellipsoids {
-            radius: r,
-            def_grad: &def_grad,
-            reference: None,
-            spheres: None,
-        };
+        let e = ellipsoids(r, &def_grad);
         let fb_inv = fb.try_inverse().unwrap();
-        let sphere = |k: usize, m: usize| {
-            let t = k as f64 * 0.618_033_988_75 * std::f64::consts::TAU;
-            let z = 1.0 - 2.0 * (k as f64 + 0.5) / m as f64;
-            let s = (1.0 - z * z).sqrt();
-            Vector3::new(s * t.cos(), s * t.sin(), z)
-        };
         for dir in 0..40 {
-            let n = sphere(dir, 40);
+            let n = fibonacci(dir, 40);
             // place b along −n from a at exactly the separating distance, g = 0
             let dist = e.extent(0, &n) + e.extent(1, &n);
             let xa = Vector3::zeros();
@@ -144,7 +148,7 @@ mod tests {
             let (_, g) = e.gap(0, 1, &(xa - xb)).unwrap();
             assert!(g.abs() < 1e-12);
             for k in 0..400 {
-                let x = xa + fa * sphere(k, 400) * r;
+                let x = xa + fa * fibonacci(k, 400) * r;
                 let inside = (fb_inv * (x - xb)).norm();
                 assert!(
                     inside >= r * (1.0 - 1e-9),
@@ -153,12 +157,7 @@ mod tests {
             }
         }
         let same = [fa, fa];
-        let sheared = Ellipsoids {
-            radius: r,
-            def_grad: &same,
-            reference: None,
-            spheres: None,
-        };
+        let sheared = ellipsoids(r, &same);
         let mut below = 0;
         for dir in [Vector3::x(), Vector3::y(), Vector3::z()] {
             let (_, g) = sheared.gap(0, 1, &(fa * dir * 2.0 * r)).unwrap();
@@ -184,12 +183,7 @@ mod tests {
             reference: Some(&reference),
             spheres: None,
         };
-        let direct = Ellipsoids {
-            radius: 0.7,
-            def_grad: &total,
-            reference: None,
-            spheres: None,
-        };
+        let direct = ellipsoids(0.7, &total);
         for n in [Vector3::x(), Vector3::new(0.6, 0.0, 0.8), Vector3::z()] {
             let (a, b) = (moved.extent(0, &n), direct.extent(0, &n));
             assert!((a - b).abs() < 1e-15 * b, "n = {n}: {a} against {b}");
@@ -201,18 +195,10 @@ mod tests {
     fn bounding_radius_covers_every_extent() {
         let f = Matrix3::new(1.2, 0.4, -0.1, 0.05, 0.9, 0.3, 0.2, -0.15, 0.6);
         let def_grad = [f, Matrix3::from_diagonal(&Vector3::new(2.0, 0.5, 0.3))];
-        let e = Ellipsoids {
-            radius: 1.0,
-            def_grad: &def_grad,
-            reference: None,
-            spheres: None,
-        };
+        let e = ellipsoids(1.0, &def_grad);
         let mut worst: f64 = 0.0;
         for k in 0..2000 {
-            let t = k as f64 * 0.618_033_988_75 * std::f64::consts::TAU;
-            let z = 1.0 - 2.0 * (k as f64 + 0.5) / 2000.0;
-            let s = (1.0 - z * z).sqrt();
-            let n = Vector3::new(s * t.cos(), s * t.sin(), z);
+            let n = fibonacci(k, 2000);
             assert!(e.extent(0, &n) <= e.bound(0));
             worst = worst.max(e.extent(1, &n));
         }
