@@ -118,6 +118,16 @@ pub struct Outputs {
     /// uncertainty (README, "What accuracy costs").
     #[serde(default)]
     pub hourglass_energy_peak: f64,
+    /// Net work of the multiplier contact's impulses on the nodes over the run, J (with
+    /// implicit adhesion the links' pulls included; 0 with penalty contact, whose forces the
+    /// balance counts with the other forces); the energy balance books it as external work.
+    /// A frictionless contact between pinballs of fixed size that closes without bouncing does
+    /// none; what it does comes mostly from the pinballs' sizes changing under a closed contact
+    /// (the radius's breathing, an ellipsoid's turning). Next to the rebound energy ½ m v² it
+    /// is, like the hourglass energy given back, a gauge of the rebound velocity's numerical
+    /// uncertainty (README, "What accuracy costs").
+    #[serde(default)]
+    pub contact_work: f64,
 }
 
 impl Outputs {
@@ -126,12 +136,22 @@ impl Outputs {
         self.hourglass_energy_peak - self.hourglass_energy
     }
 
+    /// The rebound energy ½ m v² = E0 e², J, for a rebound (None otherwise).
+    pub fn rebound_energy(&self) -> Option<f64> {
+        let e_reb = self.initial_kinetic_energy * self.restitution.powi(2);
+        (self.outcome == Outcome::Rebounded && e_reb > 0.0).then_some(e_reb)
+    }
+
+    /// [`Self::contact_work`] over [`Self::rebound_energy`] (dimensionless), for a rebound.
+    pub fn contact_work_over_rebound(&self) -> Option<f64> {
+        self.rebound_energy().map(|e| self.contact_work / e)
+    }
+
     /// [`Self::hourglass_given_back`] over the rebound energy ½ m v² = E0 e² (dimensionless),
     /// for a rebound; well above 1, the rebound velocity is set by numerical energy.
     pub fn hourglass_back_over_rebound(&self) -> Option<f64> {
-        let e_reb = self.initial_kinetic_energy * self.restitution.powi(2);
-        (self.outcome == Outcome::Rebounded && e_reb > 0.0)
-            .then(|| self.hourglass_given_back() / e_reb)
+        self.rebound_energy()
+            .map(|e| self.hourglass_given_back() / e)
     }
 }
 
@@ -511,6 +531,7 @@ impl Impact {
             reference_updates: s.reference_updates(),
             hourglass_energy: s.ledger.hourglass_dissipated,
             hourglass_energy_peak: s.hourglass_peak.max(s.ledger.hourglass_dissipated),
+            contact_work: s.ledger.contact_work,
         }
     }
 }

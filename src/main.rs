@@ -470,6 +470,11 @@ fn run_impact(scene: &Scene, json: bool, vtk: Option<PathBuf>, frames: usize) ->
             );
         }
         println!("{hg_line}");
+        let mut wc_line = format!("contact work          {:.4e} J", out.contact_work);
+        if let Some(ratio) = out.contact_work_over_rebound() {
+            wc_line += &format!(" = {ratio:.1}× the rebound energy");
+        }
+        println!("{wc_line}");
         println!("max temperature       {:.1} K", out.max_temperature);
         println!("max plastic strain    {:.3}", out.max_plastic_strain);
         println!("contact time          {:.3} ns", out.contact_time * 1e9);

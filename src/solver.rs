@@ -1154,6 +1154,13 @@ impl Solver {
         self.links.as_ref().map_or(0, |l| l.alive())
     }
 
+    /// The multiplier contact's rows of the last step with their impulses (N·s, positive:
+    /// pushing the pair apart along the row's normal; empty with penalty contact): which
+    /// nodes the contact held and how hard, for probes.
+    pub fn contact_rows(&self) -> impl Iterator<Item = (&ContactRow, f64)> {
+        self.rows.iter().zip(self.impulses.iter().copied())
+    }
+
     /// Smallest pinball gap after the last step, m (∞ when no pair is near).
     pub fn min_gap(&self) -> f64 {
         self.contact.min_gap

@@ -158,6 +158,15 @@ fn projectile_pz(imp: &coldspray::Impact) -> f64 {
 /// viscous pair forces cancel within the body): P_z(end) − P_z(0) = `impulse_out` −
 /// `impulse_in` (`ContactStats`). Default scene, adhesion off, resolution 8, the three pinball
 /// rules. Tolerance 1e-9 of the initial momentum (round-off of the sums over ~10⁵ steps × rows).
+///
+/// The same runs check the sign of the contact's work (`Outputs::contact_work`), which a
+/// frictionless contact of fixed-size pinballs would keep at its lattice-scale impact loss
+/// (≤ 0: each arriving surface node's approach speed is stopped). Area radii grow as the
+/// particle's face spreads, and the closed rows push the bodies apart by that growth: positive
+/// work. Volume radii barely change (J ≈ 1 in plastic flow): the impact loss, negative.
+/// Ellipsoid extents across the flattening surface layer shrink: negative. Each at least 1 %
+/// of the initial kinetic energy, so the sign is not round-off (measured +8.1 / −3.8 / −12.3
+/// %, against a rebound energy of 0.2 %: the gauge the README's "What accuracy costs" cites).
 #[test]
 fn projectile_momentum_changes_by_the_contact_impulse() {
     use coldspray::scene::PinballRadius;
@@ -186,6 +195,18 @@ fn projectile_momentum_changes_by_the_contact_impulse() {
             "{mode:?}: ΔP = {dp:e} N·s, impulses {:e} − {:e} N·s (error {err:e})",
             c.impulse_out,
             c.impulse_in
+        );
+        assert_eq!(o.contact_work, imp.solver().ledger.contact_work);
+        let share = o.contact_work / o.initial_kinetic_energy;
+        let expected = if mode == PinballRadius::Area {
+            1.0
+        } else {
+            -1.0
+        };
+        assert!(
+            share * expected > 0.01,
+            "{mode:?}: contact work {:e} J = {share:.3e} of the initial kinetic energy",
+            o.contact_work
         );
     }
 }

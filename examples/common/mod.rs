@@ -4,20 +4,35 @@ use coldspray::Scene;
 
 /// The default scene with the `key=value` overrides of the command line (any scene key, as
 /// `--set` takes it), validated, and the probe interval `probe.every=S` (s; `every` when absent).
-pub fn scene_and_interval(mut every: f64) -> Result<(Scene, f64), Box<dyn std::error::Error>> {
+#[allow(dead_code)] // not every probe uses it
+pub fn scene_and_interval(every: f64) -> Result<(Scene, f64), Box<dyn std::error::Error>> {
+    let (s, [every]) = scene_and_probe_keys([("every", every)])?;
+    Ok((s, every))
+}
+
+/// The default scene with the command line's `key=value` overrides, validated, and the values
+/// of the probe's own keys `probe.NAME=VALUE` (the given defaults where absent, in their order).
+pub fn scene_and_probe_keys<const N: usize>(
+    defaults: [(&str, f64); N],
+) -> Result<(Scene, [f64; N]), Box<dyn std::error::Error>> {
     let mut s = Scene::default_scene();
+    let mut values = defaults.map(|(_, v)| v);
     for kv in std::env::args().skip(1) {
         let (k, v) = kv
             .split_once('=')
             .ok_or_else(|| format!("expected key=value, got {kv}"))?;
-        if k == "probe.every" {
-            every = v.parse()?;
+        if let Some(name) = k.strip_prefix("probe.") {
+            let slot = defaults
+                .iter()
+                .position(|(d, _)| *d == name)
+                .ok_or_else(|| format!("unknown probe key {k}"))?;
+            values[slot] = v.parse()?;
             continue;
         }
         s.set(k, v)?;
     }
     s.validate()?;
-    Ok((s, every))
+    Ok((s, values))
 }
 
 /// Runs `imp` to its outcome, calling `row` at the start and after every `every` seconds of
