@@ -14,6 +14,7 @@
 //! "Ellipsoidal pinballs").
 mod common;
 
+use coldspray::sph::V3;
 use coldspray::Impact;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -33,12 +34,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .iter()
         .map(|x| x.z)
         .fold(f64::NEG_INFINITY, f64::max);
-    let (cx, cy) = {
-        let (a, b) = p.x0[..np]
-            .iter()
-            .fold((0.0, 0.0), |(a, b), x| (a + x.x, b + x.y));
-        (a / np as f64, b / np as f64)
-    };
+    let (cx, cy) = common::axis(&p.x0[..np]);
     let off_axis = |i: usize| ((p.x0[i].x - cx).hypot(p.x0[i].y - cy) - r0_want).abs();
     let k = (np..p.x.len())
         .filter(|&i| (p.x0[i].z - ztop).abs() < 1e-3 * p.spacing)
@@ -54,62 +50,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut last_step = None;
     loop {
         let sv = imp.solver();
-        if last_step == Some(sv.steps) {
-            // an interval shorter than the step: nothing new to read
-            if imp.is_finished() {
-                break;
-            }
-            imp.step(every)?;
-            continue;
-        }
-        last_step = Some(sv.steps);
-        let p = &sv.particles;
-        let ep = p.effects.plastic_strain.as_ref().map_or(0.0, |e| e[k]);
-        let verbose = sv.time > rows_from && sv.time < rows_from + 0.3e-9;
-        let (mut rows, mut impulse, mut partner) = (0, 0.0, 0.0f64);
-        let mut detail = Vec::new();
-        for (r, j) in sv.contact_rows() {
-            let (a, b) = (r.a as usize, r.b.map(|b| b as usize));
-            if a != k && b != Some(k) {
-                continue;
-            }
-            rows += 1;
-            impulse += j;
-            let vb = b.map_or(p.v[a] * 0.0, |b| p.v[b]);
-            work += j * r.normal.dot(&(p.v[a] - vb));
-            let other = if a == k { b } else { Some(a) };
-            if let Some(o) = other {
-                partner = partner.max(p.v[o].norm());
-            }
-            if verbose {
-                detail.push(format!(
-                    "    row {a}-{b:?} n ({:.2} {:.2} {:.2}) gap {:.3} nm impulse {:.3} fNs",
-                    r.normal.x,
-                    r.normal.y,
-                    r.normal.z,
-                    r.gap * 1e9,
-                    j * 1e15
-                ));
-            }
-        }
-        let v = p.v[k];
-        println!(
-            "{:7.3} {:6} {:6.3} {:8.2} {:8.2} {:8.2} {:7.3} {:3} {:10.4} {:8.2} {:6.2} {:9.3}",
-            sv.time * 1e9,
-            sv.steps,
-            ep,
-            v.x,
-            v.y,
-            v.z,
-            p.x[k].z * 1e6,
-            rows,
-            impulse * 1e15,
-            partner,
-            sv.dt * 1e12,
-            work * 1e15
-        );
-        for line in detail {
-            println!("{line}");
+        // (an interval shorter than the step leaves nothing new to print)
+        if last_step != Some(sv.steps) {
+            last_step = Some(sv.steps);
+            print_step(sv, k, rows_from, &mut work);
         }
         if imp.is_finished() || sv.time > start + span {
             break;
@@ -117,4 +61,57 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         imp.step(every)?;
     }
     Ok(())
+}
+
+/// One line of the node's state after the last step (and its rows, from `rows_from` on for
+/// 0.3 ns), adding the rows' work to `work` (J).
+fn print_step(sv: &coldspray::solver::Solver, k: usize, rows_from: f64, work: &mut f64) {
+    let p = &sv.particles;
+    let ep = p.effects.plastic_strain.as_ref().map_or(0.0, |e| e[k]);
+    let verbose = sv.time > rows_from && sv.time < rows_from + 0.3e-9;
+    let (mut rows, mut impulse, mut partner) = (0, 0.0, 0.0f64);
+    let mut detail = Vec::new();
+    for (r, j) in sv.contact_rows() {
+        let (a, b) = (r.a as usize, r.b.map(|b| b as usize));
+        if a != k && b != Some(k) {
+            continue;
+        }
+        rows += 1;
+        impulse += j;
+        let vb = b.map_or(V3::zeros(), |b| p.v[b]);
+        *work += j * r.normal.dot(&(p.v[a] - vb));
+        let other = if a == k { b } else { Some(a) };
+        if let Some(o) = other {
+            partner = partner.max(p.v[o].norm());
+        }
+        if verbose {
+            detail.push(format!(
+                "    row {a}-{b:?} n ({:.2} {:.2} {:.2}) gap {:.3} nm impulse {:.3} fNs",
+                r.normal.x,
+                r.normal.y,
+                r.normal.z,
+                r.gap * 1e9,
+                j * 1e15
+            ));
+        }
+    }
+    let v = p.v[k];
+    println!(
+        "{:7.3} {:6} {:6.3} {:8.2} {:8.2} {:8.2} {:7.3} {:3} {:10.4} {:8.2} {:6.2} {:9.3}",
+        sv.time * 1e9,
+        sv.steps,
+        ep,
+        v.x,
+        v.y,
+        v.z,
+        p.x[k].z * 1e6,
+        rows,
+        impulse * 1e15,
+        partner,
+        sv.dt * 1e12,
+        *work * 1e15
+    );
+    for line in detail {
+        println!("{line}");
+    }
 }

@@ -23,18 +23,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             return;
         };
         let n = p.x.len();
-        let (cx, cy) = {
-            let (a, b) = p.x[..np]
-                .iter()
-                .fold((0.0, 0.0), |(a, b), x| (a + x.x, b + x.y));
-            (a / np as f64, b / np as f64)
-        };
-        let (c0x, c0y) = {
-            let (a, b) = p.x0[..np]
-                .iter()
-                .fold((0.0, 0.0), |(a, b), x| (a + x.x, b + x.y));
-            (a / np as f64, b / np as f64)
-        };
+        let (cx, cy) = common::axis(&p.x[..np]);
+        let (c0x, c0y) = common::axis(&p.x0[..np]);
         let k = (0..n)
             .filter(|&i| !p.eroded[i])
             .max_by(|&a, &b| ep[a].total_cmp(&ep[b]))

@@ -61,3 +61,13 @@ pub fn run_probe(
     );
     Ok(())
 }
+
+/// The (x, y) centroid of `points` (m): the axis of a normal impact, from the projectile's
+/// nodes (current or reference positions).
+#[allow(dead_code)] // not every probe uses it
+pub fn axis(points: &[coldspray::sph::V3]) -> (f64, f64) {
+    let (x, y) = points
+        .iter()
+        .fold((0.0, 0.0), |(a, b), p| (a + p.x, b + p.y));
+    (x / points.len() as f64, y / points.len() as f64)
+}
