@@ -362,7 +362,7 @@ pub static VARIABLES: &[Variable] = &[
             set: Some(|d, s| { d.scene_text = s.to_string(); Ok(()) }),
         }),
     var!(115, "accuracy", PARAM, None, Some(Start::Str("")), Some("numerics.accuracy"),
-        "Accuracy preset: \"draft\", \"standard\" or \"fine\" (sets resolution and the Courant number; empty: resolution as given); set after resolution, it wins. Measured on the default scene (2 threads, the 2-core build host): draft = resolution 8, Courant 0.5, about 0.6 s per impact, rebound velocity without adhesion 43 % above resolution 28 (73 % above 36); standard = 16, 0.45, 9-13 s, within 0.5 % of 28 (20.5 % above 36); fine = 24, 0.3, about 94 s, within 0.7 % of 28 (20 % above 36). Neither the rebound (it drops from resolution 32 on) nor the critical diameter (12.9 / 29.0 / 35.3 um at 500 m/s) is converged at any preset: README, What accuracy costs",
+        "Accuracy preset: \"draft\", \"standard\" or \"fine\" (sets resolution and the Courant number; empty: resolution as given); set after resolution, it wins. Measured on the default scene (2 threads, the 2-core build host): draft = resolution 8, Courant 0.5, about 0.6 s per impact, rebound velocity without adhesion 43 % above resolution 28 (81 % above 40); standard = 16, 0.45, 9-13 s, within 0.5 % of 28 (26 % above 40); fine = 24, 0.3, about 94 s, within 0.7 % of 28 (26 % above 40). Neither the rebound (it drops from resolution 32 on) nor the critical diameter (12.9 / 29.0 / 35.3 um at 500 m/s) is converged at any preset: README, What accuracy costs",
         Access::Str {
             get: |d| d.scene.numerics.accuracy.map_or("", |a| a.name()).to_string(),
             set: Some(|d, s| {
