@@ -10,8 +10,8 @@
 //! work of those rows' impulses on the pairs so far (fJ, from the post-step velocities, an
 //! estimate). From `probe.rows_from` (s) on, for 0.3 ns, each row: its nodes, normal, predicted
 //! gap (nm) and impulse (fN·s). It shows a node the contact pumps: the rows push it while its
-//! pinball grows along the row and let go while it shrinks (README, "What accuracy costs" →
-//! "Ellipsoidal pinballs").
+//! pinball grows along the row and let go while it shrinks (docs/accuracy.md, "Ellipsoidal
+//! pinballs").
 mod common;
 
 use coldspray::sph::V3;

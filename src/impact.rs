@@ -115,7 +115,7 @@ pub struct Outputs {
     /// Largest value `hourglass_energy` reached during the run, J. Peak minus final is what
     /// the hourglass springs gave back on unloading: when that is not small next to the
     /// rebound energy ½ m v², the rebound velocity carries the hourglass control's numerical
-    /// uncertainty (README, "What accuracy costs").
+    /// uncertainty (docs/accuracy.md, "The rebound velocity's energy budget").
     #[serde(default)]
     pub hourglass_energy_peak: f64,
     /// Net work of the multiplier contact's impulses on the nodes over the run, J (with
@@ -125,7 +125,7 @@ pub struct Outputs {
     /// none; what it does comes mostly from the pinballs' sizes changing under a closed contact
     /// (the radius's breathing, an ellipsoid's turning). Next to the rebound energy ½ m v² it
     /// is, like the hourglass energy given back, a gauge of the rebound velocity's numerical
-    /// uncertainty (README, "What accuracy costs").
+    /// uncertainty (docs/accuracy.md, "The rebound velocity's energy budget").
     #[serde(default)]
     pub contact_work: f64,
 }

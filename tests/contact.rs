@@ -166,7 +166,8 @@ fn projectile_pz(imp: &coldspray::Impact) -> f64 {
 /// work. Volume radii barely change (J ≈ 1 in plastic flow): the impact loss, negative.
 /// Ellipsoid extents across the flattening surface layer shrink: negative. Each at least 1 %
 /// of the initial kinetic energy, so the sign is not round-off (measured +8.1 / −3.8 / −12.3
-/// %, against a rebound energy of 0.2 %: the gauge the README's "What accuracy costs" cites).
+/// %, against a rebound energy of 0.2 %: the gauge docs/accuracy.md, "The rebound velocity's
+/// energy budget", cites).
 #[test]
 fn projectile_momentum_changes_by_the_contact_impulse() {
     use coldspray::scene::PinballRadius;
