@@ -471,7 +471,10 @@ pub fn fit_exponent(x: &[f64], y: &[f64]) -> Option<f64> {
     (sxx > 0.0).then(|| sxy / sxx)
 }
 
-/// Parses `1,2` (thread counts ≥ 1) for `name`.
+/// Most threads `--threads` may ask for (each count gets its own thread pool).
+pub const MAX_THREADS: usize = 1024;
+
+/// Parses `1,2` (thread counts in [1, [`MAX_THREADS`]]) for `name`.
 pub fn parse_counts(name: &str, text: &str) -> Result<Vec<usize>, Error> {
     let v: Vec<usize> = text
         .split(',')
@@ -479,10 +482,10 @@ pub fn parse_counts(name: &str, text: &str) -> Result<Vec<usize>, Error> {
             t.trim()
                 .parse::<usize>()
                 .ok()
-                .filter(|n| *n >= 1)
+                .filter(|n| (1..=MAX_THREADS).contains(n))
                 .ok_or_else(|| Error::InvalidArgument {
                     name: name.into(),
-                    reason: format!("`{}` is not a count ≥ 1", t.trim()),
+                    reason: format!("`{}` is not a count in [1, {MAX_THREADS}]", t.trim()),
                 })
         })
         .collect::<Result<_, _>>()?;

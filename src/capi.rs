@@ -46,8 +46,8 @@ pub const CS_ERR_TOO_LARGE: CsStatus = 7;
 /// Version of this header's structs and signatures: raised whenever a struct the caller
 /// allocates (`CsOutputs`) or a signature changes, so a program can refuse a library it was
 /// not built for: `cs_abi_version() == CS_ABI_VERSION` (2: `CsOutputs` gained
-/// `reference_updates`).
-pub const CS_ABI_VERSION: c_int = 2;
+/// `reference_updates`; 3: `contact_work`).
+pub const CS_ABI_VERSION: c_int = 3;
 
 /// Outcome code: not decided yet (or the end time was reached first).
 pub const CS_OUTCOME_UNDECIDED: c_int = 0;
@@ -194,6 +194,10 @@ pub struct CsOutputs {
     pub hourglass_energy_peak: f64,
     /// Reference-configuration updates so far (`numerics.reference_update`; 0 when off).
     pub reference_updates: u64,
+    /// Net work of the multiplier contact's impulses on the nodes, J (0 with penalty
+    /// contact); next to the rebound energy a gauge of the rebound velocity's numerical
+    /// uncertainty, like the hourglass energy given back.
+    pub contact_work: f64,
 }
 
 impl From<&Outputs> for CsOutputs {
@@ -225,6 +229,7 @@ impl From<&Outputs> for CsOutputs {
             hourglass_energy: o.hourglass_energy,
             hourglass_energy_peak: o.hourglass_energy_peak,
             reference_updates: u64::from(o.reference_updates),
+            contact_work: o.contact_work,
         }
     }
 }
@@ -476,6 +481,7 @@ pub unsafe extern "C" fn cs_impact_set_inputs(
 ) -> CsStatus {
     guard("cs_impact_set_inputs", || {
         let h = unsafe { arg_mut(h, "h") }?;
+        h.check_poisoned()?;
         check_input(velocity_m_s, "velocity_m_s", "particle.velocity", "m/s")?;
         check_input(diameter_m, "diameter_m", "particle.diameter", "m")?;
         check_input(temperature_k, "temperature_k", "particle.temperature", "K")?;
@@ -569,7 +575,8 @@ pub unsafe extern "C" fn cs_impact_outcome(h: *mut CsImpact) -> c_int {
     }
 }
 
-/// The current physical time of the impact, s (0 before the first step); NaN if `h` is NULL.
+/// The current physical time of the impact, s (0 before the first step); NaN if `h` is NULL
+/// or poisoned by a panic (see `CS_ERR_PANIC`).
 ///
 /// # Safety
 /// `h` is NULL or a live handle, not used concurrently.
@@ -577,11 +584,13 @@ pub unsafe extern "C" fn cs_impact_outcome(h: *mut CsImpact) -> c_int {
 pub unsafe extern "C" fn cs_impact_time(h: *const CsImpact) -> f64 {
     guard("cs_impact_time", || {
         let h = unsafe { arg_ref(h, "h") }?;
+        h.check_poisoned()?;
         Ok(h.impact.as_ref().map_or(0.0, Impact::time))
     })
 }
 
-/// The scene's upper bound of the simulated time `numerics.end_time`, s; NaN if `h` is NULL.
+/// The scene's upper bound of the simulated time `numerics.end_time`, s; NaN if `h` is NULL
+/// or poisoned by a panic (see `CS_ERR_PANIC`).
 ///
 /// # Safety
 /// `h` is NULL or a live handle, not used concurrently.
@@ -589,6 +598,7 @@ pub unsafe extern "C" fn cs_impact_time(h: *const CsImpact) -> f64 {
 pub unsafe extern "C" fn cs_impact_end_time(h: *const CsImpact) -> f64 {
     guard("cs_impact_end_time", || {
         let h = unsafe { arg_ref(h, "h") }?;
+        h.check_poisoned()?;
         Ok(h.scene.numerics.end_time)
     })
 }

@@ -14,9 +14,9 @@
  * Version of this header's structs and signatures: raised whenever a struct the caller
  * allocates (`CsOutputs`) or a signature changes, so a program can refuse a library it was
  * not built for: `cs_abi_version() == CS_ABI_VERSION` (2: `CsOutputs` gained
- * `reference_updates`).
+ * `reference_updates`; 3: `contact_work`).
  */
-#define CS_ABI_VERSION 2
+#define CS_ABI_VERSION 3
 
 /**
  * Outcome code: not decided yet (or the end time was reached first).
@@ -164,6 +164,12 @@ typedef struct CsOutputs {
    * Reference-configuration updates so far (`numerics.reference_update`; 0 when off).
    */
   uint64_t reference_updates;
+  /**
+   * Net work of the multiplier contact's impulses on the nodes, J (0 with penalty
+   * contact); next to the rebound energy a gauge of the rebound velocity's numerical
+   * uncertainty, like the hourglass energy given back.
+   */
+  double contact_work;
 } CsOutputs;
 
 /**
@@ -290,7 +296,8 @@ CsStatus cs_impact_get_outputs(struct CsImpact *h, struct CsOutputs *out);
 int cs_impact_outcome(struct CsImpact *h);
 
 /**
- * The current physical time of the impact, s (0 before the first step); NaN if `h` is NULL.
+ * The current physical time of the impact, s (0 before the first step); NaN if `h` is NULL
+ * or poisoned by a panic (see `CS_ERR_PANIC`).
  *
  * # Safety
  * `h` is NULL or a live handle, not used concurrently.
@@ -298,7 +305,8 @@ int cs_impact_outcome(struct CsImpact *h);
 double cs_impact_time(const struct CsImpact *h);
 
 /**
- * The scene's upper bound of the simulated time `numerics.end_time`, s; NaN if `h` is NULL.
+ * The scene's upper bound of the simulated time `numerics.end_time`, s; NaN if `h` is NULL
+ * or poisoned by a panic (see `CS_ERR_PANIC`).
  *
  * # Safety
  * `h` is NULL or a live handle, not used concurrently.

@@ -47,6 +47,20 @@ fn arg_err(name: &str, reason: impl Into<String>) -> Error {
     }
 }
 
+/// Most size classes (one impact each) a deposition run may have.
+pub const MAX_BINS: usize = 10_000;
+
+fn check_bins(bins: usize) -> Result<(), Error> {
+    if (1..=MAX_BINS).contains(&bins) {
+        Ok(())
+    } else {
+        Err(arg_err(
+            "bins",
+            format!("must be in [1, {MAX_BINS}] (one impact per class), got {bins}"),
+        ))
+    }
+}
+
 /// Unnormalised standard normal density exp(−z²/2) (the normalisation cancels).
 fn gauss(z: f64) -> f64 {
     (-0.5 * z * z).exp()
@@ -82,9 +96,7 @@ pub fn lognormal_classes(d50: f64, sigma_g: f64, bins: usize) -> Result<Vec<Size
             format!("the geometric standard deviation must be finite and ≥ 1, got {sigma_g}"),
         ));
     }
-    if bins == 0 {
-        return Err(arg_err("bins", "must be ≥ 1"));
-    }
+    check_bins(bins)?;
     if sigma_g == 1.0 {
         return Ok(vec![SizeClass {
             diameter: d50,
@@ -122,9 +134,7 @@ pub fn lognormal_classes(d50: f64, sigma_g: f64, bins: usize) -> Result<Vec<Size
 /// between the smallest and the largest diameter (class diameter: the mass-weighted geometric
 /// mean of its rows; empty classes are dropped).
 pub fn table_classes(rows: &[(f64, f64)], bins: usize) -> Result<Vec<SizeClass>, Error> {
-    if bins == 0 {
-        return Err(arg_err("bins", "must be ≥ 1"));
-    }
+    check_bins(bins)?;
     if rows.is_empty() {
         return Err(arg_err("psd", "the table has no rows"));
     }
@@ -309,24 +319,34 @@ impl Conditions {
     }
 }
 
-/// Numeric rows of a CSV with `cols` columns: blank lines, `#` comments and a header line
-/// (first field not a number) are skipped; `name` is the flag named in errors.
+/// Numeric rows of a CSV with `cols` columns: blank lines and `#` comments are skipped, and
+/// so is one header line, the first line that is not blank or a comment, when none of its
+/// fields is or starts like a number; any other line must hold exactly `cols` numbers. `name` is the flag
+/// named in errors.
 pub fn parse_csv_rows(name: &str, text: &str, cols: usize) -> Result<Vec<Vec<f64>>, Error> {
     let mut rows = Vec::new();
+    let mut first = true;
     for (i, line) in text.lines().enumerate() {
         let line = line.trim();
         if line.is_empty() || line.starts_with('#') {
             continue;
         }
         let fields: Vec<&str> = line.split(',').map(str::trim).collect();
-        if rows.is_empty() && fields[0].parse::<f64>().is_err() {
-            continue; // header
+        // a header names its columns: no field is, or starts like, a number
+        let header = first
+            && fields.iter().all(|f| {
+                f.parse::<f64>().is_err()
+                    && !f.starts_with(|c: char| c.is_ascii_digit() || "+-.".contains(c))
+            });
+        first = false;
+        if header {
+            continue;
         }
-        if fields.len() < cols {
+        if fields.len() != cols {
             return Err(arg_err(
                 name,
                 format!(
-                    "line {}: expected {cols} columns, got {}",
+                    "line {}: expected {cols} comma-separated columns, got {}: `{line}`",
                     i + 1,
                     fields.len()
                 ),
@@ -404,18 +424,37 @@ pub fn run(
     progress: &(dyn Fn() + Sync),
 ) -> Result<Deposition, Error> {
     conditions.validate()?;
+    let class_scene = |c: &SizeClass| -> Result<Scene, Error> {
+        let (velocity, temperature, _) = conditions.at(c.diameter);
+        let mut s = base.clone();
+        s.particle.diameter = c.diameter;
+        s.particle.velocity = velocity;
+        s.particle.temperature = temperature;
+        s.validate()?;
+        Ok(s)
+    };
+    // every class's impact within the scene's ranges before the first one runs: a powder or
+    // a velocity law that leaves them is an argument error, not a column of failed impacts
+    for (k, c) in classes.iter().enumerate() {
+        let (velocity, temperature, _) = conditions.at(c.diameter);
+        class_scene(c).map_err(|e| {
+            arg_err(
+                "classes",
+                format!(
+                    "class {} of {} (d = {:e} m, v = {velocity:e} m/s, T = {temperature:e} K, \
+                     from the size distribution and the impact conditions given): {e}",
+                    k + 1,
+                    classes.len(),
+                    c.diameter
+                ),
+            )
+        })?;
+    }
     let results: Vec<ClassResult> = classes
         .par_iter()
         .map(|c| {
             let (velocity, temperature, _) = conditions.at(c.diameter);
-            let result = (|| {
-                let mut s = base.clone();
-                s.particle.diameter = c.diameter;
-                s.particle.velocity = velocity;
-                s.particle.temperature = temperature;
-                s.validate()?;
-                Impact::new(&s)?.run()
-            })();
+            let result = class_scene(c).and_then(|s| Impact::new(&s)?.run());
             progress();
             ClassResult {
                 class: *c,
@@ -511,6 +550,9 @@ pub fn write_png(path: &Path, dep: &Deposition) -> Result<(), String> {
             lo = lo.min(c.class.lower.min(c.class.diameter));
             hi = hi.max(c.class.upper.max(c.class.diameter));
         }
+        if !(lo.is_finite() && hi.is_finite() && lo > 0.0) {
+            return Err(format!("class diameters {lo:e}..{hi:e} m: no log axis"));
+        }
         if hi <= lo * 1.0001 {
             lo /= 1.2;
             hi *= 1.2;
@@ -533,6 +575,9 @@ pub fn write_png(path: &Path, dep: &Deposition) -> Result<(), String> {
             .iter()
             .map(|c| c.velocity)
             .fold(f64::NEG_INFINITY, f64::max);
+        if !(vmin.is_finite() && vmax.is_finite()) {
+            return Err(format!("impact velocities {vmin:e}..{vmax:e} m/s: no axis"));
+        }
         let (v0, v1) = if vmax - vmin < 1e-9 * vmax.abs().max(1.0) {
             (vmin * 0.9, vmax * 1.1)
         } else {
@@ -741,6 +786,8 @@ pub fn run_cli(scene: &Scene, args: &DepositionArgs) -> anyhow::Result<()> {
             "warning: {outside} size classes lie outside the --table diameters (end rows held)"
         );
     }
+    crate::vtk::check_writable("--output", &args.output)?;
+    crate::vtk::check_writable("--png", &args.png)?;
     let pb = indicatif::ProgressBar::new(classes.len() as u64);
     pb.set_draw_target(indicatif::ProgressDrawTarget::stderr());
     let t0 = std::time::Instant::now();

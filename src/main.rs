@@ -226,6 +226,11 @@ fn main() -> ExitCode {
             vtk,
             vtk_frames,
         } => match load_scene(&scene) {
+            Ok(_) if vtk_frames == 0 => {
+                return usage(Usage(
+                    "--vtk-frames: must be ≥ 1 (snapshots over the run)".into(),
+                ))
+            }
             Ok(s) => run_impact(&s, json, vtk, vtk_frames),
             Err(u) => return usage(u),
         },
@@ -241,6 +246,17 @@ fn main() -> ExitCode {
             }
         }
         Command::BenchFmu { fmu, scene, step } => match load_scene(&scene) {
+            Ok(_) if !(step.is_finite() && step > 0.0) => {
+                return usage(Usage(format!(
+                    "--step: the communication step must be finite and > 0 s, got {step}"
+                )))
+            }
+            Ok(_) if !fmu.is_file() => {
+                return usage(Usage(format!(
+                    "{}: no such FMU file (build it with `bash fmu/build.sh`)",
+                    fmu.display()
+                )))
+            }
             Ok(s) => bench_fmu(&fmu, &s, step),
             Err(u) => return usage(u),
         },
@@ -267,6 +283,9 @@ fn main() -> ExitCode {
                 ));
             }
             (_, Err(u)) => return usage(u),
+            (Some(_), Ok(_)) if !writable(&[("--output", &output), ("--png", &png)]) => {
+                return ExitCode::from(2);
+            }
             (Some(ladder), Ok(s)) => match coldspray::study::parse_resolutions(&ladder) {
                 Err(e) => return usage(Usage(e.to_string())),
                 Ok(res) => {
@@ -397,6 +416,20 @@ fn main() -> ExitCode {
     }
 }
 
+/// Checks the optional output paths (`check_writable`) before any work; prints the first
+/// refusal as a usage error.
+fn writable(paths: &[(&str, &Option<PathBuf>)]) -> bool {
+    for (what, p) in paths {
+        if let Some(p) = p {
+            if let Err(e) = coldspray::vtk::check_writable(what, p) {
+                eprintln!("error: {e}");
+                return false;
+            }
+        }
+    }
+    true
+}
+
 fn usage(u: Usage) -> ExitCode {
     eprintln!("error: {}", u.0);
     ExitCode::from(2)
@@ -421,7 +454,6 @@ fn run_impact(scene: &Scene, json: bool, vtk: Option<PathBuf>, frames: usize) ->
     if let Some(dir) = &vtk {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
-    let frames = frames.max(1);
     let mut frame = 0usize;
     let write_frame = |impact: &Impact, frame: &mut usize| -> Result<()> {
         if let Some(dir) = &vtk {
@@ -596,8 +628,11 @@ fn write_ladder_files(
         eprintln!("ladder → {}", csv.display());
     }
     if let Some(png) = png {
-        ladder::write_png(png, rungs, scene.particle.velocity)?;
-        eprintln!("plot → {}", png.display());
+        // a plot that cannot be drawn does not end the ladder: the table and the CSV hold
+        match ladder::write_png(png, rungs, scene.particle.velocity) {
+            Ok(()) => eprintln!("plot → {}", png.display()),
+            Err(e) => eprintln!("warning: no plot {}: {e}", png.display()),
+        }
     }
     Ok(())
 }
@@ -608,6 +643,12 @@ fn run_sweep(
     csv: &std::path::Path,
     png: &std::path::Path,
 ) -> Result<()> {
+    // everything that can be refused, before the first impact
+    coldspray::sweep::check(scene, axes)?;
+    coldspray::vtk::check_writable("--output", csv)?;
+    if axes.len() >= 2 {
+        coldspray::vtk::check_writable("--png", png)?;
+    }
     let total: usize = axes.iter().map(|a| a.values.len()).product();
     let pb = indicatif::ProgressBar::new(total as u64);
     pb.set_draw_target(indicatif::ProgressDrawTarget::stderr());
@@ -654,6 +695,7 @@ fn compare_contact(scene: &Scene) -> Result<()> {
     ] {
         let mut s = scene.clone();
         s.contact.method = m;
+        eprintln!("{name}: one impact …");
         let o = Impact::new(&s)?.run()?;
         println!(
             "| {name} | {:.3e} | {:.3} | {:.2e} | {} | {:.2} | {:.0} | {} | {:.2} |",
@@ -672,6 +714,7 @@ fn compare_contact(scene: &Scene) -> Result<()> {
 
 fn bench_fmu(fmu: &std::path::Path, scene: &Scene, step: f64) -> Result<()> {
     use coldspray::master::{run_cosim, CosimOptions};
+    eprintln!("the impact, direct …");
     let t0 = std::time::Instant::now();
     let direct = Impact::new(scene)?.run()?;
     let t_direct = t0.elapsed().as_secs_f64();
@@ -693,7 +736,9 @@ fn bench_fmu(fmu: &std::path::Path, scene: &Scene, step: f64) -> Result<()> {
         let r = run_cosim(fmu, None, None, o)?;
         Ok((t.elapsed().as_secs_f64(), r))
     };
+    eprintln!("the impact through the FMU …");
     let (t1, r1) = run(t_end)?;
+    eprintln!("100 000 held communication steps through the FMU …");
     // Then 100 000 more communication steps holding the decided outputs: the cost of the FMU
     // calls alone (doStep, getters, the master's bookkeeping), well above timing noise.
     let held = 100_000.0;

@@ -394,13 +394,13 @@ pub struct Numerics {
     pub cfl: f64,
     /// Upper bound of the simulated time, s (the run stops earlier once the outcome is decided).
     pub end_time: f64,
-    /// Hourglass-control coefficient (dimensionless).
+    /// Hourglass-control coefficient (dimensionless, in [0, 1000]; default 3).
     pub hourglass: f64,
     /// Hourglass form on plastic pairs: "stiffness" (default) or "viscous".
     pub hourglass_plastic: HourglassForm,
-    /// Linear artificial-viscosity coefficient Q1 (dimensionless).
+    /// Linear artificial-viscosity coefficient Q1 (dimensionless, in [0, 1000]).
     pub viscosity_linear: f64,
-    /// Quadratic artificial-viscosity coefficient Q2 (dimensionless).
+    /// Quadratic artificial-viscosity coefficient Q2 (dimensionless, in [0, 1000]).
     pub viscosity_quadratic: f64,
     /// Selective mass scaling (dimensionless, in [0, 1)): the stable time step is kept at or
     /// above this fraction of the initial one by adding mass to the particles that would set
@@ -471,6 +471,9 @@ fn out_of_range(field: &str, value: impl std::fmt::Display, unit: &str, allowed:
 }
 
 /// Checks that `v` is finite and satisfies `ok`.
+/// Fewest lattice spacings a body may be thick (a cylinder's length, an SPH block's depth).
+pub const MIN_LAYERS: u32 = 3;
+
 fn check(field: &str, v: f64, unit: &str, allowed: &str, ok: bool) -> Result<(), Error> {
     if v.is_finite() && ok {
         Ok(())
@@ -861,6 +864,40 @@ impl Scene {
                 "an integer in [4, 200] (particles across the diameter)",
             ));
         }
+        // a body thinner than a few lattice layers is no solid: its particles lack the kernel
+        // support (2.2 spacings) and erode at once, and the projectile passes through
+        let dx = self.particle.diameter / n.resolution as f64;
+        let layers = |field: &str, v: f64| {
+            check(
+                field,
+                v,
+                "m",
+                &format!(
+                    "at least {MIN_LAYERS} lattice spacings, {:.4e} m (spacing \
+                     particle.diameter / numerics.resolution = {dx:.4e} m)",
+                    MIN_LAYERS as f64 * dx
+                ),
+                v >= MIN_LAYERS as f64 * dx * (1.0 - 1e-9),
+            )
+        };
+        if let (Shape::Cylinder, Some(l)) = (self.particle.shape, self.particle.length) {
+            layers("particle.length", l)?;
+        }
+        if self.substrate.kind == SubstrateKind::Sph {
+            if let Some(d) = self.substrate.depth {
+                layers("substrate.depth", d)?;
+            }
+            if let Some(w) = self.substrate.width {
+                let d = self.particle.diameter;
+                check(
+                    "substrate.width",
+                    w,
+                    "m",
+                    &format!("at least the particle's diameter, {d:e} m (the block must catch it)"),
+                    w >= d * (1.0 - 1e-9),
+                )?;
+            }
+        }
         check(
             "numerics.cfl",
             n.cfl,
@@ -880,7 +917,15 @@ impl Scene {
             ("numerics.viscosity_linear", n.viscosity_linear),
             ("numerics.viscosity_quadratic", n.viscosity_quadratic),
         ] {
-            check(field, v, "", "finite, >= 0", v >= 0.0)?;
+            // dimensionless coefficients of order 1 (defaults 3, 1, 1 or so): far beyond
+            // that a value is a typo, and the step would collapse
+            check(
+                field,
+                v,
+                "",
+                "finite, in [0, 1000]",
+                (0.0..=1000.0).contains(&v),
+            )?;
         }
         check(
             "numerics.mass_scaling",

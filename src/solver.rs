@@ -1228,6 +1228,20 @@ impl Solver {
                             particle,
                             reason,
                         },
+                        // the rows are the solver's own: a row the contact solver refuses (a
+                        // NaN normal or gap) is a state gone bad, not an argument of the user
+                        Error::InvalidArgument { name, reason } => {
+                            let row = name
+                                .strip_prefix("rows[")
+                                .and_then(|r| r.split(']').next())
+                                .and_then(|k| k.parse::<usize>().ok())
+                                .and_then(|k| self.rows.get(k));
+                            Error::Numerical {
+                                time: now,
+                                particle: row.map_or(0, |r| r.a as usize),
+                                reason: format!("contact {name}: {reason}"),
+                            }
+                        }
                         e => e,
                     })?;
                 let p = &mut self.particles;

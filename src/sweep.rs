@@ -14,7 +14,12 @@ pub struct Axis {
     pub values: Vec<f64>,
 }
 
-/// Parses `a:b:n` (n values from a to b, linear) or `v1,v2,...`.
+/// Most values one axis of a sweep may have.
+pub const MAX_AXIS_VALUES: usize = 100_000;
+/// Most points (impacts) one sweep may have: the product of its axes' lengths.
+pub const MAX_POINTS: usize = 1_000_000;
+
+/// Parses `a:b:n` (n values from a to b, linear; 1 ≤ n ≤ [`MAX_AXIS_VALUES`]) or `v1,v2,...`.
 pub fn parse_values(key: &str, text: &str) -> Result<Vec<f64>, Error> {
     let bad = |why: String| Error::InvalidArgument {
         name: key.to_string(),
@@ -35,8 +40,13 @@ pub fn parse_values(key: &str, text: &str) -> Result<Vec<f64>, Error> {
                 .trim()
                 .parse()
                 .ok()
-                .filter(|n| *n >= 1)
-                .ok_or_else(|| bad(format!("`{n}` is not a count ≥ 1")))?;
+                .filter(|n| (1..=MAX_AXIS_VALUES).contains(n))
+                .ok_or_else(|| {
+                    bad(format!(
+                        "`{}` is not a count in [1, {MAX_AXIS_VALUES}]",
+                        n.trim()
+                    ))
+                })?;
             if n == 1 {
                 vec![a]
             } else {
@@ -55,7 +65,83 @@ pub fn parse_values(key: &str, text: &str) -> Result<Vec<f64>, Error> {
     if v.is_empty() {
         return Err(bad("no values".into()));
     }
+    if v.len() > MAX_AXIS_VALUES {
+        return Err(bad(format!(
+            "{} values; at most {MAX_AXIS_VALUES}",
+            v.len()
+        )));
+    }
     Ok(v)
+}
+
+/// The text a swept value is set as: an integral value as an integer (so that an integer key
+/// such as `numerics.resolution` accepts it), any other exactly (`{:e}` round-trips).
+fn value_text(v: f64) -> String {
+    if v.fract() == 0.0 && v.abs() < 1e15 {
+        format!("{}", v as i64)
+    } else {
+        format!("{v:e}")
+    }
+}
+
+/// The scene of one point of the grid, validated: the error names the point's values.
+fn point_scene(base: &Scene, axes: &[Axis], values: &[f64]) -> Result<Scene, Error> {
+    let mut s = base.clone();
+    for (ax, v) in axes.iter().zip(values) {
+        s.set(&ax.key, &value_text(*v))?;
+    }
+    s.validate()?;
+    Ok(s)
+}
+
+/// Checks a sweep before any impact runs: no key twice, at most [`MAX_POINTS`] points, and
+/// every point's scene valid (the first invalid one is the error, naming its values).
+pub fn check(base: &Scene, axes: &[Axis]) -> Result<(), Error> {
+    for (i, ax) in axes.iter().enumerate() {
+        if axes[..i].iter().any(|a| a.key == ax.key) {
+            return Err(Error::InvalidArgument {
+                name: ax.key.clone(),
+                reason: "swept twice (one axis per key)".into(),
+            });
+        }
+    }
+    let points = axes
+        .iter()
+        .try_fold(1usize, |n, a| n.checked_mul(a.values.len()))
+        .filter(|n| *n <= MAX_POINTS)
+        .ok_or_else(|| Error::InvalidArgument {
+            name: "sweep".into(),
+            reason: format!(
+                "{} points; at most {MAX_POINTS}",
+                axes.iter()
+                    .map(|a| a.values.len().to_string())
+                    .collect::<Vec<_>>()
+                    .join(" × ")
+            ),
+        })?;
+    let _ = points;
+    // every value of every axis, each with the other axes at their first value, then the
+    // corners: a range check fails here rather than in the error column
+    let first: Vec<f64> = axes.iter().map(|a| a.values[0]).collect();
+    for (k, ax) in axes.iter().enumerate() {
+        for v in &ax.values {
+            let mut values = first.clone();
+            values[k] = *v;
+            point_scene(base, axes, &values).map_err(|e| Error::InvalidArgument {
+                name: ax.key.clone(),
+                reason: format!("the sweep point {}: {e}", describe(axes, &values)),
+            })?;
+        }
+    }
+    Ok(())
+}
+
+fn describe(axes: &[Axis], values: &[f64]) -> String {
+    axes.iter()
+        .zip(values)
+        .map(|(a, v)| format!("{} = {v}", a.key))
+        .collect::<Vec<_>>()
+        .join(", ")
 }
 
 /// One point of a sweep and what it gave.
@@ -67,9 +153,10 @@ pub struct Point {
     pub result: Result<Outputs, Error>,
 }
 
-/// Runs every point of the grid (cartesian product of the axes) in parallel.
-/// `progress` is called once per finished point.
+/// Runs every point of the grid (cartesian product of the axes) in parallel, after
+/// [`check`]. `progress` is called once per finished point.
 pub fn run(base: &Scene, axes: &[Axis], progress: &(dyn Fn() + Sync)) -> Result<Vec<Point>, Error> {
+    check(base, axes)?;
     let mut grid: Vec<Vec<f64>> = vec![vec![]];
     for ax in axes {
         grid = grid
@@ -83,22 +170,10 @@ pub fn run(base: &Scene, axes: &[Axis], progress: &(dyn Fn() + Sync)) -> Result<
             })
             .collect();
     }
-    // Check the keys once, up front, so a typo fails before any work.
-    let mut probe = base.clone();
-    for (ax, v) in axes.iter().zip(&grid[0]) {
-        probe.set(&ax.key, &v.to_string())?;
-    }
     Ok(grid
         .into_par_iter()
         .map(|values| {
-            let result = (|| {
-                let mut s = base.clone();
-                for (ax, v) in axes.iter().zip(&values) {
-                    s.set(&ax.key, &format!("{v:e}"))?;
-                }
-                s.validate()?;
-                Impact::new(&s)?.run()
-            })();
+            let result = point_scene(base, axes, &values).and_then(|s| Impact::new(&s)?.run());
             progress();
             Point { values, result }
         })
@@ -189,6 +264,14 @@ pub fn critical_diameter(
     // below ~1e-12 the geometric midpoint of neighbouring floats is one of them: no progress
     if !(rel_tol.is_finite() && rel_tol >= 1e-9) {
         return Err(bad("--tol", format!("must be ≥ 1e-9, got {rel_tol}")));
+    }
+    // both ends within the scene's diameter range before the first impact (the bracket may
+    // slide beyond them later: that impact's check names particle.diameter)
+    for (name, d) in [("--lo", lo), ("--hi", hi)] {
+        let mut s = base.clone();
+        s.set("particle.diameter", &format!("{d:e}"))?;
+        s.validate()
+            .map_err(|e| bad(name, format!("{d:e} m: {e}")))?;
     }
     let mut runs = Vec::new();
     let mut outcome_at = |d: f64, runs: &mut Vec<CriticalRun>| -> Result<Outcome, Error> {

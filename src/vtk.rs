@@ -29,13 +29,51 @@ pub fn write_atomic_with(
         let f = w.into_inner().map_err(|e| e.into_error())?;
         f.sync_all()
     })();
-    match result {
-        Ok(()) => std::fs::rename(&tmp, path),
+    match result.and_then(|()| std::fs::rename(&tmp, path)) {
+        Ok(()) => Ok(()),
         Err(e) => {
             let _ = std::fs::remove_file(&tmp);
             Err(e)
         }
     }
+}
+
+/// Checks, before any work, that [`write_atomic`] will be able to write `path`: its directory
+/// exists, `path` is not a directory, and a file can be created beside it (`PATH.partial`,
+/// removed again at once). `what` names the option the path came from, for the error.
+pub fn check_writable(what: &str, path: &Path) -> Result<(), crate::Error> {
+    let bad = |reason: String| crate::Error::InvalidArgument {
+        name: what.to_string(),
+        reason,
+    };
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    if !dir.is_dir() {
+        return Err(bad(format!(
+            "{}: the directory {} does not exist",
+            path.display(),
+            dir.display()
+        )));
+    }
+    if path.is_dir() {
+        return Err(bad(format!("{} is a directory", path.display())));
+    }
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(".partial");
+    let tmp = std::path::PathBuf::from(tmp);
+    let existed = tmp.exists();
+    std::fs::OpenOptions::new()
+        .write(true)
+        .create(true)
+        .truncate(false)
+        .open(&tmp)
+        .map_err(|e| bad(format!("{}: cannot write here: {e}", path.display())))?;
+    if !existed {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    Ok(())
 }
 
 /// One snapshot of all particles: position (m), velocity (m/s), plastic strain, temperature (K),

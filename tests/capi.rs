@@ -167,16 +167,16 @@ fn status_codes_are_fixed() {
     );
 }
 
-/// cs_version is the crate version; cs_abi_version the header's CS_ABI_VERSION (2 since
-/// `CsOutputs` gained `reference_updates`), and `CsOutputs` has the layout of that version.
+/// cs_version is the crate version; cs_abi_version the header's CS_ABI_VERSION (3 since
+/// `CsOutputs` gained `contact_work`), and `CsOutputs` has the layout of that version.
 #[test]
 fn version_is_the_crate_version() {
     // SAFETY: static NUL-terminated string.
     let v = unsafe { CStr::from_ptr(cs_version()) }.to_str().unwrap();
     assert_eq!(v, env!("CARGO_PKG_VERSION"));
     assert_eq!(cs_abi_version(), CS_ABI_VERSION);
-    assert_eq!(CS_ABI_VERSION, 2);
-    assert_eq!(std::mem::size_of::<CsOutputs>(), 26 * 8);
+    assert_eq!(CS_ABI_VERSION, 3);
+    assert_eq!(std::mem::size_of::<CsOutputs>(), 27 * 8);
 }
 
 /// Every function given a NULL handle returns CS_ERR_NULL (or its failure value) and a
@@ -337,6 +337,13 @@ fn panic_mid_step_poisons_the_handle_until_reset() {
         let mut out = CsOutputs::default();
         assert_eq!(cs_impact_get_outputs(h, &mut out), CS_ERR_PANIC);
         assert_eq!(cs_impact_outcome(h), -1);
+        assert!(cs_impact_time(h).is_nan() && cs_impact_end_time(h).is_nan());
+        assert_eq!(
+            cs_impact_set_inputs(h, 400.0, 10e-6, 293.0),
+            CS_ERR_PANIC,
+            "{}",
+            last_error()
+        );
         assert_eq!(cs_impact_reset(h), CS_OK);
         assert_eq!(cs_impact_step(h, CHUNK), CS_OK, "{}", last_error());
         assert_eq!(cs_impact_get_outputs(h, &mut out), CS_OK);
@@ -419,6 +426,7 @@ fn create_step_free_matches_rust_impact() {
                 out.hourglass_energy_peak,
                 r.hourglass_energy_peak,
             ),
+            ("contact_work", out.contact_work, r.contact_work),
         ] {
             assert!(rel_diff(a, b) <= 1e-12, "{name}: C ABI {a} vs Rust {b}");
         }

@@ -105,7 +105,12 @@ fn bad_bench_and_study_arguments_exit_2_naming_the_flag() {
             "4..=200",
         ),
         (&["bench", "--scaling", "2,8"][..], "--scaling", "4..=200"),
-        (&["bench", "--threads", "0"][..], "--threads", "≥ 1"),
+        (&["bench", "--threads", "0"][..], "--threads", "[1, 1024]"),
+        (
+            &["bench", "--threads", "100000"][..],
+            "--threads",
+            "[1, 1024]",
+        ),
         (
             &["study", "--resolutions", "2"][..],
             "--resolutions",
@@ -529,4 +534,239 @@ fn wide_and_generic_kernels_agree_to_the_bit() {
             assert!(wide["added_mass"].as_f64().unwrap() > 0.0);
         }
     }
+}
+
+/// What a sweep, a deposition run, a ladder or `bench-fmu` can refuse is refused before the
+/// first impact, with exit code 2 and the flag or key named, and an earlier output is left
+/// untouched: counts beyond the caps (a `usize::MAX` count once panicked in the allocator),
+/// values outside the scene's ranges (they once ran and overwrote the CSV with an all-error
+/// grid), a key swept twice, output paths in a missing directory (found once only after the
+/// impacts ran), a size distribution that leaves the diameter range (it once hung the plot),
+/// a malformed first CSV row (once dropped silently as a header), a missing FMU.
+#[test]
+fn refusals_come_before_any_work_and_keep_earlier_outputs() {
+    let dir = std::env::temp_dir().join(format!("coldspray_refusals_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let keep = dir.join("keep.csv");
+    std::fs::write(&keep, "an earlier sweep\n").unwrap();
+    let keep_s = keep.to_str().unwrap();
+    let missing = dir.join("no_such_dir").join("x.csv");
+    let missing_s = missing.to_str().unwrap();
+    let psd = dir.join("psd.csv");
+    std::fs::write(&psd, "10e-6;0.3\n20e-6,0.4\n").unwrap();
+    let psd_s = psd.to_str().unwrap();
+    let tiny = [
+        "--set",
+        "numerics.resolution=6",
+        "--set",
+        "numerics.end_time=5e-9",
+    ];
+    let cases: Vec<(Vec<&str>, &str)> = vec![
+        (
+            vec!["sweep", "--velocity", "300:900:18446744073709551615"],
+            "[1, 100000]",
+        ),
+        (
+            vec![
+                "sweep",
+                "--velocity",
+                "300:900:2000",
+                "--diameter",
+                "1e-5:2e-5:1000",
+            ],
+            "at most 1000000",
+        ),
+        (
+            vec![
+                "sweep",
+                "--velocity",
+                "4000,500",
+                "--diameter",
+                "1e-5",
+                "--output",
+                keep_s,
+            ],
+            "particle.velocity",
+        ),
+        (
+            vec![
+                "sweep",
+                "--velocity",
+                "500",
+                "--param",
+                "particle.velocity=600,700",
+            ],
+            "swept twice",
+        ),
+        (
+            vec!["sweep", "--velocity", "500", "--output", missing_s],
+            "does not exist",
+        ),
+        (
+            vec![
+                "deposition",
+                "--d50",
+                "20e-6",
+                "--sigma-g",
+                "1.6",
+                "--v-ref",
+                "500",
+                "--bins",
+                "1000000000",
+            ],
+            "`bins`: must be in [1, 10000]",
+        ),
+        (
+            vec![
+                "deposition",
+                "--d50",
+                "20e-6",
+                "--sigma-g",
+                "1e300",
+                "--v-ref",
+                "500",
+                "--bins",
+                "2",
+            ],
+            "particle.diameter",
+        ),
+        (
+            vec![
+                "deposition",
+                "--d50",
+                "20e-6",
+                "--sigma-g",
+                "1.6",
+                "--v-ref",
+                "500",
+                "--alpha",
+                "1e300",
+            ],
+            "particle.velocity",
+        ),
+        (
+            vec![
+                "deposition",
+                "--d50",
+                "20e-6",
+                "--sigma-g",
+                "1.6",
+                "--v-ref",
+                "500",
+                "--output",
+                missing_s,
+            ],
+            "--output",
+        ),
+        (
+            vec!["deposition", "--psd", psd_s, "--v-ref", "500"],
+            "line 1",
+        ),
+        (
+            vec!["critical", "--resolutions", "6,7", "--png", missing_s],
+            "--png",
+        ),
+        (vec!["critical", "--lo", "5e-6", "--hi", "0.5"], "--hi"),
+        (vec!["bench-fmu", "/no/such.fmu"], "no such FMU"),
+        (vec!["bench-fmu", "/no/such.fmu", "--step", "0"], "--step"),
+        (
+            vec!["impact", "--vtk-frames", "0", "--vtk", missing_s],
+            "--vtk-frames",
+        ),
+    ];
+    for (mut args, why) in cases {
+        let sub = args.remove(0);
+        let t0 = std::time::Instant::now();
+        let out = coldspray()
+            .arg(sub)
+            .args(tiny)
+            .args(&args)
+            .output()
+            .unwrap();
+        let e = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{sub} {args:?}: {e}");
+        assert!(e.contains(why), "{sub} {args:?}: {e}");
+        assert!(!e.contains("panicked"), "{sub} {args:?}: {e}");
+        // refused up front: no impact ran (one at resolution 6 takes ≈ 0.1 s, a sweep grid
+        // or the deposition classes far longer)
+        assert!(t0.elapsed().as_secs_f64() < 20.0, "{sub} {args:?}");
+    }
+    assert_eq!(
+        std::fs::read_to_string(&keep).unwrap(),
+        "an earlier sweep\n"
+    );
+    assert!(!missing.parent().unwrap().exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// An integer scene key can be swept (`--param numerics.resolution=6,8`): each point sets an
+/// integral value as an integer (it was set as `6e0`, which the key refused at every point
+/// while the sweep exited 0).
+#[test]
+fn sweep_over_an_integer_key_runs_every_point() {
+    let dir = std::env::temp_dir().join(format!("coldspray_intsweep_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let csv = dir.join("r.csv");
+    let out = coldspray()
+        .args([
+            "sweep",
+            "examples/rigid_wall.toml",
+            "--set",
+            "numerics.end_time=5e-9",
+        ])
+        .args(["--param", "numerics.resolution=6,8", "--output"])
+        .arg(&csv)
+        .output()
+        .unwrap();
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{e}");
+    assert!(!e.contains("failed"), "{e}");
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let rows: Vec<&str> = text.lines().skip(1).collect();
+    assert_eq!(rows.len(), 2, "{text}");
+    for r in rows {
+        assert!(r.ends_with(','), "the error column is empty: {r}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A body thinner than three lattice spacings is refused by name (a one-layer substrate once
+/// eroded at once and let the particle through, reported as "undecided"), and a state that
+/// blows up (an absurd hourglass coefficient within its range) is a numerical failure, exit 1,
+/// not a bad argument naming an internal contact row.
+#[test]
+fn thin_bodies_are_refused_and_a_blow_up_is_numerical() {
+    for (set, field) in [
+        ("substrate.depth=4e-6", "substrate.depth"),
+        ("substrate.width=5e-6", "substrate.width"),
+        ("numerics.hourglass=1e100", "numerics.hourglass"),
+    ] {
+        let out = coldspray()
+            .args(["impact", "--set", "numerics.resolution=6", "--set", set])
+            .output()
+            .unwrap();
+        let e = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{set}: {e}");
+        assert!(e.contains(field) && e.contains("allowed"), "{set}: {e}");
+    }
+    let out = coldspray()
+        .args([
+            "impact",
+            "--set",
+            "numerics.resolution=6",
+            "--set",
+            "numerics.end_time=3e-8",
+        ])
+        .args([
+            "--set",
+            "numerics.hourglass=1000",
+            "--set",
+            "numerics.cfl=1",
+        ])
+        .output()
+        .unwrap();
+    let e = String::from_utf8_lossy(&out.stderr);
+    // measured: "numerical failure at t = 1.3e-9 s, particle 53: energy balance lost"
+    assert_eq!(out.status.code(), Some(1), "{e}");
+    assert!(e.contains("numerical failure at t ="), "{e}");
 }

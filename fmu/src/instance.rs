@@ -298,8 +298,11 @@ pub struct Instance {
     pub strings: Vec<CString>,
 }
 
-/// Relative tolerance of communication-point comparisons (rounding of t + h by the master).
+/// Relative tolerance of communication-point comparisons, as a fraction of the step (the
+/// continuity check) or of the experiment's length (the stop time).
 const TIME_TOL: f64 = 1e-9;
+/// Rounding slack of communication points, in ulps of the time.
+const TIME_ULPS: f64 = 8.0;
 
 impl Instance {
     pub fn new(log: LogSink, default_scene: Scene) -> Self {
@@ -419,7 +422,9 @@ impl Instance {
             ));
         }
         let expected = self.time;
-        let tol = TIME_TOL * t.abs().max(expected.abs()).max(h);
+        // the master's rounding of t + h: a few ulps of the time, plus a sliver of the step
+        // (not a fraction of the absolute time, which at t ≳ 1 s would pass a skipped step)
+        let tol = TIME_ULPS * f64::EPSILON * t.abs().max(expected.abs()) + TIME_TOL * h;
         if !t.is_finite() || (t - expected).abs() > tol {
             return Err(format!(
                 "{f}: currentCommunicationPoint {t} s must equal the previous point + step = {expected} s \
@@ -427,7 +432,7 @@ impl Instance {
             ));
         }
         if let Some(stop) = self.stop_time {
-            if t + h > stop + TIME_TOL * stop.abs().max(h) {
+            if t + h > stop + self.stop_slack(stop) {
                 return Err(format!(
                     "{f}: step to {} s passes the stop time {stop} s",
                     t + h
@@ -478,7 +483,15 @@ impl Instance {
         self.state == state::TERMINATED
             || self
                 .stop_time
-                .is_some_and(|s| self.time >= s - TIME_TOL * s.abs().max(f64::MIN_POSITIVE))
+                .is_some_and(|s| self.time >= s - self.stop_slack(s))
+    }
+
+    /// How far a communication point may miss the stop time and still count as it: a few
+    /// ulps of the time plus [`TIME_TOL`] of the experiment's length (fmpy's `isclose`, relative
+    /// 1e-9, when the experiment starts at 0; not a fraction of the absolute time, which for
+    /// an experiment of nanoseconds starting at 2 s would be several steps).
+    fn stop_slack(&self, stop: f64) -> f64 {
+        TIME_ULPS * f64::EPSILON * stop.abs() + TIME_TOL * (stop - self.start_time).abs()
     }
 
     fn variable(&self, func: &str, vr: u32, ty: BaseType) -> Result<&'static Variable, Failure> {
@@ -566,19 +579,27 @@ impl Instance {
 
     pub fn set_real(&mut self, vrs: &[u32], vals: &[f64]) -> CallResult {
         let f = "fmi2SetReal";
-        let mut input_changed = false;
-        for (vr, x) in vrs.iter().zip(vals) {
-            let v = self.variable(f, *vr, BaseType::Real)?;
-            self.check_settable(f, v)?;
-            if let Access::Real { set: Some(set), .. } = v.access {
-                set(&mut self.data, *x).map_err(|r| format!("{f}: {} = {x}: {r}", v.name))?;
+        // a refused call leaves the inputs as they were (the getters then report those)
+        let before = self.data.inputs;
+        let result = (|| {
+            let mut input_changed = false;
+            for (vr, x) in vrs.iter().zip(vals) {
+                let v = self.variable(f, *vr, BaseType::Real)?;
+                self.check_settable(f, v)?;
+                if let Access::Real { set: Some(set), .. } = v.access {
+                    set(&mut self.data, *x).map_err(|r| format!("{f}: {} = {x}: {r}", v.name))?;
+                }
+                input_changed |= v.causality == Causality::Input;
             }
-            input_changed |= v.causality == Causality::Input;
+            if input_changed {
+                self.check_inputs_now(f)?;
+            }
+            Ok(FMI2_OK)
+        })();
+        if result.is_err() {
+            self.data.inputs = before;
         }
-        if input_changed {
-            self.check_inputs_now(f)?;
-        }
-        Ok(FMI2_OK)
+        result
     }
 
     pub fn set_integer(&mut self, vrs: &[u32], vals: &[i32]) -> CallResult {

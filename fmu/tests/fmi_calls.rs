@@ -415,3 +415,85 @@ fn decided_run_matches_impact_run() {
 fn undecided_run_matches_impact_run() {
     tiny_run_matches_impact_run(60e-9);
 }
+
+/// The communication-point rules hold at any start time: with an experiment of nanoseconds
+/// starting at 2 s, a first step that does not start at the start time, a skipped step and a
+/// step past the stop time are errors, and fmi2Terminated turns true at the stop time, not
+/// before (the tolerance was 1e-9 of the absolute time, 2 ns there: two steps).
+#[test]
+fn time_rules_hold_at_a_late_start_time() {
+    let text = "[substrate]\nkind = \"rigid\"\n[numerics]\nresolution = 6\nend_time = 1e-7\n";
+    let t = CString::new(text).unwrap();
+    let (t0, h) = (2.0, 1e-9);
+    let stop = t0 + 5.0 * h;
+    let start = |c: Fmi2Component| unsafe {
+        assert_eq!(fmi2SetString(c, &114, 1, &t.as_ptr()), FMI2_OK);
+        assert_eq!(fmi2SetupExperiment(c, 0, 0.0, t0, FMI2_TRUE, stop), FMI2_OK);
+        assert_eq!(fmi2EnterInitializationMode(c), FMI2_OK);
+        assert_eq!(fmi2ExitInitializationMode(c), FMI2_OK);
+    };
+    let terminated = |c: Fmi2Component| {
+        let mut v = FMI2_FALSE;
+        assert_eq!(
+            unsafe { fmi2GetBooleanStatus(c, FMI2_TERMINATED, &mut v) },
+            FMI2_OK
+        );
+        v == FMI2_TRUE
+    };
+    let c = instantiate();
+    unsafe {
+        start(c);
+        assert_eq!(
+            fmi2DoStep(c, t0 + h, h, FMI2_TRUE),
+            FMI2_ERROR,
+            "late first step"
+        );
+        assert_eq!(fmi2Reset(c), FMI2_OK);
+        start(c);
+        assert_eq!(fmi2DoStep(c, t0, h, FMI2_TRUE), FMI2_OK);
+        assert_eq!(
+            fmi2DoStep(c, t0 + 2.0 * h, h, FMI2_TRUE),
+            FMI2_ERROR,
+            "skipped step"
+        );
+        assert_eq!(fmi2Reset(c), FMI2_OK);
+        start(c);
+        for k in 0..5 {
+            assert!(!terminated(c), "terminated before step {k}");
+            // fmpy's points: start + n · interval
+            let tk = t0 + k as f64 * h;
+            let next = t0 + (k + 1) as f64 * h;
+            assert_eq!(fmi2DoStep(c, tk, next - tk, FMI2_TRUE), FMI2_OK, "step {k}");
+        }
+        assert!(terminated(c));
+        assert_eq!(
+            fmi2DoStep(c, stop, h, FMI2_TRUE),
+            FMI2_ERROR,
+            "past the stop time"
+        );
+        fmi2FreeInstance(c);
+    }
+}
+
+/// A refused fmi2SetReal leaves the input as it was: a particle temperature above the melting
+/// point, refused once an impact exists, is not what fmi2GetReal reports afterwards.
+#[test]
+fn refused_input_is_not_stored() {
+    let text = "[substrate]\nkind = \"rigid\"\n[numerics]\nresolution = 6\nend_time = 1e-7\n";
+    let t = CString::new(text).unwrap();
+    let c = instantiate();
+    unsafe {
+        assert_eq!(fmi2SetString(c, &114, 1, &t.as_ptr()), FMI2_OK);
+        assert_eq!(fmi2SetupExperiment(c, 0, 0.0, 0.0, 0, 0.0), FMI2_OK);
+        assert_eq!(fmi2EnterInitializationMode(c), FMI2_OK);
+        assert_eq!(fmi2ExitInitializationMode(c), FMI2_OK);
+        assert_eq!(fmi2DoStep(c, 0.0, 1e-9, FMI2_TRUE), FMI2_OK);
+        let mut before = 0.0;
+        assert_eq!(fmi2GetReal(c, &3, 1, &mut before), FMI2_OK);
+        assert_eq!(fmi2SetReal(c, &3, 1, &1500.0), FMI2_ERROR);
+        let mut after = 0.0;
+        assert_eq!(fmi2GetReal(c, &3, 1, &mut after), FMI2_OK);
+        assert_eq!(after, before);
+        fmi2FreeInstance(c);
+    }
+}
