@@ -210,7 +210,12 @@ fn load_scene(args: &SceneArgs) -> Result<Scene, Usage> {
             .set(k.trim(), v.trim())
             .map_err(|e| Usage(format!("--set {kv}: {e}")))?;
     }
-    scene.validate().map_err(|e| Usage(e.to_string()))?;
+    scene.validate().map_err(|e| match &args.scene {
+        // the file the refused value came from (or an override on top of it)
+        Some(p) if args.set.is_empty() => Usage(format!("{}: {e}", p.display())),
+        Some(p) => Usage(format!("{} with the --set overrides: {e}", p.display())),
+        None => Usage(e.to_string()),
+    })?;
     for note in scene.inactive_settings() {
         eprintln!("warning: {note}");
     }

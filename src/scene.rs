@@ -482,6 +482,18 @@ fn check(field: &str, v: f64, unit: &str, allowed: &str, ok: bool) -> Result<(),
     }
 }
 
+/// Sets every key of `new` into `old`, section by section.
+fn merge_tables(old: &mut toml::Table, new: toml::Table) {
+    for (k, v) in new {
+        match (old.get_mut(&k), v) {
+            (Some(toml::Value::Table(o)), toml::Value::Table(n)) => merge_tables(o, n),
+            (_, v) => {
+                old.insert(k, v);
+            }
+        }
+    }
+}
+
 /// Parses a `--set` value: a TOML value (number, bool, string, array, inline table), else a
 /// plain number Rust understands (e.g. `.5`), else the text itself as a string.
 fn parse_set_value(value: &str) -> toml::Value {
@@ -607,7 +619,15 @@ impl Scene {
                 }
             };
         }
-        table.insert(last.to_string(), parse_set_value(value));
+        // an inline table sets its keys into an existing section (`--set
+        // 'particle={velocity=700}'` keeps the particle's material and diameter), as a
+        // scene file's later keys would; any other value replaces the entry
+        match (table.get_mut(*last), parse_set_value(value)) {
+            (Some(toml::Value::Table(old)), toml::Value::Table(new)) => merge_tables(old, new),
+            (_, v) => {
+                table.insert(last.to_string(), v);
+            }
+        }
         let scene: Scene = toml::Value::Table(root)
             .try_into()
             .map_err(|e: toml::de::Error| {
@@ -1242,6 +1262,15 @@ mod tests {
         assert_eq!(s.materials["X"].density, Some(1000.0));
         assert_eq!(s.material("X").unwrap().density, 1000.0);
         s.validate().unwrap();
+        // an inline table sets its keys into the section, keeping the others
+        s.set("particle", "{velocity = 650, temperature = 400}")
+            .unwrap();
+        assert_eq!(
+            (s.particle.velocity, s.particle.temperature),
+            (650.0, 400.0)
+        );
+        assert_eq!(s.particle.material, "Ni");
+        assert_eq!(s.particle.length, Some(0.5e-4));
 
         let before = s.clone();
         for (key, value) in [

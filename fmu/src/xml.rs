@@ -158,8 +158,10 @@ pub fn model_description() -> String {
         .filter(|(_, v)| v.causality == Causality::Output)
         .map(|(i, _)| i + 1)
         .collect();
+    // no output depends directly on an input: setting one changes nothing until the next
+    // fmi2DoStep, so a master that feeds an output back into an input has no algebraic loop
     for i in &outputs {
-        let _ = writeln!(w, r#"      <Unknown index="{i}"/>"#);
+        let _ = writeln!(w, r#"      <Unknown index="{i}" dependencies=""/>"#);
     }
     let _ = writeln!(w, "    </Outputs>");
     let _ = writeln!(w, "    <InitialUnknowns>");
