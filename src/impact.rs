@@ -201,6 +201,7 @@ impl Impact {
     /// Builds the bodies of `scene` (validated first).
     pub fn new(scene: &Scene) -> Result<Impact, Error> {
         scene.validate()?;
+        scene.check_memory(crate::scene::available_memory())?;
         let solver = Solver::new(scene)?;
         let hold_time =
             scene.numerics.stuck_hold * scene.particle.diameter / solver.bodies[0].wave_speed;

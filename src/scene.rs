@@ -455,6 +455,15 @@ impl Default for Numerics {
 /// balance, 0.6 is below 1e-3 in both; without updates 0.9 passes the hard cases).
 pub const MAX_CFL_WITH_REFERENCE_UPDATES: f64 = 0.6;
 
+/// The memory this machine has available for a new run, bytes (`MemAvailable` of
+/// /proc/meminfo; `None` where that is not readable).
+pub fn available_memory() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb.saturating_mul(1024))
+}
+
 /// Particles that [`Scene::validate`] allows ([`Scene::check_size`]).
 pub const MAX_PARTICLES: usize = 20_000_000;
 /// Memory assumed per SPH particle for the size estimate, bytes.
@@ -752,6 +761,29 @@ impl Scene {
             "about {n} SPH particles (~{mem_text} of memory at ~2 kB per particle) exceed the \
              limit of {max_particles}; lower numerics.resolution (now {}) or the substrate size \
              (substrate.width/depth)",
+            self.numerics.resolution
+        )))
+    }
+
+    /// [`Error::TooLarge`] if the scene's memory estimate (~2 kB per particle, measured: 1.9 kB
+    /// at 148 000 particles) exceeds `available` bytes, the memory this machine has free: an
+    /// allocation that fails aborts the process (a Python master included), an error does not.
+    /// `None` (not known) checks nothing.
+    pub fn check_memory(&self, available: Option<u64>) -> Result<(), Error> {
+        let Some(avail) = available else {
+            return Ok(());
+        };
+        let n = self.estimate_particles();
+        let need = n as f64 * BYTES_PER_PARTICLE as f64;
+        if need <= avail as f64 {
+            return Ok(());
+        }
+        Err(Error::TooLarge(format!(
+            "about {n} SPH particles need ~{:.1} GB of memory (~2 kB per particle), but {:.1} GB \
+             are available; lower numerics.resolution (now {}) or the substrate size \
+             (substrate.width/depth)",
+            need / 1e9,
+            avail as f64 / 1e9,
             self.numerics.resolution
         )))
     }
@@ -1359,6 +1391,14 @@ mod tests {
         c.set("numerics.resolution", "10").unwrap();
         // π/4 · 1000 · 5 = 3926.99
         assert_eq!(c.estimate_particles(), 3927);
+        assert!(s
+            .check_memory(Some(7817 * BYTES_PER_PARTICLE as u64))
+            .is_ok());
+        match s.check_memory(Some(1_000_000)) {
+            Err(Error::TooLarge(m)) => assert!(m.contains("available"), "{m}"),
+            other => panic!("{other:?}"),
+        }
+        assert!(s.check_memory(None).is_ok());
         assert!(s.check_size(7817).is_ok());
         match s.check_size(1000) {
             Err(Error::TooLarge(m)) => assert!(m.contains("7817") && m.contains("MB"), "{m}"),
