@@ -491,8 +491,9 @@ fn check(field: &str, v: f64, unit: &str, allowed: &str, ok: bool) -> Result<(),
     }
 }
 
-/// Sets every key of `new` into `old`, section by section.
-fn merge_tables(old: &mut toml::Table, new: toml::Table) {
+/// Sets every key of `new` into `old`, section by section (a later scene text's keys over an
+/// earlier one's, or an inline table of `--set`).
+pub fn merge_tables(old: &mut toml::Table, new: toml::Table) {
     for (k, v) in new {
         match (old.get_mut(&k), v) {
             (Some(toml::Value::Table(o)), toml::Value::Table(n)) => merge_tables(o, n),

@@ -561,6 +561,20 @@ fn refusals_come_before_any_work_and_keep_earlier_outputs() {
         "--set",
         "numerics.end_time=5e-9",
     ];
+    // a log-normal powder of d50 20 µm at 500 m/s, with σ_g and further flags
+    fn dep<'a>(sigma_g: &'a str, more: &[&'a str]) -> Vec<&'a str> {
+        let mut a = vec![
+            "deposition",
+            "--d50",
+            "20e-6",
+            "--sigma-g",
+            sigma_g,
+            "--v-ref",
+            "500",
+        ];
+        a.extend_from_slice(more);
+        a
+    }
     let cases: Vec<(Vec<&str>, &str)> = vec![
         (
             vec!["sweep", "--velocity", "300:900:18446744073709551615"],
@@ -603,61 +617,12 @@ fn refusals_come_before_any_work_and_keep_earlier_outputs() {
             "does not exist",
         ),
         (
-            vec![
-                "deposition",
-                "--d50",
-                "20e-6",
-                "--sigma-g",
-                "1.6",
-                "--v-ref",
-                "500",
-                "--bins",
-                "1000000000",
-            ],
+            dep("1.6", &["--bins", "1000000000"]),
             "`bins`: must be in [1, 10000]",
         ),
-        (
-            vec![
-                "deposition",
-                "--d50",
-                "20e-6",
-                "--sigma-g",
-                "1e300",
-                "--v-ref",
-                "500",
-                "--bins",
-                "2",
-            ],
-            "particle.diameter",
-        ),
-        (
-            vec![
-                "deposition",
-                "--d50",
-                "20e-6",
-                "--sigma-g",
-                "1.6",
-                "--v-ref",
-                "500",
-                "--alpha",
-                "1e300",
-            ],
-            "particle.velocity",
-        ),
-        (
-            vec![
-                "deposition",
-                "--d50",
-                "20e-6",
-                "--sigma-g",
-                "1.6",
-                "--v-ref",
-                "500",
-                "--output",
-                missing_s,
-            ],
-            "--output",
-        ),
+        (dep("1e300", &["--bins", "2"]), "particle.diameter"),
+        (dep("1.6", &["--alpha", "1e300"]), "particle.velocity"),
+        (dep("1.6", &["--output", missing_s]), "--output"),
         (
             vec!["deposition", "--psd", psd_s, "--v-ref", "500"],
             "line 1",

@@ -268,7 +268,7 @@ pub fn overlay_scene(base: &Scene, text: &str) -> Result<Scene, Error> {
         .is_some_and(|n| n.contains_key("accuracy"));
     let overlay_copy = preset_given.then(|| overlay.clone());
     let mut merged = toml::Table::try_from(base).map_err(|e| Error::Parse(e.to_string()))?;
-    merge(&mut merged, overlay);
+    coldspray::scene::merge_tables(&mut merged, overlay);
     let mut scene = toml::Value::Table(merged)
         .try_into::<Scene>()
         .map_err(|e| Error::Parse(format!("parameter `scene`: {e}")))?;
@@ -278,17 +278,6 @@ pub fn overlay_scene(base: &Scene, text: &str) -> Result<Scene, Error> {
         scene.fill_accuracy_preset(&t);
     }
     Ok(scene)
-}
-
-fn merge(into: &mut toml::Table, from: toml::Table) {
-    for (k, v) in from {
-        match (into.get_mut(&k), v) {
-            (Some(toml::Value::Table(a)), toml::Value::Table(b)) => merge(a, b),
-            (_, v) => {
-                into.insert(k, v);
-            }
-        }
-    }
 }
 
 /// Keys of `[particle]` that the TOML `text` sets and that the inputs override.
