@@ -28,6 +28,7 @@ pub mod material;
 pub mod outcome;
 pub mod scene;
 pub mod solver;
+pub mod spacing;
 pub mod sph;
 pub mod study;
 pub mod sweep;
