@@ -339,6 +339,22 @@ pub fn critical_diameter(
             }
             slides += 1;
             (end, other) = (end * factor, Some(end));
+            // a slide beyond the diameter range is this flag's end of the road, not a bad
+            // particle.diameter
+            let mut s = base.clone();
+            s.set("particle.diameter", &format!("{end:e}"))?;
+            if let Err(e) = s.validate() {
+                return Err(bad(
+                    flag,
+                    format!(
+                        "a {:.4} µm particle {seen}, and sliding {way} {flag} = {:.4} µm by the \
+                         bracket's ratio {ratio:.3} leaves the diameter range at {:.4} µm ({e})",
+                        end / factor * 1e6,
+                        start * 1e6,
+                        end * 1e6
+                    ),
+                ));
+            }
         }
         Ok((end, other))
     };

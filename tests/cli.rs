@@ -735,3 +735,27 @@ fn thin_bodies_are_refused_and_a_blow_up_is_numerical() {
     assert_eq!(out.status.code(), Some(1), "{e}");
     assert!(e.contains("numerical failure at t ="), "{e}");
 }
+
+/// A bracket that slides out of the diameter range names the flag it slid from (it named
+/// `particle.diameter`, as if the user had given a bad diameter): without adhesion a 0.2 µm
+/// particle rebounds, so does 0.1 µm, and the next slide down would leave [0.1 µm, 0.1 m].
+#[test]
+fn critical_bracket_sliding_out_of_range_names_the_flag() {
+    let out = coldspray()
+        .args(["critical", "--set", "numerics.resolution=6"])
+        .args([
+            "--set",
+            "effects.adhesion=false",
+            "--set",
+            "numerics.end_time=5e-9",
+        ])
+        .args(["--lo", "2e-7", "--hi", "4e-7", "--expand", "3"])
+        .output()
+        .unwrap();
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{e}");
+    assert!(
+        e.contains("`--lo`") && e.contains("leaves the diameter range"),
+        "{e}"
+    );
+}
