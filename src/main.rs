@@ -648,8 +648,7 @@ fn run_sweep(
     csv: &std::path::Path,
     png: &std::path::Path,
 ) -> Result<()> {
-    // everything that can be refused, before the first impact
-    coldspray::sweep::check(scene, axes)?;
+    // the outputs before the first impact (`sweep::run` checks the grid itself)
     coldspray::vtk::check_writable("--output", csv)?;
     if axes.len() >= 2 {
         coldspray::vtk::check_writable("--png", png)?;

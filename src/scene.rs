@@ -970,8 +970,8 @@ impl Scene {
             ("numerics.viscosity_linear", n.viscosity_linear),
             ("numerics.viscosity_quadratic", n.viscosity_quadratic),
         ] {
-            // dimensionless coefficients of order 1 (defaults 3, 1, 1 or so): far beyond
-            // that a value is a typo, and the step would collapse
+            // dimensionless coefficients of order 1 (defaults 3, 0.2, 0.5): far beyond that
+            // a value is a typo, and the step would collapse
             check(
                 field,
                 v,

@@ -105,8 +105,7 @@ pub fn check(base: &Scene, axes: &[Axis]) -> Result<(), Error> {
             });
         }
     }
-    let points = axes
-        .iter()
+    axes.iter()
         .try_fold(1usize, |n, a| n.checked_mul(a.values.len()))
         .filter(|n| *n <= MAX_POINTS)
         .ok_or_else(|| Error::InvalidArgument {
@@ -119,9 +118,8 @@ pub fn check(base: &Scene, axes: &[Axis]) -> Result<(), Error> {
                     .join(" × ")
             ),
         })?;
-    let _ = points;
-    // every value of every axis, each with the other axes at their first value, then the
-    // corners: a range check fails here rather than in the error column
+    // every value of every axis, each with the other axes at their first value: a range
+    // check fails here rather than in the error column
     let first: Vec<f64> = axes.iter().map(|a| a.values[0]).collect();
     for (k, ax) in axes.iter().enumerate() {
         for v in &ax.values {
@@ -265,19 +263,21 @@ pub fn critical_diameter(
     if !(rel_tol.is_finite() && rel_tol >= 1e-9) {
         return Err(bad("--tol", format!("must be ≥ 1e-9, got {rel_tol}")));
     }
-    // both ends within the scene's diameter range before the first impact (the bracket may
-    // slide beyond them later: that impact's check names particle.diameter)
-    for (name, d) in [("--lo", lo), ("--hi", hi)] {
-        let mut s = base.clone();
-        s.set("particle.diameter", &format!("{d:e}"))?;
-        s.validate()
-            .map_err(|e| bad(name, format!("{d:e} m: {e}")))?;
-    }
-    let mut runs = Vec::new();
-    let mut outcome_at = |d: f64, runs: &mut Vec<CriticalRun>| -> Result<Outcome, Error> {
+    // the scene at diameter d, validated
+    let at_diameter = |d: f64| -> Result<Scene, Error> {
         let mut s = base.clone();
         s.set("particle.diameter", &format!("{d:e}"))?;
         s.validate()?;
+        Ok(s)
+    };
+    // both ends within the scene's diameter range before the first impact (a slide beyond it
+    // later names the flag it slid from, below)
+    for (name, d) in [("--lo", lo), ("--hi", hi)] {
+        at_diameter(d).map_err(|e| bad(name, format!("{d:e} m: {e}")))?;
+    }
+    let mut runs = Vec::new();
+    let mut outcome_at = |d: f64, runs: &mut Vec<CriticalRun>| -> Result<Outcome, Error> {
+        let s = at_diameter(d)?;
         let o = Impact::new(&s)?.run()?;
         let run = CriticalRun {
             diameter: d,
@@ -341,9 +341,7 @@ pub fn critical_diameter(
             (end, other) = (end * factor, Some(end));
             // a slide beyond the diameter range is this flag's end of the road, not a bad
             // particle.diameter
-            let mut s = base.clone();
-            s.set("particle.diameter", &format!("{end:e}"))?;
-            if let Err(e) = s.validate() {
+            if let Err(e) = at_diameter(end) {
                 return Err(bad(
                     flag,
                     format!(

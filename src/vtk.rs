@@ -19,9 +19,7 @@ pub fn write_atomic_with(
     path: &Path,
     write: impl FnOnce(&mut dyn Write) -> std::io::Result<()>,
 ) -> std::io::Result<()> {
-    let mut tmp = path.as_os_str().to_owned();
-    tmp.push(".partial");
-    let tmp = std::path::PathBuf::from(tmp);
+    let tmp = partial_path(path);
     let result = (|| {
         let f = std::fs::File::create(&tmp)?;
         let mut w = std::io::BufWriter::new(f);
@@ -36,6 +34,13 @@ pub fn write_atomic_with(
             Err(e)
         }
     }
+}
+
+/// `PATH.partial`: where [`write_atomic_with`] writes before the rename.
+fn partial_path(path: &Path) -> std::path::PathBuf {
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(".partial");
+    std::path::PathBuf::from(tmp)
 }
 
 /// Checks, before any work, that [`write_atomic`] will be able to write `path`: its directory
@@ -60,9 +65,7 @@ pub fn check_writable(what: &str, path: &Path) -> Result<(), crate::Error> {
     if path.is_dir() {
         return Err(bad(format!("{} is a directory", path.display())));
     }
-    let mut tmp = path.as_os_str().to_owned();
-    tmp.push(".partial");
-    let tmp = std::path::PathBuf::from(tmp);
+    let tmp = partial_path(path);
     let existed = tmp.exists();
     std::fs::OpenOptions::new()
         .write(true)
