@@ -221,6 +221,10 @@ pub struct Data {
     pub scene: Scene,
     /// TOML text overriding the parameters (empty: none).
     pub scene_text: String,
+    /// The resolution (particles across the diameter) and Courant number the parameters give
+    /// without a preset: the start values, the resolution as last set through `resolution`.
+    /// Clearing `accuracy` (setting it to "") restores them.
+    pub without_preset: (u32, f64),
     /// Current input values.
     pub inputs: ParticleInputs,
     /// The impacts (after initialization).
@@ -233,6 +237,10 @@ impl Data {
         Data {
             scene: default_scene.clone(),
             scene_text: String::new(),
+            without_preset: (
+                default_scene.numerics.resolution,
+                default_scene.numerics.cfl,
+            ),
             inputs: ParticleInputs::from_scene(default_scene),
             stream: None,
         }

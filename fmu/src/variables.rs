@@ -298,6 +298,7 @@ pub static VARIABLES: &[Variable] = &[
                     .filter(|r| (4..=200).contains(r))
                     .ok_or_else(|| format!("must be an integer in [4, 200] (particles across the diameter), got {v}"))?;
                 scene_mut(d).numerics.resolution = r;
+                d.without_preset.0 = r;
                 Ok(())
             }),
         }),
@@ -362,12 +363,18 @@ pub static VARIABLES: &[Variable] = &[
             set: Some(|d, s| { d.scene_text = s.to_string(); Ok(()) }),
         }),
     var!(115, "accuracy", PARAM, None, Some(Start::Str("")), Some("numerics.accuracy"),
-        "Accuracy preset: \"draft\", \"standard\" or \"fine\" (sets resolution and the Courant number; empty: resolution as given); set after resolution, it wins. Measured on the default scene (2 threads, the 2-core build host): draft = resolution 8, Courant 0.5, about 0.6 s per impact, rebound velocity without adhesion 43 % above resolution 28 (81 % above 40); standard = 16, 0.45, 9-13 s, within 0.5 % of 28 (26 % above 40); fine = 24, 0.3, about 94 s, within 0.7 % of 28 (26 % above 40). Neither the rebound (it drops from resolution 32 on) nor the critical diameter (12.9 / 29.0 / 35.3 um at 500 m/s) is converged at any preset: README, What accuracy costs",
+        "Accuracy preset: \"draft\", \"standard\" or \"fine\" (sets resolution and the Courant number; empty: no preset, the resolution as last given and the default Courant number); set after resolution, it wins. Measured on the default scene (2 threads, the 2-core build host): draft = resolution 8, Courant 0.5, about 0.6 s per impact, rebound velocity without adhesion 43 % above resolution 28 (81 % above 40); standard = 16, 0.45, 9-13 s, within 0.5 % of 28 (26 % above 40); fine = 24, 0.3, about 94 s, within 0.7 % of 28 (26 % above 40). Neither the rebound (it drops from resolution 32 on) nor the critical diameter (12.9 / 29.0 / 35.3 um at 500 m/s) is converged at any preset: README, What accuracy costs",
         Access::Str {
             get: |d| d.scene.numerics.accuracy.map_or("", |a| a.name()).to_string(),
             set: Some(|d, s| {
                 if s.is_empty() {
-                    scene_mut(d).numerics.accuracy = None;
+                    // No preset: the resolution as given and the Courant number of the
+                    // parameters, not the ones a preset set before.
+                    let (resolution, cfl) = d.without_preset;
+                    let n = &mut scene_mut(d).numerics;
+                    n.accuracy = None;
+                    n.resolution = resolution;
+                    n.cfl = cfl;
                     return Ok(());
                 }
                 let a = Accuracy::from_name(s)
@@ -403,3 +410,52 @@ pub const UNITS: &[(&str, [i32; 4])] = &[
     ("m/s", [0, 1, -1, 0]),
     ("s", [0, 0, 1, 0]),
 ];
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn set_str(d: &mut Data, vr: u32, s: &str) -> SetResult {
+        match &lookup(vr, BaseType::String).unwrap().access {
+            Access::Str { set: Some(f), .. } => f(d, s),
+            _ => unreachable!("variable {vr} is a settable string"),
+        }
+    }
+
+    fn set_int(d: &mut Data, vr: u32, v: i32) -> SetResult {
+        match &lookup(vr, BaseType::Integer).unwrap().access {
+            Access::Integer { set: Some(f), .. } => f(d, v),
+            _ => unreachable!("variable {vr} is a settable integer"),
+        }
+    }
+
+    /// Clearing `accuracy` leaves no trace of the preset it replaces: the resolution is the
+    /// one last given through `resolution` (or its start value) and the Courant number the
+    /// default scene's, not the preset's.
+    #[test]
+    fn clearing_the_preset_restores_what_the_parameters_give() {
+        let default = Scene::default_scene();
+        let mut d = Data::new(&default);
+        set_str(&mut d, 115, "draft").unwrap();
+        let (res, cfl) = Accuracy::Draft.numerics();
+        assert_eq!(
+            (d.scene.numerics.resolution, d.scene.numerics.cfl),
+            (res, cfl)
+        );
+        set_str(&mut d, 115, "").unwrap();
+        assert_eq!(d.scene.numerics.accuracy, None);
+        assert_eq!(d.scene.numerics.resolution, default.numerics.resolution);
+        assert_eq!(d.scene.numerics.cfl, default.numerics.cfl);
+
+        set_int(&mut d, 104, 10).unwrap();
+        set_str(&mut d, 115, "fine").unwrap();
+        assert_eq!(d.scene.numerics.resolution, Accuracy::Fine.numerics().0);
+        set_str(&mut d, 115, "").unwrap();
+        assert_eq!(d.scene.numerics.resolution, 10);
+        assert_eq!(d.scene.numerics.cfl, default.numerics.cfl);
+        // A refused resolution changes nothing, the remembered one included.
+        assert!(set_int(&mut d, 104, 2).is_err());
+        set_str(&mut d, 115, "").unwrap();
+        assert_eq!(d.scene.numerics.resolution, 10);
+    }
+}
