@@ -817,6 +817,22 @@ impl Scene {
                 "contact.penalty_factor has no effect with contact.method = \"lagrange\"".into(),
             );
         }
+        if !self.effects.plasticity {
+            if self.effects.thermal {
+                out.push(
+                    "effects.thermal = true has no effect with effects.plasticity = false: \
+                     the heating is that of the plastic work"
+                        .into(),
+                );
+            }
+            if self.effects.strain_rate {
+                out.push(
+                    "effects.strain_rate = true has no effect with effects.plasticity = false: \
+                     the rate term scales the flow stress"
+                        .into(),
+                );
+            }
+        }
         if !self.effects.damage && self.damage.model != DamageSpec::default().model {
             out.push("damage.model has no effect with effects.damage = false".into());
         }

@@ -521,16 +521,18 @@ impl Solver {
             Substrate::Wall
         };
         let fx = scene.effects;
+        // Heating and rate hardening act through plastic flow only: without plasticity they
+        // have no state and no loop work ([`Scene::inactive_settings`] warns).
         let kernel_flags = Kernel {
             plasticity: fx.plasticity,
-            strain_rate: fx.strain_rate,
-            thermal: fx.thermal,
+            strain_rate: fx.plasticity && fx.strain_rate,
+            thermal: fx.plasticity && fx.thermal,
             damage: fx.damage,
         };
         let effects = EffectState {
             plastic_strain: fx.plasticity.then(|| vec![0.0; n]),
             plastic_rate: fx.plasticity.then(|| vec![0.0; n]),
-            temperature: fx.thermal.then(|| {
+            temperature: kernel_flags.thermal.then(|| {
                 (0..n)
                     .map(|i| bodies[body[i] as usize].initial_temperature)
                     .collect()

@@ -74,11 +74,17 @@ fn copper_at_1000_and_1200_m_s() {
 }
 
 /// A hot particle at 0.9 of copper's melting temperature (1220 K of 1356 K): strength near zero,
-/// thermal softening must neither divide by zero nor go negative.
+/// thermal softening must neither divide by zero nor go negative. It still heats, but never past
+/// the melting point: the Johnson-Cook flow stress is zero there (physics.md §2, 1 − T*^m with
+/// T* = 1), so no plastic work, the only heat source, is done above it (measured 1278.5 K).
 #[test]
 fn hot_particle_near_melting() {
     let o = hard(&[("particle.temperature", "1220")]);
-    assert!(o.max_temperature < 1356.0 * 1.5);
+    assert!(
+        o.max_temperature > 1220.0 && o.max_temperature <= 1356.0,
+        "T_max {} K",
+        o.max_temperature
+    );
 }
 
 /// Hard into soft: Ti-6Al-4V into Al-6061-T6 at 800 m/s (the substrate deforms more).
@@ -243,30 +249,44 @@ fn bit_identical_across_thread_counts() {
     assert_eq!(two, again);
 }
 
-/// A run that cannot be sound stops with a clear numerical failure naming the time and the
-/// particle instead of returning NaN; a run that returns is sound (energy ≤ 5 %, finite). Lemaitre
-/// damage at 1000 m/s used to end with the failure; since failed particles are eroded it returns.
+/// Lemaitre damage at 1000 m/s used to end in a numerical failure; since failed particles are
+/// eroded the run returns, and soundly: energy error ≤ 5 %, finite temperatures.
 #[test]
-fn unsound_run_stops_with_a_named_failure() {
+fn lemaitre_at_1000_m_s_returns_a_sound_run() {
     let mut s = Scene::default_scene();
     s.numerics.resolution = 8;
     s.effects.damage = true;
     s.damage.model = coldspray::scene::DamageModel::Lemaitre;
     s.particle.velocity = 1000.0;
+    let o = Impact::new(&s).unwrap().run().unwrap();
+    assert!(o.energy_error <= 0.05, "energy error {}", o.energy_error);
+    assert!(o.max_temperature.is_finite());
+}
+
+/// A run that cannot be sound stops with a clear numerical failure naming the time and the
+/// particle instead of returning NaN: hourglass springs 333× the default's at Courant number 1
+/// (an unstable step for them) lose the energy balance within nanoseconds (measured: t = 1.3 ns,
+/// "energy balance lost"; the CLI test `thin_bodies_are_refused_and_a_blow_up_is_numerical` runs
+/// the same scene through `coldspray impact`).
+#[test]
+fn unsound_run_stops_with_a_named_failure() {
+    let mut s = Scene::default_scene();
+    s.numerics.resolution = 6;
+    s.numerics.end_time = 3e-8;
+    s.numerics.hourglass = 1000.0;
+    s.numerics.cfl = 1.0;
+    let n = Impact::new(&s).unwrap().solver().len();
     match Impact::new(&s).unwrap().run() {
-        Ok(o) => {
-            assert!(o.energy_error <= 0.05 && o.max_temperature.is_finite());
-        }
         Err(coldspray::Error::Numerical {
             time,
             particle,
             reason,
         }) => {
-            assert!(time > 0.0 && time.is_finite());
-            assert!(particle < 100_000);
+            assert!(time > 0.0 && time < s.numerics.end_time, "t = {time} s");
+            assert!(particle < n, "particle {particle} of {n}");
             assert!(!reason.is_empty());
         }
-        Err(e) => panic!("unexpected error kind: {e}"),
+        other => panic!("expected a numerical failure, got {other:?}"),
     }
 }
 
@@ -382,8 +402,8 @@ fn brittle_particle_at_600_m_s() {
     assert!(vmax < 2.0 * 600.0, "speed {vmax} m/s: something exploded");
 }
 
-/// Ductile damage (Johnson-Cook failure strain and Lemaitre) at 1000 m/s: damaged particles lose
-/// strength (damage reaches failure, D = 1, somewhere) without hourglass blow-up: the energy
+/// Ductile damage (Johnson-Cook failure strain and Lemaitre) at 1000 m/s: particles fail (D = 1
+/// somewhere; by spall at this speed, below) without hourglass blow-up: the energy
 /// removed by hourglass control stays below 10 % of the impact energy (it is a correction of
 /// the zero-energy modes, which the plastic work — tens of % of E0 — must dominate; a blow-up
 /// shows as hourglass work of the order of E0 or more). Particle speeds stay below 2 × the
@@ -396,6 +416,17 @@ fn ductile_damage_at_1000_m_s() {
         let sv = imp.solver();
         let d = sv.particles.effects.damage.as_ref().unwrap();
         assert!(d.iter().any(|&x| x >= 1.0), "{model}: no particle failed");
+        // Here every failure is spall (hydrostatic tension beyond σ_t, README "Hard cases"),
+        // which sets D = 1 whatever the model; the damage law itself is what accumulates in
+        // the particles that have not failed (Johnson-Cook: measured 1956 such particles; the
+        // Lemaitre law has a damage threshold that 6 ns of impact does not reach). Its failure
+        // strain is checked against Johnson & Cook's formula in tests/tlsph.rs.
+        let spall = sv.erosions[coldspray::sph::tlsph::Erosion::Spall.index()];
+        assert!(spall > 0, "{model}: erosions {:?}", sv.erosions);
+        if model == "johnson-cook" {
+            let growing = d.iter().filter(|&&x| x > 0.0 && x < 1.0).count();
+            assert!(growing > 0, "{model}: no particle accumulates damage");
+        }
         let hg = sv.ledger.hourglass_dissipated / sv.ledger.initial;
         assert!(hg.abs() <= 0.10, "{model}: hourglass share {hg}");
         let vmax = sv.particles.v.iter().map(|v| v.norm()).fold(0.0, f64::max);

@@ -133,6 +133,81 @@ fn thermal_off_has_no_temperature_state() {
         "T_max {}",
         o.max_temperature
     );
+    // by exactly the Taylor-Quinney share of the plastic work (physics.md §2: ρ c_p Ṫ = β σ_y
+    // ε̇_p, β = 0.9 after Taylor & Quinney 1934; adiabatic, so the heat stays where it is made):
+    // Σ m c_p (T − T0) = β W_p, to round-off (1e-9 relative) with no particle eroded
+    let sv = imp.solver();
+    let mat = &sv.bodies[0].material;
+    assert_eq!(mat.taylor_quinney, 0.9);
+    let t = sv.particles.effects.temperature.as_ref().unwrap();
+    let heat: f64 = (0..t.len())
+        .map(|i| sv.particles.mass[i] * mat.specific_heat * (t[i] - s.particle.temperature))
+        .sum();
+    assert_eq!(o.eroded_particles, 0);
+    let rel = (heat - mat.taylor_quinney * o.plastic_work).abs() / heat;
+    assert!(
+        rel < 1e-9,
+        "heat {heat:e} J against β W_p = {:e} J",
+        mat.taylor_quinney * o.plastic_work
+    );
+}
+
+/// Every effect a scene switches off has no state: over all 32 combinations of plasticity,
+/// strain rate, heating, damage and adhesion (SPH substrate, resolution 6, 3 ns of impact so the
+/// passes and the contact have run), exactly the arrays of the active effects exist. Heating and
+/// rate hardening act through plastic flow, so without plasticity they have none either, and
+/// the scene says so ([`Scene::inactive_settings`]). No reference configuration is kept without
+/// reference updates, and a rigid wall has no adhesion links.
+#[test]
+fn switched_off_effects_have_no_state() {
+    for bits in 0..32u32 {
+        let on = |k: u32| bits & (1 << k) != 0;
+        let mut s = Scene::default_scene();
+        s.numerics.resolution = 6;
+        s.effects.plasticity = on(0);
+        s.effects.strain_rate = on(1);
+        s.effects.thermal = on(2);
+        s.effects.damage = on(3);
+        s.effects.adhesion = on(4);
+        let mut imp = Impact::new(&s).unwrap();
+        imp.step(3e-9).unwrap();
+        let fx = &imp.solver().particles.effects;
+        let n = imp.solver().particles.x0.len();
+        let case = format!("{:?}", s.effects);
+        assert_eq!(fx.plastic_strain.is_some(), on(0), "{case}");
+        assert_eq!(fx.plastic_rate.is_some(), on(0), "{case}");
+        assert_eq!(fx.temperature.is_some(), on(0) && on(2), "{case}");
+        assert_eq!(fx.damage.is_some(), on(3), "{case}");
+        for v in [
+            &fx.plastic_strain,
+            &fx.plastic_rate,
+            &fx.temperature,
+            &fx.damage,
+        ]
+        .into_iter()
+        .flatten()
+        {
+            assert_eq!(v.len(), n, "{case}");
+        }
+        assert_eq!(imp.solver().adhesion_links().is_some(), on(4), "{case}");
+        assert!(imp.solver().particles.reference.is_none(), "{case}");
+        let notes = s.inactive_settings().join("\n");
+        assert_eq!(
+            notes.contains("effects.thermal"),
+            !on(0) && on(2),
+            "{case}: {notes}"
+        );
+        assert_eq!(
+            notes.contains("effects.strain_rate"),
+            !on(0) && on(1),
+            "{case}: {notes}"
+        );
+    }
+    let mut wall = rigid(6);
+    wall.effects.adhesion = true;
+    let mut imp = Impact::new(&wall).unwrap();
+    imp.step(3e-9).unwrap();
+    assert!(imp.solver().adhesion_links().is_none());
 }
 
 /// The size effect (the seed's observation; physics.md §4): at 500 m/s with the default
@@ -362,9 +437,23 @@ fn taylor_bar_42crmo4() {
 }
 
 /// The Taylor bar's tolerances (the test above): final length within 2 % of 26.54 mm,
-/// impact-face diameter within 5 % of 11.18 mm, energy error below 1 %, finite outputs.
+/// impact-face diameter within 5 % of 11.18 mm, energy error below 1 %, finite outputs. The
+/// same reference's peaks, max plastic strain 1.78–1.84 and max temperature 582–597 °C, within
+/// 20 % of their midpoints: a one-particle peak converges more slowly than the extents (res 14:
+/// 1.55 and 523 °C, −14 % and −11 %; README, Taylor bar), so this bound does not claim
+/// agreement; it catches a lost hardening or heating law (without heating T_max stays 20 °C).
 fn assert_taylor(o: &coldspray::Outputs) {
     assert_finite(o);
+    assert!(
+        (o.max_plastic_strain / 1.81 - 1.0).abs() < 0.20,
+        "max plastic strain {}",
+        o.max_plastic_strain
+    );
+    let t_max_c = o.max_temperature - 273.15;
+    assert!(
+        (t_max_c / 589.5 - 1.0).abs() < 0.20,
+        "max temperature {t_max_c} °C"
+    );
     assert!(
         (o.final_length / 26.54e-3 - 1.0).abs() < 0.02,
         "final length {} m",

@@ -544,3 +544,60 @@ fn reference_updates_conserve_momentum_and_keep_the_step() {
         "updates {n_on}: smallest step {dt_on:.3} dt0 ({dt_off:.3} without), {steps_on} steps ({steps_off} without) to 40 ns"
     );
 }
+
+/// Johnson-Cook damage in the solver (the unit tests check the formula; this checks the stress
+/// pass's accumulation): an isochoric stretch F = diag(λ, λ^-½, λ^-½), prescribed on every
+/// particle as in the patch test, keeps the stress triaxiality σ* = 0 (J = 1, no pressure), so
+/// a particle fails (D = 1) when its plastic strain reaches ε_f = (D1 + D2)(1 + D5 T*)
+/// (Johnson & Cook, Eng. Fract. Mech. 21:31, 1985; OFHC copper D1 = 0.54, D2 = 4.89, D5 =
+/// 1.12, physics.md §2; T* = (T − 298 K)/(1356 K − 298 K), 0 below 298 K; the stretch rate,
+/// 0.3 /s, keeps ε̇* < 1, where D4's term is zero). At 293 K ε_f = 5.43, at 600 K 7.166.
+/// Tolerance 0.5 %: the step's increment (0.003) and the elastic part of the stretch (σ_y/E <
+/// 0.6 %) that is not plastic strain are below it, and D accumulates Δε_p/ε_f exactly.
+#[test]
+fn johnson_cook_damage_fails_at_the_published_failure_strain() {
+    for (temperature, t_star) in [(293.0, 0.0), (600.0, (600.0 - 298.0) / (1356.0 - 298.0))] {
+        let mut s = free_sphere(6);
+        s.effects.plasticity = true;
+        s.effects.strain_rate = false;
+        s.effects.damage = true;
+        s.particle.temperature = temperature;
+        let eps_f = (0.54 + 4.89) * (1.0 + 1.12 * t_star);
+        let mut solver = Solver::new(&s).unwrap();
+        let n = solver.len();
+        let d_ln = 0.003;
+        let dt = 0.01;
+        let mut failed_at = None;
+        for k in 1..=((eps_f * 1.2 / d_ln) as usize) {
+            let l = (k as f64 * d_ln).exp();
+            let f = Matrix3::from_diagonal(&Vector3::new(l, 1.0 / l.sqrt(), 1.0 / l.sqrt()));
+            for i in 0..n {
+                solver.particles.x[i] = f * solver.particles.x0[i];
+            }
+            solver.compute_forces(dt).unwrap();
+            let fx = &solver.particles.effects;
+            let (d, ep) = (
+                fx.damage.as_ref().unwrap(),
+                fx.plastic_strain.as_ref().unwrap(),
+            );
+            let failed: Vec<usize> = (0..n).filter(|&i| d[i] >= 1.0).collect();
+            if !failed.is_empty() {
+                // every particle sees the same F, so all fail in the same step
+                assert_eq!(
+                    failed.len(),
+                    n,
+                    "{temperature} K: partial failure at step {k}"
+                );
+                failed_at = Some(ep[failed[0]]);
+                break;
+            }
+        }
+        let ep = failed_at.unwrap_or_else(|| panic!("{temperature} K: no failure by 1.2 ε_f"));
+        let rel = (ep - eps_f).abs() / eps_f;
+        assert!(
+            rel < 5e-3,
+            "{temperature} K: fails at ε_p = {ep:.4}, Johnson-Cook ε_f = {eps_f:.4} ({:.2} %)",
+            100.0 * rel
+        );
+    }
+}

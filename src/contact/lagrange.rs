@@ -322,8 +322,9 @@ impl LagrangeSolver {
         Self::default()
     }
 
-    /// Gaps w_k after the impulses of the last solve (m, linearized: g_k + Δt (H p)_k), one per
-    /// row of that solve.
+    /// Gaps w_k after the impulses of the last [`LagrangeSolver::solve_bounded`] with bounds
+    /// (m, linearized: g_k + Δt (H p)_k), one per row of that solve; empty after a solve
+    /// without bounds.
     pub fn last_gaps(&self) -> &[f64] {
         &self.last_gaps
     }
@@ -395,11 +396,10 @@ impl LagrangeSolver {
         let inert: Vec<bool> = sys.hdiag.iter().map(|&h| h <= 0.0).collect();
         stats.inert = inert.iter().filter(|&&i| i).count();
         // shift to the plain LCP: lower bounds l (0 on inert rows), gaps g − h + Δt H l
-        let lower: Vec<f64> = (0..m)
-            .map(|k| match bounds.get(k) {
-                Some(b) if !inert[k] => b.lower,
-                _ => 0.0,
-            })
+        // Without bounds (plain contact, adhesion off or explicit) l = 0: no array, and no
+        // gaps are kept (only the implicit links read them).
+        let lower: Vec<f64> = (0..bounds.len())
+            .map(|k| if inert[k] { 0.0 } else { bounds[k].lower })
             .collect();
         let mut gap: Vec<f64> = rows.iter().map(|r| r.gap).collect();
         if !bounds.is_empty() {
@@ -411,10 +411,14 @@ impl LagrangeSolver {
         }
         let level = |k: usize| bounds.get(k).map_or(0.0, |b| b.level);
         let finish = |p: &[f64], w: &[f64], impulses: &mut Vec<f64>, gaps: &mut Vec<f64>| {
+            gaps.clear();
+            if lower.is_empty() {
+                impulses.copy_from_slice(&p[..m]);
+                return;
+            }
             for k in 0..m {
                 impulses[k] = p[k] + lower[k];
             }
-            gaps.clear();
             gaps.extend((0..m).map(|k| w[k] + level(k)));
         };
 

@@ -917,7 +917,12 @@ unsafe fn force_chunk<T: F4, const PLAST: bool, const DMG: bool>(
         damp_s,
     } = *ctx;
     let dmg = p.effects.damage.as_deref();
-    let eps_p = p.effects.plastic_strain.as_deref();
+    // the owner's plastic strain is read by the viscous hourglass form only
+    let eps_p = p
+        .effects
+        .plastic_strain
+        .as_deref()
+        .filter(|_| viscous_form::<PLAST>(p, pp));
     let h = pp.h;
     let h2 = 0.01 * h * h;
     let mut out = ForceSums::default();
