@@ -107,8 +107,12 @@ fn header_is_up_to_date() {
     let generated = String::from_utf8(generated).unwrap();
     let path = root.join("src/coldspray.h");
     if std::env::var_os("COLDSPRAY_BLESS_HEADER").is_some() {
+        // Regenerating is not checking: the run that blesses fails, the next one checks.
         std::fs::write(&path, &generated).unwrap();
-        return;
+        panic!(
+            "src/coldspray.h regenerated; run the test again without COLDSPRAY_BLESS_HEADER \
+             to check it"
+        );
     }
     let committed = std::fs::read_to_string(&path).unwrap_or_default();
     assert!(

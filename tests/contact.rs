@@ -60,8 +60,12 @@ fn two_elastic_spheres_head_on() {
 }
 
 /// Hertz on the elastic SPH half-space (physics.md §5, combined E* of Cu on Cu): a 20 µm
-/// elastic Cu sphere at 100 m/s; Hertz t_c = 88.9 ns · v^(−1/5). Tolerance 15 % (the issue's);
-/// measured 0.89 of Hertz at resolution 10 and 0.93 at 14 (peak force 1.08 / 1.03 of Hertz).
+/// elastic Cu sphere at 100 m/s; Hertz t_c = 88.9 ns · v^(−1/5), F_max = 1.55 mN · v^(6/5).
+/// Tolerance 15 % on both (the for the half-space); measured 0.89 of Hertz at resolution
+/// 10 and 0.93 at 14, peak force 1.08 / 1.03 (the pairs' force magnitudes, lateral components
+/// included: `Outputs::max_contact_force`). No restitution is asserted: the finite block keeps
+/// the elastic waves the impact radiates (Hunter 1957 puts ≈ 11 % of the energy into them at
+/// v/c = 0.026) and gives part back late; measured e = 0.85.
 #[test]
 fn hertz_on_elastic_sph_half_space() {
     let mut s = Scene::from_path(std::path::Path::new("examples/hertz.toml")).unwrap();
@@ -77,6 +81,12 @@ fn hertz_on_elastic_sph_half_space() {
         (o.contact_time / tc - 1.0).abs() < 0.15,
         "t_c {} vs Hertz {tc}",
         o.contact_time
+    );
+    let fmax = 1.55e-3 * f64::powf(100.0, 1.2);
+    assert!(
+        (o.max_contact_force / fmax - 1.0).abs() < 0.15,
+        "F_max {} vs Hertz {fmax}",
+        o.max_contact_force
     );
     assert!(o.energy_error < 0.02);
 }
@@ -135,6 +145,9 @@ fn outcome_independent_of_block_size() {
     let small = run(40e-6, 20e-6);
     let large = run(60e-6, 30e-6);
     assert_eq!(small.outcome, large.outcome);
+    for o in [&small, &large] {
+        assert!(o.energy_error < 0.02, "energy error {}", o.energy_error);
+    }
     let rel = (small.rebound_velocity / large.rebound_velocity - 1.0).abs();
     assert!(
         rel < 0.10,
@@ -236,6 +249,11 @@ fn implicit_adhesion_does_not_depend_on_the_step() {
         let err = (dp - (c.impulse_out - c.impulse_in + c.impulse_pull)).abs() / p0.abs();
         assert!(err < 1e-9, "CFL {cfl}: momentum error {err:e}");
         assert_eq!(o.outcome.as_str(), "rebounded", "CFL {cfl}");
+        assert!(
+            o.energy_error < 0.02,
+            "CFL {cfl}: energy error {}",
+            o.energy_error
+        );
         o
     };
     let (small, large) = (run(0.15), run(0.9));

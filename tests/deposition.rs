@@ -88,11 +88,10 @@ fn json_de_is_the_stuck_mass() {
     assert_eq!(classes[0]["mass_fraction"], 1.0);
     assert_eq!(classes[0]["diameter"], 5e-6);
     assert_eq!(classes[0]["velocity"], 500.0);
-    let stuck = classes[0]["outcome"] == "stuck";
-    assert_eq!(
-        v["deposition_efficiency"].as_f64().unwrap(),
-        if stuck { 1.0 } else { 0.0 }
-    );
+    // a 5 µm copper particle at 500 m/s sticks (the size effect: tests/oracles.rs,
+    // `small_sticks_large_rebounds`; also at resolution 6), so all the mass deposits
+    assert_eq!(classes[0]["outcome"], "stuck", "{v}");
+    assert_eq!(v["deposition_efficiency"].as_f64().unwrap(), 1.0);
     let text = std::fs::read_to_string(&csv).unwrap();
     assert_eq!(text.lines().count(), 2, "{text}");
     assert!(std::fs::metadata(&png).unwrap().len() > 1000);

@@ -11,6 +11,25 @@ fn rigid(res: u32) -> Scene {
     s
 }
 
+/// Thornton's elastic–perfectly-plastic coefficient of restitution (J. Appl. Mech. 64:383,
+/// 1997; physics.md §5) of copper (ρ = 8960 kg/m³) at `v` (m/s) for the contact modulus `e_star`
+/// (Pa), over the bracket of effective yield pressures p_y = 1.6 A = 144 MPa to 480 MPa that
+/// physics.md gives: (e at 144 MPa, e at 480 MPa).
+fn thornton_bracket(v: f64, e_star: f64) -> (f64, f64) {
+    let e = |p_y: f64| {
+        let v_y = 1.5605 * (p_y.powi(5) / (e_star.powi(4) * 8960.0)).sqrt();
+        let r = v_y / v;
+        (6.0 * 3f64.sqrt() / 5.0).sqrt()
+            * (1.0 - r * r / 6.0).sqrt()
+            * (r / (r + 2.0 * (1.2 - r * r / 5.0).sqrt())).powf(0.25)
+    };
+    (e(144e6), e(480e6))
+}
+
+/// Copper's contact modulus E/(1 − ν²) (E = 124 GPa, ν = 0.34) against a rigid flat, Pa; half
+/// of it for copper on copper.
+const CU_E_STAR_RIGID: f64 = 124e9 / (1.0 - 0.34 * 0.34);
+
 fn assert_finite(o: &coldspray::Outputs) {
     let v = serde_json::to_value(o).unwrap();
     for (k, x) in v.as_object().unwrap() {
@@ -50,9 +69,12 @@ fn hertz_on_rigid_wall(method: ContactMethod, force_tol: f64) {
 }
 
 /// Hertz with multiplier contact, measured at resolution 16: t_c within 10 % (0.90 of Hertz),
-/// peak force 1.12 of Hertz, asserted within 15 % as a regression bound (it does not converge
-/// with resolution: exact impenetrability stops each touching node dead; the penalty test
-/// below meets 10 % on both).
+/// peak force 1.12 of Hertz. The peak force fails Hertz's 10 %: it is asserted within 15 % as
+/// a regression bound only. It does not converge with resolution (1.124 / 1.121 / 1.152 at 16 /
+/// 24 / 32, where δ_max is 0.73 / 1.1 / 1.5 spacings: `coldspray impact examples/hertz.toml
+/// --set numerics.resolution=R --set numerics.hourglass=1.0 --set particle.velocity=100
+/// --json`): exact impenetrability stops each arriving node dead. The penalty test below
+/// meets 10 % on both (1.00 / 1.05 / 1.08).
 #[test]
 fn hertz_elastic_sphere_on_rigid_wall() {
     hertz_on_rigid_wall(ContactMethod::Lagrange, 0.15);
@@ -60,7 +82,7 @@ fn hertz_elastic_sphere_on_rigid_wall() {
 
 /// Hertz with penalty contact: contact by the pinball penalty force instead of exact
 /// multipliers; tolerance 10 % on both t_c and F_max (the issue's). Holds at resolution 16
-/// (measured: t_c +4.6 %, F_max −3.2 %; `coldspray study --case hertz` shows 2.4 % at 32).
+/// (measured: t_c +3.5 %, F_max +0.1 %; at 24 / 32 +0.5 / −1.6 % and +4.7 / +8.4 %).
 #[test]
 fn hertz_elastic_sphere_on_rigid_wall_penalty() {
     hertz_on_rigid_wall(ContactMethod::Penalty, 0.10);
@@ -89,21 +111,27 @@ fn bar_wave_speed() {
         "contact {} s vs 2L/c {t} s",
         o.contact_time
     );
+    // an elastic bar on a frictionless wall: the energy balance holds to the solver's 1 %
+    assert!(o.energy_error < 0.01, "energy error {}", o.energy_error);
 }
 
 /// A 20 µm copper sphere at 500 m/s on a rigid wall (issue: energy error ≤ 2 %, no NaN,
-/// outcome "rebounded"); Thornton's elastic-plastic estimate puts e in 0.04–0.09 for Cu/Cu
-/// (physics.md §5), a rigid wall gives less plastic work than a copper substrate, so a
-/// rebound with small e is expected.
+/// outcome "rebounded"). Restitution against Thornton's estimate for a rigid flat
+/// ([`thornton_bracket`]: 0.030–0.064): between half its lower end and its upper end. The
+/// estimate is for a non-hardening sphere, and the solver's e falls with resolution (it is
+/// the small difference of what unloading gives back and the plastic work then: docs/
+/// accuracy.md, "The rebound velocity beyond resolution 28"); measured 0.019 at resolution 10,
+/// below the estimate, as the converged model's e on a copper substrate is too.
 #[test]
 fn copper_sphere_500_on_rigid_wall() {
     let o = Impact::new(&rigid(10)).unwrap().run().unwrap();
     assert_finite(&o);
     assert_eq!(o.outcome, Outcome::Rebounded);
     assert!(o.energy_error <= 0.02, "energy error {}", o.energy_error);
+    let (lo, hi) = thornton_bracket(500.0, CU_E_STAR_RIGID);
     assert!(
-        o.restitution > 0.0 && o.restitution < 0.2,
-        "e = {}",
+        o.restitution > 0.5 * lo && o.restitution < hi,
+        "e = {} against Thornton {lo:.4}–{hi:.4}",
         o.restitution
     );
     assert!(
@@ -221,6 +249,11 @@ fn small_sticks_large_rebounds() {
     let small = Impact::new(&s).unwrap().run().unwrap();
     assert_eq!(small.outcome, Outcome::Stuck, "{small:?}");
     assert!(small.adhesion_energy > 0.0);
+    assert!(
+        small.energy_error < 0.02,
+        "energy error {}",
+        small.energy_error
+    );
     s.particle.diameter = 50e-6;
     let large = Impact::new(&s).unwrap().run().unwrap();
     assert_eq!(large.outcome, Outcome::Rebounded, "{large:?}");
@@ -400,9 +433,11 @@ fn stuck_drift_waits_until_the_particle_is_held() {
 }
 
 /// Default scene without adhesion: Cu on an SPH Cu substrate rebounds with a coefficient of
-/// restitution between 0.01 and 0.2 (Thornton 1997 elastic-plastic estimate 0.04–0.09 at
-/// 500 m/s and Cu/Cu measurements; physics.md §5). Lagrange contact keeps the pinball
-/// interpenetration below 1 % of the pinball radius.
+/// restitution within Thornton's estimate for Cu/Cu at 500 m/s ([`thornton_bracket`]: 0.043–
+/// 0.090; physics.md §5), down to half its lower end: measured 0.048 at this resolution (8),
+/// inside it; finer lattices lower it (0.034 at 16, 0.027 at 40: README, "What accuracy
+/// costs"), so the converged model's e lies below the non-hardening estimate. Lagrange contact
+/// keeps the pinball interpenetration below 1 % of the pinball radius.
 #[test]
 fn default_scene_without_adhesion_rebounds_with_thornton_restitution() {
     let mut s = Scene::default_scene();
@@ -411,9 +446,12 @@ fn default_scene_without_adhesion_rebounds_with_thornton_restitution() {
     assert_eq!(s.contact.method, ContactMethod::Lagrange);
     let o = Impact::new(&s).unwrap().run().unwrap();
     assert_eq!(o.outcome, Outcome::Rebounded);
+    let (lo, hi) = thornton_bracket(500.0, 0.5 * CU_E_STAR_RIGID);
+    // physics.md: "Copper on copper at 500 m/s: e ≈ 0.04–0.09"
+    assert!((0.04..0.05).contains(&lo) && (0.085..0.095).contains(&hi));
     assert!(
-        o.restitution > 0.01 && o.restitution < 0.2,
-        "e = {}",
+        o.restitution > 0.5 * lo && o.restitution < hi,
+        "e = {} against Thornton {lo:.4}–{hi:.4}",
         o.restitution
     );
     assert!(o.energy_error < 0.02, "energy error {}", o.energy_error);

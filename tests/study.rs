@@ -26,7 +26,12 @@ fn tmpdir(name: &str) -> std::path::PathBuf {
 /// `study --quick --case hertz` writes a CSV with the documented columns (one row per run:
 /// 3 resolutions + 2 extra CFL numbers, × 2 contact methods), a non-empty PNG and the markdown
 /// table; every run's errors against Hertz (physics.md §5: t_c = 30.8 ns, F_max = 0.224 N) are
-/// finite, and below 100 % (a solver that lost the contact would give ≥ 100 %).
+/// finite, and below 100 % (a solver that lost the contact would give ≥ 100 %). On the finest
+/// rung (16) penalty contact meets Hertz within 10 % (the tolerance; measured t_c /
+/// F_max 4.6 / 3.2 %). Multipliers do not at this speed (50 m/s, δ_max = 0.42 spacings at 16):
+/// measured 14.3 / 14.2 % at 16 (20.0 / 9.9 % at 12, 39.6 / 45.1 % at 8); asserted is only
+/// that their contact-time error shrinks from 8 to 12 to 16 (`hertz_elastic_sphere_on_rigid_wall`
+/// in tests/oracles.rs has the same shortfall of the peak force at 100 m/s).
 #[test]
 fn quick_hertz_study_writes_csv_png_and_markdown() {
     let dir = tmpdir("study");
@@ -80,12 +85,30 @@ fn quick_hertz_study_writes_csv_png_and_markdown() {
                 assert!(v < 1.0, "{c} = {v}");
             }
         }
+        if r[col("resolution")] == "16" && r[col("method")] == "penalty" {
+            for c in ["err_contact_time", "err_peak_force"] {
+                let v: f64 = r[col(c)].parse().unwrap();
+                assert!(v < 0.10, "penalty at 16: {c} = {v}");
+            }
+        }
         // the hourglass energy's peak bounds what it gave back (peak − final ≥ 0)
         let peak: f64 = r[col("hourglass_energy_peak_J")].parse().unwrap();
         let back: f64 = r[col("hourglass_released_J")].parse().unwrap();
         assert!(peak >= back && back >= 0.0, "peak {peak} J, back {back} J");
     }
     assert_eq!(methods.len(), 2, "both contact methods");
+    let tc_err = |res: &str| -> f64 {
+        let r = rows
+            .iter()
+            .find(|r| r[col("method")] == "lagrange" && r[col("resolution")] == res)
+            .unwrap_or_else(|| panic!("no multiplier run at {res}"));
+        r[col("err_contact_time")].parse().unwrap()
+    };
+    let (e8, e12, e16) = (tc_err("8"), tc_err("12"), tc_err("16"));
+    assert!(
+        e16 < e12 && e12 < e8,
+        "multipliers' t_c error {e8} / {e12} / {e16} at 8 / 12 / 16"
+    );
     let png = std::fs::metadata(dir.join("study_hertz.png")).unwrap();
     assert!(png.len() > 1000, "PNG of {} bytes", png.len());
     let md = std::fs::read_to_string(dir.join("study.md")).unwrap();

@@ -359,7 +359,7 @@ fn instances_are_independent() {
 /// Runs the FMU through the C ABI to `end` on a tiny rigid scene with end_time = `end` and
 /// checks it against Impact::run for two communication steps (the component keeps its own
 /// time grid, so the results are bit-identical).
-fn tiny_run_matches_impact_run(end: f64) {
+fn tiny_run_matches_impact_run(end: f64, outcome: coldspray::Outcome) {
     let text =
         format!("[substrate]\nkind = \"rigid\"\n[numerics]\nresolution = 6\nend_time = {end:e}\n");
     let scene = coldspray_fmu::model::overlay_scene(
@@ -368,6 +368,8 @@ fn tiny_run_matches_impact_run(end: f64) {
     )
     .unwrap();
     let reference = coldspray::Impact::new(&scene).unwrap().run().unwrap();
+    // the case this run is meant to exercise (decided or not by `end`)
+    assert_eq!(reference.outcome, outcome, "at {end:e} s");
     for h in [1e-9, 2.5e-9] {
         let c = instantiate();
         let t = CString::new(text.as_str()).unwrap();
@@ -405,7 +407,7 @@ fn tiny_run_matches_impact_run(end: f64) {
 /// The tiny impact decides (rebounds) well before 150 ns.
 #[test]
 fn decided_run_matches_impact_run() {
-    tiny_run_matches_impact_run(150e-9);
+    tiny_run_matches_impact_run(150e-9, coldspray::Outcome::Rebounded);
 }
 
 /// At 60 ns the tiny impact is still undecided: the FMU stepped to end_time must have taken
@@ -413,7 +415,7 @@ fn decided_run_matches_impact_run() {
 /// ending at or before end_time, as step() does).
 #[test]
 fn undecided_run_matches_impact_run() {
-    tiny_run_matches_impact_run(60e-9);
+    tiny_run_matches_impact_run(60e-9, coldspray::Outcome::Undecided);
 }
 
 /// The communication-point rules hold at any start time: with an experiment of nanoseconds

@@ -251,10 +251,22 @@ def test_accuracy_preset_parameter_matches_cli(fmu_path, cli, tmp_path):
     assert_matches_cli(out, ref)
 
 
-def test_unknown_accuracy_preset_is_an_error(fmu_path):
-    """An unknown preset name is refused (fmi2Error, reported by fmpy as an exception)."""
-    with pytest.raises(Exception):
-        simulate_fmu(fmu_path, start_values={"accuracy": "ultra"}, stop_time=TINY_END)
+def test_unknown_accuracy_preset_is_an_error(slave):
+    """An unknown preset name is refused: fmi2Error, a logged message that names the variable
+    and the allowed names, the previous value kept, and a valid preset accepted after reset."""
+    s = slave()
+    with pytest.raises(FMICallException) as e:
+        s.set(accuracy="ultra")
+    assert e.value.status == fmi2Error
+    msg = s.messages()
+    assert "accuracy" in msg and "standard" in msg, msg
+    assert s.get("accuracy") == ""
+    s.fmu.reset()  # after fmi2Error only fmi2Reset (or fmi2FreeInstance) may follow
+    s.set(accuracy="draft")
+    s.fmu.setupExperiment(startTime=0.0)
+    s.fmu.enterInitializationMode()  # values are readable from here on (FMI 2.0, 4.2.4)
+    assert s.get("accuracy") == "draft"
+    assert s.get("resolution") == 8
 
 
 def test_input_table_feeds_three_particles(fmu_path, cli, tiny_scene_file):
