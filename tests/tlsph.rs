@@ -545,54 +545,62 @@ fn reference_updates_conserve_momentum_and_keep_the_step() {
     );
 }
 
+/// Plastic strain at which the particles of a free copper sphere fail (D = 1) under an isochoric
+/// stretch F = diag(λ, λ^-½, λ^-½), prescribed on every particle as in the patch test, with
+/// damage `model` and the particle at `temperature` (K); `None` if none fails by ε_p = `limit`.
+/// J = 1 keeps the pressure zero, so the stress triaxiality is 0; heating and rate hardening are
+/// off, so the flow stress is A + B ε_p^n; the stretch rate, 0.3 /s, keeps ε̇* below 1. Every
+/// particle sees the same F, so all fail in the same step (asserted).
+fn failure_strain_under_isochoric_stretch(
+    model: coldspray::scene::DamageModel,
+    temperature: f64,
+    limit: f64,
+) -> Option<f64> {
+    let mut s = free_sphere(6);
+    s.effects.plasticity = true;
+    s.effects.strain_rate = false;
+    s.effects.damage = true;
+    s.damage.model = model;
+    s.particle.temperature = temperature;
+    let mut solver = Solver::new(&s).unwrap();
+    let n = solver.len();
+    let (d_ln, dt) = (0.003, 0.01);
+    for k in 1..=((limit / d_ln) as usize) {
+        let l = (k as f64 * d_ln).exp();
+        let f = Matrix3::from_diagonal(&Vector3::new(l, 1.0 / l.sqrt(), 1.0 / l.sqrt()));
+        for i in 0..n {
+            solver.particles.x[i] = f * solver.particles.x0[i];
+        }
+        solver.compute_forces(dt).unwrap();
+        let fx = &solver.particles.effects;
+        let (d, ep) = (
+            fx.damage.as_ref().unwrap(),
+            fx.plastic_strain.as_ref().unwrap(),
+        );
+        let failed: Vec<usize> = (0..n).filter(|&i| d[i] >= 1.0).collect();
+        if !failed.is_empty() {
+            assert_eq!(failed.len(), n, "{model:?}: partial failure at step {k}");
+            return Some(ep[failed[0]]);
+        }
+    }
+    None
+}
+
 /// Johnson-Cook damage in the solver (the unit tests check the formula; this checks the stress
-/// pass's accumulation): an isochoric stretch F = diag(λ, λ^-½, λ^-½), prescribed on every
-/// particle as in the patch test, keeps the stress triaxiality σ* = 0 (J = 1, no pressure), so
-/// a particle fails (D = 1) when its plastic strain reaches ε_f = (D1 + D2)(1 + D5 T*)
-/// (Johnson & Cook, Eng. Fract. Mech. 21:31, 1985; OFHC copper D1 = 0.54, D2 = 4.89, D5 =
-/// 1.12, physics.md §2; T* = (T − 298 K)/(1356 K − 298 K), 0 below 298 K; the stretch rate,
-/// 0.3 /s, keeps ε̇* < 1, where D4's term is zero). At 293 K ε_f = 5.43, at 600 K 7.166.
-/// Tolerance 0.5 %: the step's increment (0.003) and the elastic part of the stretch (σ_y/E <
-/// 0.6 %) that is not plastic strain are below it, and D accumulates Δε_p/ε_f exactly.
+/// pass's accumulation): at triaxiality σ* = 0 ([`failure_strain_under_isochoric_stretch`]) a
+/// particle fails when its plastic strain reaches ε_f = (D1 + D2)(1 + D5 T*) (Johnson & Cook,
+/// Eng. Fract. Mech. 21:31, 1985; OFHC copper D1 = 0.54, D2 = 4.89, D5 = 1.12, physics.md §2;
+/// T* = (T − 298 K)/(1356 K − 298 K), 0 below 298 K; D4's term is zero at ε̇* < 1). At 293 K
+/// ε_f = 5.43, at 600 K 7.166. Tolerance 0.5 %: the step's increment (0.003) and the elastic
+/// part of the stretch (σ_y/E < 0.6 %) are below it, and D accumulates Δε_p/ε_f exactly
+/// (measured 0.03 %).
 #[test]
 fn johnson_cook_damage_fails_at_the_published_failure_strain() {
     for (temperature, t_star) in [(293.0, 0.0), (600.0, (600.0 - 298.0) / (1356.0 - 298.0))] {
-        let mut s = free_sphere(6);
-        s.effects.plasticity = true;
-        s.effects.strain_rate = false;
-        s.effects.damage = true;
-        s.particle.temperature = temperature;
         let eps_f = (0.54 + 4.89) * (1.0 + 1.12 * t_star);
-        let mut solver = Solver::new(&s).unwrap();
-        let n = solver.len();
-        let d_ln = 0.003;
-        let dt = 0.01;
-        let mut failed_at = None;
-        for k in 1..=((eps_f * 1.2 / d_ln) as usize) {
-            let l = (k as f64 * d_ln).exp();
-            let f = Matrix3::from_diagonal(&Vector3::new(l, 1.0 / l.sqrt(), 1.0 / l.sqrt()));
-            for i in 0..n {
-                solver.particles.x[i] = f * solver.particles.x0[i];
-            }
-            solver.compute_forces(dt).unwrap();
-            let fx = &solver.particles.effects;
-            let (d, ep) = (
-                fx.damage.as_ref().unwrap(),
-                fx.plastic_strain.as_ref().unwrap(),
-            );
-            let failed: Vec<usize> = (0..n).filter(|&i| d[i] >= 1.0).collect();
-            if !failed.is_empty() {
-                // every particle sees the same F, so all fail in the same step
-                assert_eq!(
-                    failed.len(),
-                    n,
-                    "{temperature} K: partial failure at step {k}"
-                );
-                failed_at = Some(ep[failed[0]]);
-                break;
-            }
-        }
-        let ep = failed_at.unwrap_or_else(|| panic!("{temperature} K: no failure by 1.2 ε_f"));
+        let model = coldspray::scene::DamageModel::JohnsonCook;
+        let ep = failure_strain_under_isochoric_stretch(model, temperature, 1.2 * eps_f)
+            .unwrap_or_else(|| panic!("{temperature} K: no failure by 1.2 ε_f"));
         let rel = (ep - eps_f).abs() / eps_f;
         assert!(
             rel < 5e-3,
@@ -600,4 +608,44 @@ fn johnson_cook_damage_fails_at_the_published_failure_strain() {
             100.0 * rel
         );
     }
+}
+
+/// Lemaitre damage in the solver: at triaxiality 0 ([`failure_strain_under_isochoric_stretch`])
+/// R_ν = (2/3)(1 + ν) and the effective stress is the flow stress A + B p^n, so with s = 1
+/// Ḋ = Y/S ṗ (physics.md §2) integrates in closed form: D(p) = (1 + ν)/(3 E S) [I(p) − I(p_D)],
+/// I(p) = A² p + 2AB p^(n+1)/(n+1) + B² p^(2n+1)/(2n+1), and the particle fails at D = D_c.
+/// Copper (physics.md §2): A = 90 MPa, B = 292 MPa, n = 0.31, E = 124 GPa, ν = 0.34; the model
+/// defaults (`LemaitreDamage::model_default`): p_D = 0.3, D_c = 0.5, S = 4 (A + B)² R_ν,1/3/(2E)
+/// with R_ν,1/3 = (2/3)(1 + ν) + (1 − 2ν)/3. Failure at p = 2.3178; tolerance 0.5 %, as above
+/// (measured 2.3186, 0.03 %).
+#[test]
+fn lemaitre_damage_fails_where_its_law_integrates_to_d_c() {
+    let (a, b, n, e, nu) = (90e6, 292e6, 0.31, 124e9, 0.34_f64);
+    let r_nu_uniaxial = (2.0 / 3.0) * (1.0 + nu) + (1.0 - 2.0 * nu) / 3.0;
+    let strength = 4.0 * (a + b) * (a + b) * r_nu_uniaxial / (2.0 * e);
+    let integral = |p: f64| {
+        a * a * p
+            + 2.0 * a * b * p.powf(n + 1.0) / (n + 1.0)
+            + b * b * p.powf(2.0 * n + 1.0) / (2.0 * n + 1.0)
+    };
+    let damage = |p: f64| (1.0 + nu) / (3.0 * e * strength) * (integral(p) - integral(0.3));
+    let (mut lo, mut hi) = (0.3, 50.0);
+    for _ in 0..100 {
+        let mid = 0.5 * (lo + hi);
+        if damage(mid) < 0.5 {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    assert!((lo - 2.3178).abs() < 1e-4, "closed form {lo}");
+    let model = coldspray::scene::DamageModel::Lemaitre;
+    let ep = failure_strain_under_isochoric_stretch(model, 293.0, 1.2 * lo)
+        .unwrap_or_else(|| panic!("no failure by 1.2 × {lo}"));
+    let rel = (ep - lo).abs() / lo;
+    assert!(
+        rel < 5e-3,
+        "fails at p = {ep:.4}, Lemaitre's law at {lo:.4} ({:.2} %)",
+        100.0 * rel
+    );
 }
