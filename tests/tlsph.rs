@@ -649,3 +649,72 @@ fn lemaitre_damage_fails_where_its_law_integrates_to_d_c() {
         100.0 * rel
     );
 }
+
+/// The Johnson-Cook flow stress and the adiabatic heating in the stress pass, rate and
+/// temperature terms included (the unit tests check the law; this checks that the pass feeds
+/// it the plastic strain rate of the step and the temperature it starts from, and heats by the
+/// plastic work): an isochoric stretch at 10⁴ /s, prescribed as in the damage tests, of a copper
+/// sphere starting at 500 K. After every step of plastic flow each particle's von Mises stress
+/// is σ_y = (A + B ε_p^n)(1 + C ln(ε̇_p/ε̇0))(1 − T*^m) (Johnson & Cook 1983; OFHC copper A = 90
+/// MPa, B = 292 MPa, n = 0.31, C = 0.025, m = 1.09, ε̇0 = 1 /s, T* = (T − 298 K)/(1356 K − 298 K),
+/// physics.md §2) at the step's ε_p, its Δε_p/Δt and the temperature before the step (the
+/// radial return is implicit in ε_p and ε̇_p at fixed T), and the temperature has risen by
+/// β σ_y Δε_p/(ρ c_p) (β = 0.9, ρ = 8960 kg/m³ at J = 1, c_p = 383 J/(kg K)). Tolerance 1e-6
+/// relative: the return map's 1e-12 and the stress's single rounding.
+#[test]
+fn johnson_cook_flow_stress_and_heating_in_the_stress_pass() {
+    let (a, b, n, c, m) = (90e6, 292e6, 0.31, 0.025, 1.09_f64);
+    let mut s = free_sphere(6);
+    s.effects.plasticity = true;
+    s.effects.strain_rate = true;
+    s.effects.thermal = true;
+    s.particle.temperature = 500.0;
+    let mut solver = Solver::new(&s).unwrap();
+    let np = solver.len();
+    let d_ln = 0.003;
+    let dt = d_ln / 1e4;
+    let mut checked = 0;
+    for k in 1..=300 {
+        let ep_old = solver.particles.effects.plastic_strain.clone().unwrap();
+        let t_old = solver.particles.effects.temperature.clone().unwrap();
+        let l = (k as f64 * d_ln).exp();
+        let f = Matrix3::from_diagonal(&Vector3::new(l, 1.0 / l.sqrt(), 1.0 / l.sqrt()));
+        for i in 0..np {
+            solver.particles.x[i] = f * solver.particles.x0[i];
+        }
+        solver.compute_forces(dt).unwrap();
+        let p = &solver.particles;
+        let (ep, t) = (
+            p.effects.plastic_strain.as_ref().unwrap(),
+            p.effects.temperature.as_ref().unwrap(),
+        );
+        for i in 0..np {
+            let dep = ep[i] - ep_old[i];
+            if dep <= 0.0 {
+                continue;
+            }
+            let sd = &p.dev_stress[i];
+            let q = (1.5 * sd.component_mul(sd).sum()).sqrt();
+            let rate = (dep / dt).max(1.0);
+            let t_star = (t_old[i] - 298.0) / (1356.0 - 298.0);
+            let sigma_y = (a + b * ep[i].powf(n)) * (1.0 + c * rate.ln()) * (1.0 - t_star.powf(m));
+            assert!(
+                (q / sigma_y - 1.0).abs() < 1e-6,
+                "step {k}, particle {i}: q = {q:e} Pa, Johnson-Cook {sigma_y:e} Pa"
+            );
+            let heating = 0.9 * sigma_y * dep / (8960.0 * 383.0);
+            assert!(
+                ((t[i] - t_old[i]) / heating - 1.0).abs() < 1e-6,
+                "step {k}, particle {i}: ΔT = {} K, β σ_y Δε_p/(ρ c_p) = {heating} K",
+                t[i] - t_old[i]
+            );
+            checked += 1;
+        }
+    }
+    // plastic flow from the first percent of stretch on, in every particle
+    assert!(
+        checked > 250 * np,
+        "{checked} particle-steps checked of {}",
+        300 * np
+    );
+}
