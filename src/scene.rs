@@ -394,7 +394,9 @@ pub struct Numerics {
     pub cfl: f64,
     /// Upper bound of the simulated time, s (the run stops earlier once the outcome is decided).
     pub end_time: f64,
-    /// Hourglass-control coefficient (dimensionless, in [0, 1000]; default 3).
+    /// Hourglass-control coefficient (dimensionless, in [0, 1000]; default 3). 0 removes the
+    /// control's forces, not its per-pair bookkeeping (it is numerics, not an effect: the
+    /// lattice's zero-energy modes are then unresisted, for experiments only).
     pub hourglass: f64,
     /// Hourglass form on plastic pairs: "stiffness" (default) or "viscous".
     pub hourglass_plastic: HourglassForm,
