@@ -725,8 +725,8 @@ fn bench_fmu(fmu: &std::path::Path, scene: &Scene, step: f64) -> Result<()> {
     let t_end = (direct.time / step).ceil() * step;
     let scene_text = scene.to_toml_string()?;
     let opts = |stop: f64| CosimOptions {
-        step,
-        stop_time: stop,
+        step: Some(step),
+        stop_time: Some(stop),
         start_values: vec![
             ("particle_velocity".into(), scene.particle.velocity),
             ("particle_diameter".into(), scene.particle.diameter),

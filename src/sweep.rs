@@ -575,18 +575,16 @@ fn unit_of(key: &str) -> &'static str {
     }
 }
 
-/// Draws a PNG under a temporary name beside `path` (`PATH.partial.png`), then renames it into
-/// place: an interrupted or failed plot never leaves a truncated PNG under the final name.
-/// Shared by every plot of the crate.
+/// Draws a PNG under a temporary name beside `path` (`crate::vtk::temp_beside`, ending in
+/// `.png`), then renames it into place: an interrupted or failed plot never leaves a truncated
+/// PNG under the final name, nor its temporary file. Shared by every plot of the crate.
 pub(crate) fn write_png_atomic(
     path: &std::path::Path,
     draw: impl FnOnce(&std::path::Path) -> Result<(), String>,
 ) -> Result<(), String> {
-    let mut tmp = path.as_os_str().to_owned();
-    tmp.push(".partial.png");
-    let tmp = std::path::PathBuf::from(tmp);
-    match draw(&tmp) {
-        Ok(()) => std::fs::rename(&tmp, path).map_err(|e| e.to_string()),
+    let tmp = crate::vtk::temp_beside(path, ".png");
+    match draw(&tmp).and_then(|()| std::fs::rename(&tmp, path).map_err(|e| e.to_string())) {
+        Ok(()) => Ok(()),
         Err(e) => {
             let _ = std::fs::remove_file(&tmp);
             Err(e)

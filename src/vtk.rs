@@ -11,17 +11,22 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     write_atomic_with(path, |w| w.write_all(bytes))
 }
 
-/// Writes `path` atomically with a writer closure: the content goes to `PATH.partial`, is
-/// flushed and synced, then renamed over `path`. A reader sees either the previous file (or
-/// none) or the complete new one. If `write` (or the flush) fails, the partial file is removed,
-/// `path` is left untouched and the error is returned.
+/// Writes `path` atomically with a writer closure: the content goes to a new temporary file
+/// beside it ([`partial_path`]: a name of this process's own, created with `create_new`, so no
+/// file of the user's and no other writer's file is touched), is flushed and synced, then
+/// renamed over `path`. A reader sees either the previous file (or none) or the complete new
+/// one. If `write` (or the flush, or the rename) fails, the temporary file is removed, `path`
+/// is left untouched and the error is returned.
 pub fn write_atomic_with(
     path: &Path,
     write: impl FnOnce(&mut dyn Write) -> std::io::Result<()>,
 ) -> std::io::Result<()> {
     let tmp = partial_path(path);
+    let f = std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(&tmp)?;
     let result = (|| {
-        let f = std::fs::File::create(&tmp)?;
         let mut w = std::io::BufWriter::new(f);
         write(&mut w)?;
         let f = w.into_inner().map_err(|e| e.into_error())?;
@@ -36,16 +41,30 @@ pub fn write_atomic_with(
     }
 }
 
-/// `PATH.partial`: where [`write_atomic_with`] writes before the rename.
+/// `DIR/.NAME.partial-PID-K`: where [`write_atomic_with`] writes before the rename.
 fn partial_path(path: &Path) -> std::path::PathBuf {
-    let mut tmp = path.as_os_str().to_owned();
-    tmp.push(".partial");
-    std::path::PathBuf::from(tmp)
+    temp_beside(path, "")
+}
+
+/// `DIR/.NAME.partial-PID-K` + `suffix`: a temporary name beside `path`, unique to this process
+/// and call (K counts the calls) and hidden, so that it is no file of the user's and no other
+/// writer's. The plots pass ".png" (their backend picks the format from the extension).
+pub(crate) fn temp_beside(path: &Path, suffix: &str) -> std::path::PathBuf {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static CALLS: AtomicU64 = AtomicU64::new(0);
+    let k = CALLS.fetch_add(1, Ordering::Relaxed);
+    let name = path.file_name().unwrap_or_default().to_string_lossy();
+    let tmp = format!(".{name}.partial-{}-{k}{suffix}", std::process::id());
+    match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.join(tmp),
+        _ => std::path::PathBuf::from(tmp),
+    }
 }
 
 /// Checks, before any work, that [`write_atomic`] will be able to write `path`: its directory
-/// exists, `path` is not a directory, and a file can be created beside it (`PATH.partial`,
-/// removed again at once). `what` names the option the path came from, for the error.
+/// exists, `path` is not a directory, and a file can be created beside it (a temporary name of
+/// [`partial_path`]'s, removed again at once). `what` names the option the path came from, for
+/// the error.
 pub fn check_writable(what: &str, path: &Path) -> Result<(), crate::Error> {
     let bad = |reason: String| crate::Error::InvalidArgument {
         name: what.to_string(),
@@ -66,16 +85,12 @@ pub fn check_writable(what: &str, path: &Path) -> Result<(), crate::Error> {
         return Err(bad(format!("{} is a directory", path.display())));
     }
     let tmp = partial_path(path);
-    let existed = tmp.exists();
     std::fs::OpenOptions::new()
         .write(true)
-        .create(true)
-        .truncate(false)
+        .create_new(true)
         .open(&tmp)
         .map_err(|e| bad(format!("{}: cannot write here: {e}", path.display())))?;
-    if !existed {
-        let _ = std::fs::remove_file(&tmp);
-    }
+    let _ = std::fs::remove_file(&tmp);
     Ok(())
 }
 

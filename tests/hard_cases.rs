@@ -444,22 +444,32 @@ fn output_files_are_written_atomically() {
     let dir = std::env::temp_dir().join(format!("coldspray-atomic-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("out.csv");
-    let partial = dir.join("out.csv.partial");
     let _ = std::fs::remove_file(&path);
+    // a file of the user's under the old temporary name is not touched
+    let users = dir.join("out.csv.partial");
+    std::fs::write(&users, b"mine\n").unwrap();
+    let leftovers = || -> Vec<String> {
+        std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .filter(|n| n != "out.csv" && n != "out.csv.partial")
+            .collect()
+    };
     let fail = |w: &mut dyn Write| -> std::io::Result<()> {
         w.write_all(b"a,b\n1,2\n")?;
         Err(std::io::Error::other("interrupted"))
     };
     assert!(coldspray::vtk::write_atomic_with(&path, fail).is_err());
     assert!(!path.exists(), "a truncated file under the final name");
-    assert!(!partial.exists(), "the partial file was left behind");
+    assert!(leftovers().is_empty(), "left behind: {:?}", leftovers());
     coldspray::vtk::write_atomic_with(&path, |w| w.write_all(b"old\n")).unwrap();
     assert!(coldspray::vtk::write_atomic_with(&path, fail).is_err());
     assert_eq!(std::fs::read(&path).unwrap(), b"old\n");
-    assert!(!partial.exists());
+    assert!(leftovers().is_empty(), "left behind: {:?}", leftovers());
     let big: Vec<u8> = (0..200_000u32).flat_map(|i| i.to_le_bytes()).collect();
     coldspray::vtk::write_atomic(&path, &big).unwrap();
     assert_eq!(std::fs::read(&path).unwrap(), big);
-    assert!(!partial.exists());
+    assert!(leftovers().is_empty(), "left behind: {:?}", leftovers());
+    assert_eq!(std::fs::read(&users).unwrap(), b"mine\n");
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -44,7 +44,8 @@ fn read_csv(path: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
 // (Boolean). It checks the master's call sequence and communication times, logs with printf
 // formats (a `%%`, and a message longer than the logger's stack buffer), allocates with the
 // master's callbacks, and ends the run early (fmi2Discard + fmi2Terminated) after
-// `stop_after` steps when that parameter is > 0.
+// `stop_after` steps when that parameter is > 0. It refuses its input before initialization
+// mode, and with the label "nan" returns y = NaN from the second step on.
 
 const TEST_FMU_GUID: &str = "{7e3a2c1e-master-test}";
 
@@ -121,7 +122,14 @@ fmi2Status fmi2Terminate(fmi2Component p) {
 fmi2Status fmi2SetReal(fmi2Component p, const fmi2ValueReference *vr, size_t n, const double *v) {
     Comp *c = p; size_t i;
     for (i = 0; i < n; i++) {
-        if (vr[i] == 1) c->u = v[i];
+        if (vr[i] == 1) {
+            /* an input: settable in initialization mode and after (FMI 2.0 4.2.4), not before */
+            if (c->state < INIT) {
+                LOG(c, fmi2Error, "fmi2SetReal: input u set before initialization mode");
+                return fmi2Error;
+            }
+            c->u = v[i];
+        }
         else if (vr[i] == 5 && c->state <= INIT) c->k = v[i];
         else { LOG(c, fmi2Error, "fmi2SetReal: vr %u not settable now", vr[i]); return fmi2Error; }
     }
@@ -178,6 +186,8 @@ fmi2Status fmi2DoStep(fmi2Component p, double t, double h, fmi2Boolean noSet) {
     }
     if (c->polls > 0) return bad(c, "fmi2DoStep while a step is pending");
     c->y += c->k * c->u * h; c->time = t + h; c->n++;
+    /* label "nan": the output y turns NaN at the second step */
+    if (strcmp(c->label, "nan") == 0 && c->n >= 2) c->y = NAN;
     if (c->n == 3) {
         char big[3000]; memset(big, 'x', sizeof big - 1); big[sizeof big - 1] = 0;
         LOG(c, fmi2Warning, "step %d: 50%% of %s|end", c->n, big);
@@ -276,8 +286,8 @@ fn master_runs_a_c_test_fmu() {
         Some(&input),
         Some(&output),
         CosimOptions {
-            step: 0.1,
-            stop_time: 0.55,
+            step: Some(0.1),
+            stop_time: Some(0.55),
             start_values: vec![("k".into(), 2.0)],
             start_strings: vec![("label".into(), "hello %s world".into())],
         },
@@ -329,7 +339,12 @@ fn master_runs_a_c_test_fmu() {
     // y after 0.3 s is 0.6 (u = 1), then grows by 2·3·0.1 per step.
     assert!((rows[3][1] - 0.6).abs() < 1e-12, "{rows:?}");
     assert!((rows[4][1] - 1.2).abs() < 1e-12, "{rows:?}");
-    assert!(!dir.join("y.csv.tmp").exists());
+    let stray: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().contains(".partial"))
+        .collect();
+    assert!(stray.is_empty(), "temporary files left: {stray:?}");
 }
 
 /// An asynchronous FMU (fmi2DoStep returns fmi2Pending; the master passes no stepFinished
@@ -347,8 +362,8 @@ fn master_waits_for_pending_steps() {
         Some(&input),
         None,
         CosimOptions {
-            step: 0.1,
-            stop_time: 0.55,
+            step: Some(0.1),
+            stop_time: Some(0.55),
             start_values: vec![("k".into(), 2.0)],
             start_strings: vec![("label".into(), "async".into())],
         },
@@ -376,8 +391,8 @@ fn master_handles_early_end_and_errors() {
         None,
         None,
         CosimOptions {
-            step: 0.1,
-            stop_time: 1.0,
+            step: Some(0.1),
+            stop_time: Some(1.0),
             start_values: vec![("stop_after".into(), 4.0)],
             start_strings: vec![],
         },
@@ -421,8 +436,8 @@ fn master_handles_early_end_and_errors() {
         &fmu,
         None,
         CosimOptions {
-            step: 0.1,
-            stop_time: 1.0,
+            step: Some(0.1),
+            stop_time: Some(1.0),
             start_values: vec![("stop_after".into(), -2.0)],
             start_strings: vec![("label".into(), marker.to_str().unwrap().into())],
         },
@@ -469,8 +484,8 @@ fn master_handles_early_end_and_errors() {
         &fmu_wrong,
         None,
         CosimOptions {
-            step: 0.1,
-            stop_time: 1.0,
+            step: Some(0.1),
+            stop_time: Some(1.0),
             ..Default::default()
         },
     );
@@ -478,6 +493,64 @@ fn master_handles_early_end_and_errors() {
         msg.contains("fmi2Instantiate returned NULL") && msg.contains("wrong guid {another-guid}"),
         "{msg}"
     );
+}
+
+/// What the master refuses, each before it touches an earlier result file: a step longer than
+/// the run, more than `MAX_STEPS` steps, an output directory that does not exist (before the
+/// FMU is loaded), and an output the FMU returns as NaN (named, with its time). Without step
+/// and stop time it runs the FMU's DefaultExperiment (0.1 s steps to 1 s), and an input's
+/// start value reaches the FMU in initialization mode (the test FMU refuses it before).
+#[test]
+fn master_refuses_what_it_cannot_run_and_keeps_earlier_results() {
+    let dir = work_dir("master-c-fmu-refusals");
+    let fmu = build_test_fmu(&dir, TEST_FMU_GUID);
+    let output = dir.join("keep.csv");
+    std::fs::write(&output, "time,y,n,positive\n0,1,0,1\n").unwrap();
+    let run = |opts: CosimOptions, out: &Path| {
+        format!("{:#}", run_cosim(&fmu, None, Some(out), opts).unwrap_err())
+    };
+    let opts = |step: f64, stop: f64| CosimOptions {
+        step: Some(step),
+        stop_time: Some(stop),
+        ..Default::default()
+    };
+    let msg = run(opts(1.0, 3e-7), &output);
+    assert!(msg.contains("longer than the run"), "{msg}");
+    let msg = run(opts(1e-300, 1e10), &output);
+    assert!(msg.contains("at most 1e6"), "{msg}");
+    let msg = run(opts(0.1, 1.0), &dir.join("missing/out.csv"));
+    assert!(
+        msg.contains("does not exist") && msg.contains("missing"),
+        "{msg}"
+    );
+    let nan = CosimOptions {
+        start_strings: vec![("label".into(), "nan".into())],
+        ..opts(0.1, 1.0)
+    };
+    let msg = run(nan, &output);
+    assert!(msg.contains("output `y` = NaN at t = 2e-1 s"), "{msg}");
+    assert_eq!(
+        std::fs::read_to_string(&output).unwrap(),
+        "time,y,n,positive\n0,1,0,1\n",
+        "an earlier result was touched"
+    );
+    let report = run_cosim(
+        &fmu,
+        None,
+        Some(&output),
+        CosimOptions {
+            start_values: vec![("u".into(), 2.0), ("k".into(), 1.5)],
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert_eq!((report.steps, report.time), (10, 1.0));
+    assert!(
+        rel_diff(report.output("y").unwrap(), 3.0) < 1e-12,
+        "{:?}",
+        report.outputs
+    );
+    assert_eq!(report.output_units.len(), report.output_names.len());
 }
 
 /// The error of a co-simulation run that must fail, with its causes (`{:#}`).
@@ -511,8 +584,8 @@ fn small_scene() -> Scene {
 
 fn small_scene_options(stop_time: f64) -> CosimOptions {
     CosimOptions {
-        step: 1e-9,
-        stop_time,
+        step: Some(1e-9),
+        stop_time: Some(stop_time),
         start_values: vec![("resolution".into(), 6.0)],
         start_strings: vec![("substrate_kind".into(), "sph".into())],
     }

@@ -13,15 +13,19 @@ pub struct CosimArgs {
     /// particle_diameter (m), particle_temperature (K); the latest row with time ≤ t applies.
     #[arg(long, value_name = "CSV")]
     pub input: Option<PathBuf>,
-    /// Result CSV: `time` (s) and every output, one row per communication step.
+    /// Result CSV: `time` (s) and every output, one row per communication step; the columns
+    /// are the FMU's variable names (so the file can feed another FMU's inputs), in the units
+    /// of its modelDescription.xml, which the summary prints.
     #[arg(long, value_name = "CSV")]
     pub output: Option<PathBuf>,
-    /// Communication step, s.
-    #[arg(long, value_name = "S", default_value_t = 1e-9)]
-    pub step: f64,
-    /// Stop time, s (start time 0).
-    #[arg(long, value_name = "T", default_value_t = 300e-9)]
-    pub stop_time: f64,
+    /// Communication step, s [default: the FMU's DefaultExperiment stepSize; 1e-9 for the
+    /// impact FMU].
+    #[arg(long, value_name = "S", allow_negative_numbers = true)]
+    pub step: Option<f64>,
+    /// Stop time, s [default: the FMU's DefaultExperiment stopTime; 3e-7 for the impact FMU].
+    /// The run starts at its startTime (0 if none).
+    #[arg(long, value_name = "T", allow_negative_numbers = true)]
+    pub stop_time: Option<f64>,
     /// Start value of an FMU parameter or input, NAME=VALUE in the variable's unit
     /// (repeatable).
     #[arg(long = "start", value_name = "NAME=VALUE", value_parser = parse_start)]
@@ -47,6 +51,9 @@ fn parse_start(s: &str) -> std::result::Result<(String, f64), String> {
         .trim()
         .parse()
         .map_err(|e| format!("`{s}`: value is not a number ({e})"))?;
+    if !value.is_finite() {
+        return Err(format!("`{s}`: {value} is not a finite number"));
+    }
     Ok((name.trim().to_string(), value))
 }
 
@@ -77,8 +84,12 @@ pub fn run(args: &CosimArgs) -> Result<()> {
             ""
         }
     );
-    for name in &report.output_names {
-        println!("  {name} = {}", report.outputs[name]);
+    for (name, unit) in report.output_names.iter().zip(&report.output_units) {
+        let unit = match unit.as_deref() {
+            None | Some("1") => String::new(),
+            Some(u) => format!(" {u}"),
+        };
+        println!("  {name} = {}{unit}", number(report.outputs[name]));
     }
     for m in report
         .log
@@ -91,6 +102,15 @@ pub fn run(args: &CosimArgs) -> Result<()> {
         println!("wrote {}", out.display());
     }
     Ok(())
+}
+
+/// `v` in plain decimals between 1e-3 and 1e6 (and 0), in exponent form otherwise.
+fn number(v: f64) -> String {
+    if v == 0.0 || (1e-3..1e6).contains(&v.abs()) {
+        format!("{v}")
+    } else {
+        format!("{v:e}")
+    }
 }
 
 #[cfg(test)]
@@ -123,7 +143,7 @@ mod tests {
         assert_eq!(a.fmu, PathBuf::from("x.fmu"));
         assert_eq!(a.input, Some(PathBuf::from("p.csv")));
         assert_eq!(a.output, None);
-        assert_eq!((a.step, a.stop_time), (1e-9, 1e-7));
+        assert_eq!((a.step, a.stop_time), (None, Some(1e-7)));
         assert_eq!(a.start, vec![("resolution".to_string(), 6.0)]);
         assert_eq!(
             a.start_string,
@@ -140,6 +160,11 @@ mod tests {
         );
         assert!(parse_start("particle_velocity").is_err());
         assert!(parse_start("x=abc").is_err());
+        for bad in ["u=NaN", "u=inf", "u=-inf"] {
+            assert!(parse_start(bad).unwrap_err().contains("finite"), "{bad}");
+        }
+        assert_eq!(number(1.1326686089212953e-25), "1.1326686089212953e-25");
+        assert_eq!(number(16.76), "16.76");
         assert_eq!(
             parse_start_string("scene=[numerics]\nresolution = 6").unwrap(),
             ("scene".into(), "[numerics]\nresolution = 6".into())

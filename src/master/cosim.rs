@@ -8,32 +8,28 @@ use anyhow::{anyhow, bail, Context, Result};
 use std::collections::BTreeMap;
 use std::path::Path;
 
+/// Most communication steps one run may take (a typo in a step size should fail, not fill
+/// the memory): 10⁶, where the impact FMU's default experiment takes 300.
+pub const MAX_STEPS: f64 = 1e6;
+
 /// How to run the FMU.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct CosimOptions {
-    /// Fixed communication step, s (> 0). The last step is shortened to land on `stop_time`
-    /// when the FMU can handle a variable step size.
-    pub step: f64,
-    /// End of the simulation, s (> 0; the start time is 0).
-    pub stop_time: f64,
-    /// Start values set in the instantiated state, by FMI variable name (parameters or
-    /// inputs; Integer/Enumeration values must be whole numbers, Boolean ones 0 or 1).
+    /// Fixed communication step, s (> 0); `None`: the FMU's `<DefaultExperiment stepSize>`.
+    /// The last step is shortened to land on the stop time when the FMU can handle a variable
+    /// step size.
+    pub step: Option<f64>,
+    /// End of the simulation, s (after the start time, which is the FMU's `<DefaultExperiment
+    /// startTime>` or 0); `None`: its `stopTime`.
+    pub stop_time: Option<f64>,
+    /// Start values by FMI variable name (parameters or inputs; Integer/Enumeration values must
+    /// be whole numbers, Boolean ones 0 or 1). Parameters and variables with initial "exact" or
+    /// "approx" are set in the instantiated state, inputs in initialization mode (FMI 2.0
+    /// §4.2.4).
     pub start_values: Vec<(String, f64)>,
     /// Start values of String variables (e.g. the impact FMU's `substrate_kind`, `scene`),
     /// set in the instantiated state after `start_values`.
     pub start_strings: Vec<(String, String)>,
-}
-
-impl Default for CosimOptions {
-    /// 1 ns steps to 300 ns (the default scene's `numerics.end_time`), no start values.
-    fn default() -> Self {
-        CosimOptions {
-            step: 1e-9,
-            stop_time: 300e-9,
-            start_values: Vec::new(),
-            start_strings: Vec::new(),
-        }
-    }
 }
 
 /// What a co-simulation run produced.
@@ -49,6 +45,9 @@ pub struct CosimReport {
     pub terminated_early: bool,
     /// Output variable names in modelDescription order (the CSV's columns after `time`).
     pub output_names: Vec<String>,
+    /// Their units as modelDescription.xml declares them (`None`: none declared), in the order
+    /// of `output_names`.
+    pub output_units: Vec<Option<String>>,
     /// Final value of every output by name (Integer and Boolean as numbers; Boolean 0/1).
     pub outputs: BTreeMap<String, f64>,
     /// Everything the FMU logged.
@@ -68,6 +67,7 @@ struct OutputReader {
     integer: Vec<(usize, u32)>,
     boolean: Vec<(usize, u32)>,
     names: Vec<String>,
+    units: Vec<Option<String>>,
 }
 
 impl OutputReader {
@@ -77,6 +77,7 @@ impl OutputReader {
             integer: Vec::new(),
             boolean: Vec::new(),
             names: Vec::new(),
+            units: Vec::new(),
         };
         for v in md.with_causality(Causality::Output) {
             let slot = (r.names.len(), v.value_reference);
@@ -87,6 +88,7 @@ impl OutputReader {
                 VarType::String => continue,
             }
             r.names.push(v.name.clone());
+            r.units.push(v.unit.clone());
         }
         r
     }
@@ -171,15 +173,19 @@ fn names_of<'a>(vars: impl Iterator<Item = &'a ScalarVariable>) -> String {
     vars.map(|v| v.name.as_str()).collect::<Vec<_>>().join(", ")
 }
 
-/// Runs the FMI 2.0 co-simulation FMU `fmu` from 0 to `opts.stop_time` with a fixed
-/// communication step `opts.step`.
+/// Runs the FMI 2.0 co-simulation FMU `fmu` from its start time to `opts.stop_time` with a
+/// fixed communication step `opts.step` (either from the FMU's `<DefaultExperiment>` when not
+/// given).
 ///
 /// `input_csv`: optional table `time,NAME,...` of FMU inputs (for the impact FMU a particle
 /// stream: `time` s, `particle_velocity` m/s, `particle_diameter` m, `particle_temperature` K);
 /// at each communication point t the latest row with time ≤ t is set (zero-order hold; before
 /// the first row the inputs keep their start values).
-/// `output_csv`: optional result file (`time` then every output, one row at t = 0 after
-/// initialisation and one per step), written atomically.
+/// `output_csv`: optional result file (`time` then every output, one row at the start time after
+/// initialisation and one per step), written atomically; its directory is checked before the
+/// FMU is loaded, and a run that fails leaves an earlier file under that name untouched.
+/// Errors: besides the FMU's own, a step longer than the run, more than [`MAX_STEPS`] steps,
+/// and an output the FMU returns as NaN or infinite (named, with its time).
 /// Returns the final outputs by name.
 pub fn run_cosim(
     fmu: &Path,
@@ -187,22 +193,66 @@ pub fn run_cosim(
     output_csv: Option<&Path>,
     opts: CosimOptions,
 ) -> Result<CosimReport> {
-    if !(opts.step.is_finite() && opts.step > 0.0) {
-        bail!(
-            "communication step must be finite and > 0 s, got {}",
-            opts.step
-        );
+    if let Some(step) = opts.step {
+        if !(step.is_finite() && step > 0.0) {
+            bail!("communication step must be finite and > 0 s, got {step}");
+        }
     }
-    if !(opts.stop_time.is_finite() && opts.stop_time > 0.0) {
-        bail!("stop time must be finite and > 0 s, got {}", opts.stop_time);
+    if let Some(stop) = opts.stop_time {
+        if !stop.is_finite() {
+            bail!("stop time must be finite, got {stop} s");
+        }
+    }
+    for (name, value) in &opts.start_values {
+        if !value.is_finite() {
+            bail!("start value for `{name}`: {value} is not a finite number");
+        }
+    }
+    if let Some(path) = output_csv {
+        crate::vtk::check_writable("output CSV", path)?;
     }
     let inputs = input_csv.map(InputTable::read).transpose()?;
 
     let dir = archive::unpack(fmu)?;
     let md_path = dir.path().join("modelDescription.xml");
-    let xml = std::fs::read_to_string(&md_path)
+    let bytes = std::fs::read(&md_path)
         .with_context(|| format!("{} has no modelDescription.xml at its root", fmu.display()))?;
+    let xml = String::from_utf8(bytes).map_err(|e| {
+        anyhow!(
+            "the modelDescription.xml of {} is not UTF-8, which FMI 2.0 requires: {e}",
+            fmu.display()
+        )
+    })?;
     let md = ModelDescription::parse(&xml)?;
+    let de = md.default_experiment.unwrap_or_default();
+    let t0 = de.start_time.unwrap_or(0.0);
+    let step = opts.step.or(de.step_size).ok_or_else(|| {
+        anyhow!("no communication step given and the FMU's DefaultExperiment has no stepSize")
+    })?;
+    let stop_time = opts.stop_time.or(de.stop_time).ok_or_else(|| {
+        anyhow!("no stop time given and the FMU's DefaultExperiment has no stopTime")
+    })?;
+    if !(step.is_finite() && step > 0.0 && t0.is_finite() && stop_time.is_finite()) {
+        bail!("DefaultExperiment: start {t0} s, stop {stop_time} s, step {step} s are not usable");
+    }
+    if stop_time <= t0 {
+        bail!("stop time {stop_time} s is not after the start time {t0} s");
+    }
+    let n_steps = (stop_time - t0) / step;
+    if n_steps < 1.0 - 1e-9 {
+        bail!(
+            "the communication step, {step} s, is longer than the run, {} s (start {t0} s, \
+             stop {stop_time} s)",
+            stop_time - t0
+        );
+    }
+    if n_steps.ceil() > MAX_STEPS {
+        bail!(
+            "{:.3e} communication steps of {step} s to {stop_time} s: at most {MAX_STEPS:e} \
+             per run",
+            n_steps.ceil()
+        );
+    }
 
     // Resolve names before loading anything, so that a typo fails fast.
     let start_vars: Vec<(&ScalarVariable, f64)> = opts
@@ -261,10 +311,7 @@ pub fn run_cosim(
             .collect::<Result<_>>()?,
     };
     let apply_inputs = |inst: &Instance<'_>, t: f64| -> Result<()> {
-        if let Some(row) = inputs
-            .as_ref()
-            .and_then(|tab| tab.row_at(t, 1e-6 * opts.step))
-        {
+        if let Some(row) = inputs.as_ref().and_then(|tab| tab.row_at(t, 1e-6 * step)) {
             for (v, &value) in input_vars.iter().zip(row) {
                 set_value(inst, v, value).with_context(|| format!("input at t = {t:e} s"))?;
             }
@@ -272,15 +319,12 @@ pub fn run_cosim(
         Ok(())
     };
 
-    // A fixed-step FMU needs the stop time to be a whole number of steps: say so before
-    // loading it, not after running every step but the last.
-    let n_steps = opts.stop_time / opts.step;
+    // A fixed-step FMU needs the run to be a whole number of steps: say so before loading
+    // it, not after running every step but the last.
     if !md.can_handle_variable_step && (n_steps - n_steps.round()).abs() > 1e-6 {
         bail!(
-            "stop time {} s is not a whole number of {} s steps and the FMU cannot handle a \
-             variable communication step size",
-            opts.stop_time,
-            opts.step
+            "the run from {t0} s to {stop_time} s is not a whole number of {step} s steps and \
+             the FMU cannot handle a variable communication step size"
         );
     }
     let lib_path = dir
@@ -305,42 +349,57 @@ pub fn run_cosim(
     let reader = OutputReader::new(&md);
 
     let result = (|| -> Result<(Vec<Vec<f64>>, u64, f64, bool)> {
-        for (v, value) in &start_vars {
+        // parameters (and initial exact/approx) in the instantiated state, inputs in
+        // initialization mode: what FMI 2.0 §4.2.4 allows in each state
+        let is_input = |v: &ScalarVariable| v.causality == Causality::Input;
+        for (v, value) in start_vars.iter().filter(|(v, _)| !is_input(v)) {
             set_value(&inst, v, *value).context("start values")?;
         }
         for (v, value) in &string_vars {
             inst.set_string(&[v.value_reference], &[value])
                 .with_context(|| format!("start values: setting `{}` = {value:?}", v.name))?;
         }
-        let t0 = 0.0;
-        apply_inputs(&inst, t0)?;
-        inst.setup_experiment(t0, Some(opts.stop_time))?;
+        inst.setup_experiment(t0, Some(stop_time))?;
         inst.enter_initialization_mode()?;
+        for (v, value) in start_vars.iter().filter(|(v, _)| is_input(v)) {
+            set_value(&inst, v, *value).context("start values")?;
+        }
+        apply_inputs(&inst, t0)?;
         inst.exit_initialization_mode()?;
 
+        // every row for the CSV; without one only the last is kept
+        let keep_all = output_csv.is_some();
         let mut rows = Vec::new();
         let record = |rows: &mut Vec<Vec<f64>>, t: f64| -> Result<()> {
+            let values = reader.read(&inst)?;
+            if let Some((i, v)) = values.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+                bail!(
+                    "the FMU returned output `{}` = {v} at t = {t:e} s (not a finite number)",
+                    reader.names[i]
+                );
+            }
             let mut row = vec![t];
-            row.extend(reader.read(&inst)?);
+            row.extend(values);
+            if !keep_all {
+                rows.clear();
+            }
             rows.push(row);
             Ok(())
         };
         record(&mut rows, t0)?;
 
-        let eps = 1e-6 * opts.step;
+        let eps = 1e-6 * step;
         let mut t = t0;
         let mut steps = 0u64;
         let mut terminated_early = false;
-        while opts.stop_time - t > eps {
-            let remaining = opts.stop_time - t;
-            let last = remaining - opts.step <= eps;
-            let h = if last { remaining } else { opts.step };
-            if last && (h - opts.step).abs() > eps && !md.can_handle_variable_step {
+        while stop_time - t > eps {
+            let remaining = stop_time - t;
+            let last = remaining - step <= eps;
+            let h = if last { remaining } else { step };
+            if last && (h - step).abs() > eps && !md.can_handle_variable_step {
                 bail!(
-                    "stop time {} s is not a whole number of {} s steps and the FMU cannot \
-                     handle a variable communication step size",
-                    opts.stop_time,
-                    opts.step
+                    "the run from {t0} s to {stop_time} s is not a whole number of {step} s \
+                     steps and the FMU cannot handle a variable communication step size"
                 );
             }
             apply_inputs(&inst, t)?;
@@ -354,9 +413,9 @@ pub fn run_cosim(
             // t0 + k·h, not t += h (no drift over 10⁶ steps); landing exactly on the stop
             // time keeps its roundoff out of the last row.
             t = if last {
-                opts.stop_time
+                stop_time
             } else {
-                t0 + steps as f64 * opts.step
+                t0 + steps as f64 * step
             };
             record(&mut rows, t)?;
         }
@@ -394,6 +453,7 @@ pub fn run_cosim(
         time,
         terminated_early,
         output_names: reader.names,
+        output_units: reader.units,
         outputs,
         log,
     })

@@ -2,8 +2,7 @@
 //! hold) and the atomically written result table.
 
 use anyhow::{bail, Context, Result};
-use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// An input table: `time` (s) first, then one column per input variable, rows in
 /// non-decreasing time. Blank lines and lines starting with `#` are ignored.
@@ -87,37 +86,20 @@ impl InputTable {
     }
 }
 
-/// `PATH.tmp`, the name a file is written under before it is renamed into place.
-fn tmp_name(path: &Path) -> PathBuf {
-    let mut s = path.as_os_str().to_owned();
-    s.push(".tmp");
-    PathBuf::from(s)
-}
-
-/// Writes `header` and `rows` as CSV to `path` atomically: written in full to `PATH.tmp`,
-/// flushed, then renamed over `path` (a reader sees the old file or the whole new one).
-/// Numbers are written with Rust's shortest round-trip formatting.
+/// Writes `header` and `rows` as CSV to `path` atomically ([`crate::vtk::write_atomic_with`]:
+/// a temporary file of its own beside `path`, flushed, then renamed over it; a reader sees the
+/// old file or the whole new one). Numbers are written with Rust's shortest round-trip
+/// formatting.
 pub fn write_csv_atomic(path: &Path, header: &[String], rows: &[Vec<f64>]) -> Result<()> {
-    let tmp = tmp_name(path);
-    let result = (|| -> Result<()> {
-        let file =
-            std::fs::File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
-        let mut w = std::io::BufWriter::new(file);
+    crate::vtk::write_atomic_with(path, |w| {
         writeln!(w, "{}", header.join(","))?;
         for row in rows {
             let cells: Vec<String> = row.iter().map(|v| format!("{v:e}")).collect();
             writeln!(w, "{}", cells.join(","))?;
         }
-        let file = w.into_inner().map_err(|e| e.into_error())?;
-        file.sync_all()?;
-        std::fs::rename(&tmp, path)
-            .with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))?;
         Ok(())
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result.with_context(|| format!("writing output CSV {}", path.display()))
+    })
+    .with_context(|| format!("writing output CSV {}", path.display()))
 }
 
 #[cfg(test)]
@@ -163,14 +145,16 @@ mod tests {
         assert!(e.contains("3 cells"), "{e}");
     }
 
-    /// The CSV lands under its final name with every value round-tripping; no .tmp is left.
+    /// The CSV lands under its final name with every value round-tripping; no temporary file
+    /// is left.
     #[test]
     fn csv_is_written_atomically_and_round_trips() {
         let dir = crate::master::archive::TempDir::new("coldspray-csv-test").unwrap();
         let path = dir.path().join("out.csv");
         let rows = vec![vec![0.0, 0.1 + 0.2], vec![1e-9, -123.456e-7]];
         write_csv_atomic(&path, &["time".into(), "v".into()], &rows).unwrap();
-        assert!(!tmp_name(&path).exists());
+        let files: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
+        assert_eq!(files.len(), 1, "{files:?}");
         let back = InputTable::parse(&std::fs::read_to_string(&path).unwrap(), "out").unwrap();
         assert_eq!(back.columns, vec!["v"]);
         assert_eq!(back.rows[0], (0.0, vec![0.1 + 0.2]));
