@@ -545,6 +545,17 @@ fn reference_updates_conserve_momentum_and_keep_the_step() {
     );
 }
 
+/// Moves every particle to x = F X with F = diag(λ, λ^-½, λ^-½), ln λ = `ln_stretch`, and runs
+/// the stress and force passes over the step `dt` (s) that led there.
+fn stretch_isochorically(solver: &mut Solver, ln_stretch: f64, dt: f64) {
+    let l = ln_stretch.exp();
+    let f = Matrix3::from_diagonal(&Vector3::new(l, 1.0 / l.sqrt(), 1.0 / l.sqrt()));
+    for i in 0..solver.len() {
+        solver.particles.x[i] = f * solver.particles.x0[i];
+    }
+    solver.compute_forces(dt).unwrap();
+}
+
 /// Plastic strain at which the particles of a free copper sphere fail (D = 1) under an isochoric
 /// stretch F = diag(λ, λ^-½, λ^-½), prescribed on every particle as in the patch test, with
 /// damage `model` and the particle at `temperature` (K); `None` if none fails by ε_p = `limit`.
@@ -566,12 +577,7 @@ fn failure_strain_under_isochoric_stretch(
     let n = solver.len();
     let (d_ln, dt) = (0.003, 0.01);
     for k in 1..=((limit / d_ln) as usize) {
-        let l = (k as f64 * d_ln).exp();
-        let f = Matrix3::from_diagonal(&Vector3::new(l, 1.0 / l.sqrt(), 1.0 / l.sqrt()));
-        for i in 0..n {
-            solver.particles.x[i] = f * solver.particles.x0[i];
-        }
-        solver.compute_forces(dt).unwrap();
+        stretch_isochorically(&mut solver, k as f64 * d_ln, dt);
         let fx = &solver.particles.effects;
         let (d, ep) = (
             fx.damage.as_ref().unwrap(),
@@ -677,12 +683,7 @@ fn johnson_cook_flow_stress_and_heating_in_the_stress_pass() {
     for k in 1..=300 {
         let ep_old = solver.particles.effects.plastic_strain.clone().unwrap();
         let t_old = solver.particles.effects.temperature.clone().unwrap();
-        let l = (k as f64 * d_ln).exp();
-        let f = Matrix3::from_diagonal(&Vector3::new(l, 1.0 / l.sqrt(), 1.0 / l.sqrt()));
-        for i in 0..np {
-            solver.particles.x[i] = f * solver.particles.x0[i];
-        }
-        solver.compute_forces(dt).unwrap();
+        stretch_isochorically(&mut solver, k as f64 * d_ln, dt);
         let p = &solver.particles;
         let (ep, t) = (
             p.effects.plastic_strain.as_ref().unwrap(),
