@@ -392,14 +392,22 @@ impl Links {
 
     /// Implicit links, step 2: the bounds of link `li`'s row in the multiplier solve
     /// ([`RowBound`]): it may pull down to the impulse −σ_adh·S·Δt (S from the current `radii`,
-    /// m, as in [`Links::forces`]) and is held at its envelope max(0, peak gap) (m). A
-    /// broken link, or `li` = [`NO_LINK`], gives a plain contact row (0, 0).
+    /// m, as in [`Links::forces`]) and is held at its envelope h = max(0, peak gap) (m). A link
+    /// that has opened (h > 0) only pulls (`pull_only`): closing below its envelope the pair
+    /// feels nothing from it, as the seed's law has no force while the gap closes, and its
+    /// contact at gap 0 needs a plain row of its own beside it ([`RowBound::needs_contact_row`]).
+    /// At h = 0 one row is both (it pushes at gap 0 and pulls). A broken link, or `li` =
+    /// [`NO_LINK`], gives a plain contact row (0, 0).
     pub fn bound(&self, law: &DugdaleLaw, li: usize, radii: &[f64], dt: f64) -> RowBound {
         match self.links.get(li) {
-            Some(l) if !l.broken => RowBound {
-                lower: -law.stress * self.surface_of(l, radii) * dt,
-                level: l.peak_gap.max(0.0),
-            },
+            Some(l) if !l.broken => {
+                let level = l.peak_gap.max(0.0);
+                RowBound {
+                    lower: -law.stress * self.surface_of(l, radii) * dt,
+                    level,
+                    pull_only: level > 0.0,
+                }
+            }
             _ => RowBound::default(),
         }
     }
@@ -1074,5 +1082,74 @@ mod tests {
             .solve_bounded(&rows, &[b], &[1.0 / m1, 1.0 / m2], dt, &mut p)
             .unwrap();
         assert_eq!(p[0], 0.0);
+    }
+
+    /// A link that has opened to its envelope h > 0 only pulls: a pair closing from h back
+    /// towards contact feels nothing from it (the seed's law: no force while the gap closes),
+    /// until the contact row, beside it, stops the pair at gap 0; pulled apart again it holds at
+    /// h. (The links of the releases before held a closing pair at h with a push: a contact at a
+    /// positive gap.)
+    #[test]
+    fn opened_implicit_link_lets_the_pair_close_freely() {
+        use crate::contact::LagrangeSolver;
+        let s = glued_surface(R, R);
+        let (m1, m2) = (1.12e-15, 3.36e-15);
+        let inv = [1.0 / m1, 1.0 / m2];
+        let dt = 1e-12;
+        let m_red = m1 * m2 / (m1 + m2);
+        let mut links = Links::new();
+        links.implicit = true;
+        links.envelope = true;
+        links.touch(0, 1);
+        let row = |gap: f64| ContactRow {
+            a: 0,
+            b: Some(1),
+            normal: Vector3::x(),
+            gap,
+        };
+        let mut solver = LagrangeSolver::new();
+        let mut p = Vec::new();
+        let (mut row_link, mut missing) = (Vec::new(), Vec::new());
+        // 1. separating at a speed that needs 3 σ S over the step to stop: the link opens
+        let v = 3.0 * SIGMA * s * dt / m_red;
+        let rows = [row(v * dt)];
+        links.match_rows(&rows, &mut row_link, &mut missing);
+        let bounds = vec![links.bound(&law(), 0, &[R, R], dt)];
+        assert!(!bounds[0].pull_only, "a link at h = 0 pushes too");
+        solver
+            .solve_bounded(&rows, &bounds, &inv, dt, &mut p)
+            .unwrap();
+        assert!((p[0] - bounds[0].lower).abs() <= 1e-12 * bounds[0].lower.abs());
+        links.book_implicit(&law(), &row_link, &bounds, solver.last_gaps(), dt);
+        let h = links.get(0, 1).unwrap().peak_gap;
+        assert!(h > 0.0 && !links.get(0, 1).unwrap().broken);
+        // the rows as the solver builds them: the link's pull-only row and a contact row
+        let solve = |gap: f64, solver: &mut LagrangeSolver, p: &mut Vec<f64>| {
+            let b = links.bound(&law(), 0, &[R, R], dt);
+            assert!(b.pull_only && b.needs_contact_row() && b.level == h);
+            let rows = [row(gap), row(gap)];
+            solver
+                .solve_bounded(&rows, &[b, RowBound::default()], &inv, dt, p)
+                .unwrap();
+            solver.last_gaps()[0]
+        };
+        // 2. closing, still apart after the step: no impulse at all
+        let w = solve(0.5 * h, &mut solver, &mut p);
+        assert_eq!((p[0], p[1]), (0.0, 0.0), "a closing pair is pushed");
+        assert!((w - 0.5 * h).abs() <= 1e-9 * h);
+        // 3. closing through contact: the contact row stops it at 0, the link does nothing
+        let w = solve(-0.5 * h, &mut solver, &mut p);
+        assert_eq!(p[0], 0.0);
+        assert!((p[1] - 0.5 * h * m_red / dt).abs() <= 1e-9 * 0.5 * h * m_red / dt);
+        assert!(w.abs() <= 1e-9 * h, "gap after contact {w:e} m");
+        // 4. pulled beyond h again, weakly: the link holds at h with a pull inside its bound
+        let over = 0.5 * SIGMA * s * dt * dt / m_red;
+        let w = solve(h + over, &mut solver, &mut p);
+        assert!(p[0] < 0.0 && p[0] > links.bound(&law(), 0, &[R, R], dt).lower);
+        assert_eq!(p[1], 0.0);
+        assert!(
+            (w - h).abs() <= 1e-9 * h,
+            "gap {w:e} m against the envelope {h:e} m"
+        );
     }
 }

@@ -1208,6 +1208,15 @@ impl Solver {
                         .iter()
                         .map(|&li| links.bound(&self.law, li, &self.radii, dt)),
                 );
+                // a link that has opened only pulls: its pair's contact is a plain row beside it
+                for k in 0..self.rows.len() {
+                    if self.row_bounds[k].needs_contact_row() {
+                        self.rows.push(self.rows[k]);
+                        self.row_link.push(crate::adhesion::NO_LINK);
+                        self.row_bounds
+                            .push(crate::contact::lagrange::RowBound::default());
+                    }
+                }
             }
             if !self.rows.is_empty() {
                 let now = self.time;

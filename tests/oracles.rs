@@ -400,16 +400,16 @@ fn a_projectile_its_links_cannot_stop_is_not_stuck() {
     assert!(links > 0, "stuck by its links");
 }
 
-/// The stuck criterion's drift test (`numerics.stuck_drift`): a 12.8 µm particle at the draft
-/// preset sticks; its hold window under the plain rule ends at ≈ 65 ns while it still settles
-/// (mean speed above 0.1 % of the impact speed over the window), so with the drift test the
-/// window starts again and the decision comes at least one hold later (≈ 82 ns). A rebound
-/// (13.6 µm) is untouched by the test.
+/// The stuck criterion's drift test (`numerics.stuck_drift`): a 12.5 µm particle at the draft
+/// preset sticks (the draft critical diameter is 12.62–12.88 µm); its hold window under the
+/// plain rule ends at ≈ 63 ns while it still settles (mean speed above 0.1 % of the impact
+/// speed over the window), so with the drift test the window starts again and the decision
+/// comes at least one hold later (≈ 160 ns). A rebound (13.6 µm) is untouched by the test.
 #[test]
 fn stuck_drift_waits_until_the_particle_is_held() {
     let mut s = Scene::default_scene();
     s.set("numerics.accuracy", "draft").unwrap();
-    s.particle.diameter = 12.8e-6;
+    s.particle.diameter = 12.5e-6;
     let mut imp = Impact::new(&s).unwrap();
     let hold = s.numerics.stuck_hold * s.particle.diameter / imp.solver().bodies[0].wave_speed;
     let plain = imp.run().unwrap();

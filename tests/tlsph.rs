@@ -666,14 +666,23 @@ fn lemaitre_damage_fails_where_its_law_integrates_to_d_c() {
 /// physics.md §2) at the step's ε_p, its Δε_p/Δt and the temperature before the step (the
 /// radial return is implicit in ε_p and ε̇_p at fixed T), and the temperature has risen by
 /// β σ_y Δε_p/(ρ c_p) (β = 0.9, ρ = 8960 kg/m³ at J = 1, c_p = 383 J/(kg K)). Tolerance 1e-6
-/// relative: the return map's 1e-12 and the stress's single rounding.
+/// relative: the return map's 1e-12 and the stress's single rounding. With Johnson-Cook damage
+/// on as well, the heat is that of the stress the particle carries, β (1 − D) σ_y Δε_p/(ρ c_p)
+/// with D before the step (the flow stress itself is the undamaged one, the effective stress).
 #[test]
 fn johnson_cook_flow_stress_and_heating_in_the_stress_pass() {
+    for damage in [false, true] {
+        flow_stress_and_heating(damage);
+    }
+}
+
+fn flow_stress_and_heating(damage: bool) {
     let (a, b, n, c, m) = (90e6, 292e6, 0.31, 0.025, 1.09_f64);
     let mut s = free_sphere(6);
     s.effects.plasticity = true;
     s.effects.strain_rate = true;
     s.effects.thermal = true;
+    s.effects.damage = damage;
     s.particle.temperature = 500.0;
     let mut solver = Solver::new(&s).unwrap();
     let np = solver.len();
@@ -683,6 +692,7 @@ fn johnson_cook_flow_stress_and_heating_in_the_stress_pass() {
     for k in 1..=300 {
         let ep_old = solver.particles.effects.plastic_strain.clone().unwrap();
         let t_old = solver.particles.effects.temperature.clone().unwrap();
+        let d_old = solver.particles.effects.damage.clone();
         stretch_isochorically(&mut solver, k as f64 * d_ln, dt);
         let p = &solver.particles;
         let (ep, t) = (
@@ -703,7 +713,9 @@ fn johnson_cook_flow_stress_and_heating_in_the_stress_pass() {
                 (q / sigma_y - 1.0).abs() < 1e-6,
                 "step {k}, particle {i}: q = {q:e} Pa, Johnson-Cook {sigma_y:e} Pa"
             );
-            let heating = 0.9 * sigma_y * dep / (8960.0 * 383.0);
+            // the work of the stress the particle carries: (1 − D) σ_y Δε_p with damage
+            let keep = d_old.as_ref().map_or(1.0, |d| 1.0 - d[i]);
+            let heating = 0.9 * keep * sigma_y * dep / (8960.0 * 383.0);
             assert!(
                 ((t[i] - t_old[i]) / heating - 1.0).abs() < 1e-6,
                 "step {k}, particle {i}: ΔT = {} K, β σ_y Δε_p/(ρ c_p) = {heating} K",

@@ -363,10 +363,14 @@ impl LagrangeSolver {
     ///
     /// while the pull the row needs to stay at h_k is below −l_k/Δt the row stays there (a
     /// rigid-plastic cohesive law: no opening below its strength), and when it would need more
-    /// it opens beyond h_k under the constant pull −l_k/Δt. In the shifted unknowns
-    /// q = p − l ≥ 0 and z = w − h ≥ 0 this is the plain LCP of [`LagrangeSolver::solve`] with
-    /// the gaps g_k − h_k + Δt (H l)_k, solved by the same pivoting. A row with l = h = 0 is a
-    /// plain contact row. Rows between two fixed nodes get l = 0 (nothing can move them).
+    /// it opens beyond h_k under the constant pull −l_k/Δt. A `pull_only` row also has p_k ≤ 0
+    /// (a box row): at p_k = 0 it needs only w_k ≤ h_k, so a pair closing below its level feels
+    /// nothing from it (its contact is another row, at gap 0). In the shifted unknowns
+    /// q = p − l ∈ [0, c] (c = −l for pull-only rows, ∞ otherwise) and z = w − h this is the
+    /// box LCP q = 0 ⇒ z ≥ 0, 0 < q < c ⇒ z = 0, q = c ⇒ z ≤ 0, with the gaps
+    /// g_k − h_k + Δt (H l)_k, solved by the same pivoting with a third state (at the upper
+    /// bound). A row with l = h = 0 is a plain contact row. Rows between two fixed nodes get
+    /// l = 0 (nothing can move them).
     ///
     /// `impulses` receives p = q + l; [`LagrangeSolver::last_gaps`] the gaps w after the
     /// impulses (linearized, m). [`SolveStats::max_penetration`] is max(0, h_k − w_k).
@@ -410,6 +414,18 @@ impl LagrangeSolver {
             }
         }
         let level = |k: usize| bounds.get(k).map_or(0.0, |b| b.level);
+        // upper bounds c of the shifted unknowns: −l on pull-only rows, none otherwise (no array
+        // without bounds)
+        let cap: Vec<f64> = (0..bounds.len())
+            .map(|k| {
+                if bounds[k].pull_only {
+                    -lower[k]
+                } else {
+                    f64::INFINITY
+                }
+            })
+            .collect();
+        let cap_of = |k: usize| cap.get(k).copied().unwrap_or(f64::INFINITY);
         let finish = |p: &[f64], w: &[f64], impulses: &mut Vec<f64>, gaps: &mut Vec<f64>| {
             gaps.clear();
             if lower.is_empty() {
@@ -451,11 +467,24 @@ impl LagrangeSolver {
             }
         };
 
-        // Block principal pivoting on the regularized problem.
-        let mut active: Vec<bool> = (0..m).map(|k| !inert[k] && gap[k] < 0.0).collect();
+        // Block principal pivoting on the regularized problem, each row at its lower bound,
+        // free (on its level) or at its upper bound. A row that would close below its level
+        // starts free, or at its upper bound if it has one (a pull-only row: no pull).
+        let mut state: Vec<Bound> = (0..m)
+            .map(|k| {
+                if inert[k] || gap[k] >= 0.0 {
+                    Bound::Lower
+                } else if cap_of(k).is_finite() {
+                    Bound::Upper
+                } else {
+                    Bound::Free
+                }
+            })
+            .collect();
         let mut act: Vec<usize> = Vec::new();
         let mut x: Vec<f64> = Vec::new();
-        let mut infeasible: Vec<usize> = Vec::new();
+        let mut infeasible: Vec<(usize, Bound)> = Vec::new();
+        let mut w0 = vec![0.0; m];
         let mut best = usize::MAX;
         let mut backup = 0usize;
         let mut converged = false;
@@ -464,8 +493,19 @@ impl LagrangeSolver {
         while stats.iterations < self.max_iterations {
             stats.iterations += 1;
             act.clear();
-            act.extend((0..m).filter(|&k| active[k]));
+            act.extend((0..m).filter(|&k| state[k] == Bound::Free));
             p.iter_mut().for_each(|v| *v = 0.0);
+            let mut at_upper = false;
+            for k in 0..m {
+                if state[k] == Bound::Upper {
+                    p[k] = cap_of(k);
+                    at_upper = true;
+                }
+            }
+            // the free rows' right-hand side: their gaps with the rows at their upper bound
+            if at_upper {
+                residual(&p, &mut du, &mut w0);
+            }
             factor = None;
             if !act.is_empty() {
                 match self.factorize(&sys, &act) {
@@ -476,7 +516,11 @@ impl LagrangeSolver {
                             all_reused = false;
                         }
                         x.clear();
-                        x.extend(act.iter().map(|&k| -gap[k] / dt));
+                        if at_upper {
+                            x.extend(act.iter().map(|&k| -w0[k] / dt));
+                        } else {
+                            x.extend(act.iter().map(|&k| -gap[k] / dt));
+                        }
                         f.solve_in_place(&mut x);
                         for (s, &k) in act.iter().enumerate() {
                             p[k] = x[s];
@@ -488,9 +532,17 @@ impl LagrangeSolver {
             }
             residual(&p, &mut du, &mut w);
             infeasible.clear();
-            infeasible.extend((0..m).filter(|&k| {
-                !inert[k] && ((active[k] && p[k] < -tol_p) || (!active[k] && w[k] < -tol_w))
-            }));
+            infeasible.extend(
+                (0..m)
+                    .filter(|&k| !inert[k])
+                    .filter_map(|k| match state[k] {
+                        Bound::Free if p[k] < -tol_p => Some((k, Bound::Lower)),
+                        Bound::Free if p[k] > cap_of(k) + tol_p => Some((k, Bound::Upper)),
+                        Bound::Lower if w[k] < -tol_w => Some((k, Bound::Free)),
+                        Bound::Upper if w[k] > tol_w => Some((k, Bound::Free)),
+                        _ => None,
+                    }),
+            );
             if infeasible.is_empty() {
                 converged = true;
                 break;
@@ -498,13 +550,13 @@ impl LagrangeSolver {
             if infeasible.len() < best {
                 best = infeasible.len();
                 backup = BLOCK_BACKUP;
-                infeasible.iter().for_each(|&k| active[k] = !active[k]);
+                infeasible.iter().for_each(|&(k, to)| state[k] = to);
             } else if backup > 0 {
                 backup -= 1;
-                infeasible.iter().for_each(|&k| active[k] = !active[k]);
+                infeasible.iter().for_each(|&(k, to)| state[k] = to);
             } else {
-                let k = *infeasible.last().expect("non-empty");
-                active[k] = !active[k];
+                let (k, to) = *infeasible.last().expect("non-empty");
+                state[k] = to;
             }
         }
         stats.symbolic_reused = all_reused && stats.factorizations > 0;
@@ -513,7 +565,7 @@ impl LagrangeSolver {
             // Iterative refinement on the final active set: solve H_AA δ = r with the regularized
             // factor, r the unregularized residual; keep the result only if it is better.
             if let Some(f) = factor.as_mut() {
-                let before = complementarity_error(&p, &w, &inert);
+                let before = complementarity_error(&p, &w, &inert, &cap_of);
                 let mut q = p.clone();
                 let mut wq = w.clone();
                 for _ in 0..self.refinement_steps {
@@ -525,41 +577,53 @@ impl LagrangeSolver {
                     }
                     residual(&q, &mut du, &mut wq);
                 }
-                clamp_nonnegative(&mut q);
+                clamp_to_bounds(&mut q, &cap_of);
                 residual(&q, &mut du, &mut wq);
-                if complementarity_error(&q, &wq, &inert) <= before {
+                if complementarity_error(&q, &wq, &inert, &cap_of) <= before {
                     p = q;
                 }
             }
         }
-        clamp_nonnegative(&mut p);
+        clamp_to_bounds(&mut p, &cap_of);
         residual(&p, &mut du, &mut w);
 
-        // NaN-propagating: `f64::max` would drop a NaN gap and let it pass the check below
-        let penetration = |w: &[f64]| -> f64 {
+        // NaN-propagating: `f64::max` would drop a NaN gap and let it pass the check below.
+        // A pull-only row at its upper bound (no pull) may lie below its level: not a
+        // penetration; its pair's contact row holds it at gap 0.
+        let penetration = |p: &[f64], w: &[f64]| -> f64 {
             (0..m).filter(|&k| !inert[k]).fold(0.0_f64, |acc, k| {
                 if acc.is_nan() || w[k].is_nan() {
                     f64::NAN
+                } else if cap_of(k).is_finite() && p[k] >= cap_of(k) {
+                    acc
                 } else {
                     acc.max(-w[k])
                 }
             })
         };
-        if !converged || penetration(&w) > tol_w {
+        if !converged || penetration(&p, &w) > tol_w {
             // Warm start from a converged active set (only polishing needed); after a failed or
             // capped pivoting start from zero: an iterate of a wrong active set can hold huge
             // impulses (~1/ε) on redundant rows.
             if !converged {
                 p.iter_mut().for_each(|v| *v = 0.0);
             }
-            stats.gauss_seidel_sweeps = self.gauss_seidel(&sys, &gap, &inert, dt, tol_w, &mut p);
+            stats.gauss_seidel_sweeps =
+                self.gauss_seidel(&sys, &gap, &inert, &cap_of, dt, tol_w, &mut p);
             residual(&p, &mut du, &mut w);
         }
-        stats.max_penetration = penetration(&w);
+        stats.max_penetration = penetration(&p, &w);
         stats.active = p.iter().filter(|&&v| v > 0.0).count();
-        stats.max_complementarity = (0..m)
-            .filter(|&k| !inert[k])
-            .fold(0.0_f64, |acc, k| acc.max((p[k] * w[k]).abs()));
+        // q z on the lower side, (c − q)(−z) on the upper (0 at a solution)
+        stats.max_complementarity = (0..m).filter(|&k| !inert[k]).fold(0.0_f64, |acc, k| {
+            let c = cap_of(k);
+            let upper = if c.is_finite() {
+                (c - p[k]) * (-w[k]).max(0.0)
+            } else {
+                0.0
+            };
+            acc.max((p[k] * w[k]).abs().max(upper.abs()))
+        });
         finish(&p, &w, impulses, &mut self.last_gaps);
         if stats.max_penetration.is_nan() || stats.max_penetration > tol_w {
             let worst = (0..m)
@@ -681,16 +745,18 @@ impl LagrangeSolver {
     /// Projected Gauss-Seidel on the LCP, started from `p` (clamped ≥ 0). Converges for a
     /// positive semi-definite H with a feasible LCP (redundant rows included). Returns the number
     /// of sweeps.
+    #[allow(clippy::too_many_arguments)]
     fn gauss_seidel(
         &self,
         sys: &System,
         gap: &[f64],
         inert: &[bool],
+        cap_of: &dyn Fn(usize) -> f64,
         dt: f64,
         tol_w: f64,
         p: &mut [f64],
     ) -> usize {
-        clamp_nonnegative(p);
+        clamp_to_bounds(p, cap_of);
         let mut du = vec![Vector3::zeros(); sys.node_w.len()];
         sys.node_velocity(p, &mut du);
         let mut sweeps = 0;
@@ -702,9 +768,8 @@ impl LagrangeSolver {
                     continue;
                 }
                 let wk = gap[k] + dt * sys.gap_rate(k, &du);
-                let viol = if p[k] > 0.0 { wk.abs() } else { -wk };
-                worst = worst.max(viol);
-                let new = (p[k] - wk / (dt * sys.hdiag[k])).max(0.0);
+                worst = worst.max(row_violation(p[k], wk, cap_of(k)));
+                let new = (p[k] - wk / (dt * sys.hdiag[k])).clamp(0.0, cap_of(k));
                 let delta = new - p[k];
                 if delta != 0.0 {
                     p[k] = new;
@@ -724,24 +789,47 @@ impl LagrangeSolver {
     }
 }
 
-/// Largest violation of the LCP in gap units (m): penetration −w_k, or a gap left open on a
-/// row that pushes (p_k > 0 and w_k > 0).
-fn complementarity_error(p: &[f64], w: &[f64], inert: &[bool]) -> f64 {
-    let mut e = 0.0_f64;
-    for k in 0..p.len() {
-        if inert[k] {
-            continue;
-        }
-        e = e.max(-w[k]);
-        if p[k] > 0.0 {
-            e = e.max(w[k].abs());
-        }
+/// A row's violation of the (box) LCP in gap units (m), for the shifted impulse `q` ∈ [0, `cap`]
+/// and gap `w`: at the lower bound the gap must not be negative, at the upper one not positive,
+/// in between it must be zero.
+fn row_violation(q: f64, w: f64, cap: f64) -> f64 {
+    if q <= 0.0 {
+        -w
+    } else if q >= cap {
+        w
+    } else {
+        w.abs()
     }
-    e
 }
 
-fn clamp_nonnegative(p: &mut [f64]) {
-    p.iter_mut().for_each(|v| *v = v.max(0.0));
+/// Largest violation of the LCP in gap units (m) over the rows ([`row_violation`]).
+fn complementarity_error(
+    p: &[f64],
+    w: &[f64],
+    inert: &[bool],
+    cap_of: &dyn Fn(usize) -> f64,
+) -> f64 {
+    (0..p.len())
+        .filter(|&k| !inert[k])
+        .fold(0.0_f64, |e, k| e.max(row_violation(p[k], w[k], cap_of(k))))
+}
+
+/// Clamps each shifted impulse into its bounds [0, c_k].
+fn clamp_to_bounds(p: &mut [f64], cap_of: &dyn Fn(usize) -> f64) {
+    for (k, v) in p.iter_mut().enumerate() {
+        *v = v.clamp(0.0, cap_of(k));
+    }
+}
+
+/// Where a row's shifted impulse sits in block principal pivoting.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Bound {
+    /// q = 0 (a push row not pushing; a cohesive row at its full pull)
+    Lower,
+    /// 0 < q < c: the row is on its level
+    Free,
+    /// q = c (a pull-only row not pulling)
+    Upper,
 }
 
 fn validate(rows: &[ContactRow], inv_mass: &[f64], dt: f64) -> Result<(), Error> {
@@ -805,6 +893,18 @@ pub struct RowBound {
     pub lower: f64,
     /// Gap the row is held at while its pull is below the bound (m, ≥ 0).
     pub level: f64,
+    /// The row only pulls (impulse ≤ 0): below its level the pair closes freely, and the
+    /// contact at gap 0 is another row's (a cohesive link opened to `level` > 0 beside its
+    /// pair's contact row). Without it the row also pushes, at its level.
+    #[serde(default)]
+    pub pull_only: bool,
+}
+
+impl RowBound {
+    /// True for a pull-only row: its pair's contact at gap 0 must be a row of its own.
+    pub fn needs_contact_row(&self) -> bool {
+        self.pull_only
+    }
 }
 
 fn validate_bounds(rows: &[ContactRow], bounds: &[RowBound]) -> Result<(), Error> {
@@ -1350,11 +1450,81 @@ mod tests {
         let pull = RowBound {
             lower: -1e-6,
             level: 0.0,
+            pull_only: false,
         };
         solver
             .solve_bounded(&[good], &[pull], &[0.0], 1e-9, &mut p)
             .unwrap();
         assert_eq!(p[0], 0.0);
+    }
+
+    /// The box LCP of pull-only rows: the pressed faces (two 10×10 faces at 5 m/s), every
+    /// third pair also linked by a pull-only cohesive row at a level h of 0–20 nm and a pull of
+    /// up to the impulse that stops 2 m/s, beside its contact row (the solver's layout). The
+    /// certificate, from gaps computed independently of the solver: contact rows p ≥ 0, w ≥ 0,
+    /// p w = 0; pull-only rows l ≤ p ≤ 0 with p = l ⇒ w ≥ h, p = 0 ⇒ w ≤ h, in between w = h
+    /// (tolerance 1e-12 m; the pivoting's is 1e-9 of the largest penetration, 5 nm here).
+    #[test]
+    fn pull_only_rows_solve_the_box_lcp() {
+        let dt = 1e-9;
+        let (mut rows, inv_mass) = pressed_faces(10, false, 5.0, dt);
+        let n_contact = rows.len();
+        let mut bounds = vec![RowBound::default(); n_contact];
+        let mut seed = 777u64;
+        let mut rnd = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for k in (0..n_contact).step_by(3) {
+            let r = rows[k];
+            let m = 1.0 / inv_mass[r.a as usize];
+            rows.push(r);
+            bounds.push(RowBound {
+                lower: -2.0 * m * rnd(),
+                level: 20e-9 * rnd(),
+                pull_only: true,
+            });
+        }
+        let mut solver = LagrangeSolver::new();
+        let mut p = Vec::new();
+        solver
+            .solve_bounded(&rows, &bounds, &inv_mass, dt, &mut p)
+            .unwrap();
+        let w = gaps_after(&rows, &p, &inv_mass, dt);
+        let tol = 1e-12;
+        let mut free = 0;
+        for k in 0..rows.len() {
+            let (b, pk, wk) = (bounds[k], p[k], w[k]);
+            if !b.pull_only {
+                assert!(pk >= 0.0 && wk >= -tol, "row {k}: p {pk:e}, w {wk:e}");
+                assert!(pk == 0.0 || wk.abs() <= tol, "row {k}: p {pk:e}, w {wk:e}");
+                continue;
+            }
+            let z = wk - b.level;
+            assert!(
+                pk >= b.lower && pk <= 0.0,
+                "row {k}: p {pk:e} outside [{:e}, 0]",
+                b.lower
+            );
+            if pk == b.lower {
+                assert!(
+                    z >= -tol,
+                    "row {k}: full pull, yet below its level by {z:e} m"
+                );
+            } else if pk == 0.0 {
+                free += 1;
+                assert!(
+                    z <= tol,
+                    "row {k}: no pull, yet beyond its level by {z:e} m"
+                );
+            } else {
+                assert!(z.abs() <= tol, "row {k}: pulling off its level by {z:e} m");
+            }
+        }
+        // the faces press together: most linked pairs close below their level, freely
+        assert!(free > 0, "no pull-only row closed freely");
     }
 
     /// Performance record (printed): ~1000 rows of two staggered 16×16 faces pressed together;

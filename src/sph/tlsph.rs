@@ -603,7 +603,16 @@ unsafe fn stress_chunk<
                 s *= rr.flow_stress / q_trial;
                 *ep += rr.delta_eps_p;
                 dep = rr.delta_eps_p;
-                let w_p = rr.flow_stress * rr.delta_eps_p; // J/m³ (current volume)
+                // J/m³ (current volume): the work of the stress the particle carries, the
+                // effective one scaled by its damage 1 − D (at most what it can do: a damaged
+                // particle does not heat by the undamaged flow stress)
+                let keep = if DMG {
+                    // SAFETY: the damage state exists when DMG is compiled in.
+                    (1.0 - unsafe { *d_s.at(i) }).clamp(0.0, 1.0)
+                } else {
+                    1.0
+                };
+                let w_p = keep * rr.flow_stress * rr.delta_eps_p;
                 out.plastic_work += w_p * j_det * vol0[i];
                 if THERM {
                     temp += mat.taylor_quinney * w_p / (rho * mat.specific_heat);
