@@ -1017,7 +1017,37 @@ impl Solver {
                     .range(j)
                     .filter(|&q| self.neighbors.w[q] != 0.0)
                     .count();
+                let j_old = p.det_f[j];
                 p.def_grad[j] = self.neighbors.def_grad(j, &p.x);
+                // The particle's volume does not change because a neighbour left, but the
+                // re-corrected F of a non-affine field has another determinant, and the
+                // pressure follows J: keep J by folding the ratio into the reference's J
+                // factor (a reference with F_ref = I, made on the first such erosion; damage
+                // and reference updates exclude each other). A jump of J here used to pump
+                // energy into damaged runs.
+                let j_ref = p.reference.as_ref().map_or(1.0, |r| r.det_f[j]);
+                let j_new = p.def_grad[j].determinant() * j_ref;
+                let ratio = j_old / j_new;
+                if !(0.5..=2.0).contains(&ratio) && intact >= MIN_INTACT_PAIRS {
+                    // a re-corrected F that far from the particle's own volume has lost the
+                    // support that defined it: the particle fails with its neighbour
+                    stack.push((j, tlsph::Erosion::Cascade));
+                    continue;
+                }
+                if j_new.is_finite() && j_new > 0.0 && j_old > 0.0 && j_new != j_old {
+                    let n = p.x0.len();
+                    let x0 = &p.x0;
+                    let r = p
+                        .reference
+                        .get_or_insert_with(|| crate::sph::particles::Reference {
+                            x_init: x0.clone(),
+                            def_grad: vec![M3::identity(); n],
+                            det_f: vec![1.0; n],
+                            area: vec![1.0; n],
+                            updates: 0,
+                        });
+                    r.det_f[j] *= j_old / j_new;
+                }
                 let j_ref = p.reference.as_ref().map_or(1.0, |r| r.det_f[j]);
                 p.det_f[j] = p.def_grad[j].determinant() * j_ref;
                 // P K⁻ᵀ with the re-corrected K (the force pass reads it before the next
@@ -1540,6 +1570,65 @@ mod tests {
             let back: ContactStats = serde_json::from_str(&text).unwrap();
             assert_eq!(back.min_gap, g, "{text}");
         }
+    }
+
+    /// Eroding a particle leaves its neighbours' J as it was: in a non-affine field (the
+    /// positions of a free sphere perturbed by 1 % of the spacing at random) the re-corrected
+    /// F of a neighbour has another determinant, and without the reference's J factor its
+    /// pressure would jump (it did: by up to 1.3 in J in a damaged impact). Tolerance 1e-12
+    /// relative (one product).
+    #[test]
+    fn erosion_keeps_the_neighbours_volume() {
+        let mut s = Scene::default_scene();
+        s.substrate.kind = SubstrateKind::Rigid;
+        s.numerics.resolution = 8;
+        s.effects.adhesion = false;
+        s.effects.damage = true;
+        let mut solver = Solver::new(&s).unwrap();
+        let n = solver.len();
+        let dx = solver.particles.spacing;
+        let mut seed = 99u64;
+        let mut rnd = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for i in 0..n {
+            let d = V3::new(rnd(), rnd(), rnd()) * 0.02 * dx;
+            solver.particles.x[i] = 0.97 * solver.particles.x0[i] + d;
+        }
+        solver.compute_forces(1e-12).unwrap();
+        // an interior particle: all its neighbours keep enough pairs
+        let i = (0..n)
+            .find(|&i| !solver.neighbors.surface[i] && solver.neighbors.range(i).len() > 30)
+            .unwrap();
+        let before = solver.particles.det_f.clone();
+        let nbrs: Vec<usize> = solver
+            .neighbors
+            .range(i)
+            .map(|q| solver.neighbors.index[q] as usize)
+            .collect();
+        solver.erode(i, tlsph::Erosion::Damage);
+        let p = &solver.particles;
+        let mut moved = 0;
+        for &j in &nbrs {
+            assert!(!p.eroded[j]);
+            let rel = (p.det_f[j] / before[j] - 1.0).abs();
+            assert!(
+                rel < 1e-12,
+                "neighbour {j}: J {} → {}",
+                before[j],
+                p.det_f[j]
+            );
+            let r = p.reference.as_ref().expect("a J factor was needed");
+            if r.det_f[j] != 1.0 {
+                moved += 1;
+            }
+        }
+        // the field is non-affine: the re-corrected F changed the determinant somewhere
+        assert!(moved > 0);
+        assert_eq!(solver.reference_updates(), 0);
     }
 
     /// Per-pair values follow their pair (i, j) into a rebuilt table: a block's lattice

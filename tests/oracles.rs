@@ -185,7 +185,8 @@ fn thermal_off_has_no_temperature_state() {
 /// passes and the contact have run), exactly the arrays of the active effects exist. Heating and
 /// rate hardening act through plastic flow, so without plasticity they have none either, and
 /// the scene says so ([`Scene::inactive_settings`]). No reference configuration is kept without
-/// reference updates, and a rigid wall has no adhesion links.
+/// reference updates (or an erosion, whose neighbours keep their J in it), and a rigid wall has
+/// no adhesion links.
 #[test]
 fn switched_off_effects_have_no_state() {
     for bits in 0..32u32 {
@@ -218,7 +219,12 @@ fn switched_off_effects_have_no_state() {
             assert_eq!(v.len(), n, "{case}");
         }
         assert_eq!(imp.solver().adhesion_links().is_some(), on(4), "{case}");
-        assert!(imp.solver().particles.reference.is_none(), "{case}");
+        // (an erosion makes one for its neighbours' J factor: damage only)
+        let eroded = imp.solver().particles.eroded.iter().any(|&e| e);
+        assert!(
+            imp.solver().particles.reference.is_none() || (on(3) && eroded),
+            "{case}"
+        );
         let notes = s.inactive_settings().join("\n");
         assert_eq!(
             notes.contains("effects.thermal"),
