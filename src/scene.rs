@@ -321,7 +321,7 @@ impl Default for AdhesionSpec {
 pub enum Accuracy {
     /// Coarse and fast: parameter sweeps that only need the outcome. Default scene: about
     /// 0.6 s per impact, rebound velocity without adhesion 43 % above resolution 28 and
-    /// 81 % above resolution 40, critical diameter 12.9 µm at 500 m/s.
+    /// 81 % above resolution 40, critical diameter 12.75 µm at 500 m/s.
     Draft,
     /// The default trade-off: design studies. Courant number 0.45: in the study's runs at
     /// 0.15, 0.3 and 0.45 (resolutions 12 and 16) the rebound velocity, flattening, plastic
@@ -329,11 +329,11 @@ pub enum Accuracy {
     /// from 0.3 to 0.45), so the larger step buys nearly the same answer in two thirds of the
     /// steps. Default scene: 9–13 s per impact, rebound velocity without adhesion within
     /// 0.5 % of resolution 28 but 26 % above resolution 40 (the rebound drops from 32 on:
-    /// not converged), critical diameter 29.0 µm at 500 m/s (18 % below resolution 24's: not
+    /// not converged), critical diameter 30.6 µm at 500 m/s (17 % below resolution 24's: not
     /// converged).
     Standard,
     /// Validation runs. Default scene: about 94 s per impact, rebound velocity within 0.7 %
-    /// of resolution 28 and 26 % above resolution 40, critical diameter 35.3 µm at 500 m/s.
+    /// of resolution 28 and 26 % above resolution 40, critical diameter 36.97 µm at 500 m/s.
     Fine,
 }
 
