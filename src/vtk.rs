@@ -12,7 +12,7 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
 }
 
 /// Writes `path` atomically with a writer closure: the content goes to a new temporary file
-/// beside it ([`partial_path`]: a name of this process's own, created with `create_new`, so no
+/// beside it (`DIR/.NAME.partial-PID-K`: a name of this process's own, created with `create_new`, so no
 /// file of the user's and no other writer's file is touched), is flushed and synced, then
 /// renamed over `path`. A reader sees either the previous file (or none) or the complete new
 /// one. If `write` (or the flush, or the rename) fails, the temporary file is removed, `path`
@@ -62,8 +62,8 @@ pub(crate) fn temp_beside(path: &Path, suffix: &str) -> std::path::PathBuf {
 }
 
 /// Checks, before any work, that [`write_atomic`] will be able to write `path`: its directory
-/// exists, `path` is not a directory, and a file can be created beside it (a temporary name of
-/// [`partial_path`]'s, removed again at once). `what` names the option the path came from, for
+/// exists, `path` is not a directory, and a file can be created beside it (a temporary name as
+/// [`write_atomic_with`] uses, removed again at once). `what` names the option the path came from, for
 /// the error.
 pub fn check_writable(what: &str, path: &Path) -> Result<(), crate::Error> {
     let bad = |reason: String| crate::Error::InvalidArgument {
