@@ -756,7 +756,7 @@ impl Solver {
         self.stage_times.forces += lap(&mut t);
         self.external_forces(dt);
         self.stage_times.external += lap(&mut t);
-        let next = fs.dt_limit;
+        let next = fs.dt_limit.min(self.dashpot_step_limit());
         self.dt = if next.is_finite() { next } else { self.dt };
         if self.steps > 0 && self.dt < MIN_DT_FRACTION * self.dt0 {
             return Err(Error::Numerical {
@@ -815,6 +815,19 @@ impl Solver {
                 &mut self.pair_damping,
             )
         }
+    }
+
+    /// The largest step the absorbing dashpots allow (s; ∞ without them): an explicit damper
+    /// c on a mass m is stable for c Δt/m < 2, taken with a margin as 1.8 m/c. At a block's
+    /// corner c = 3 ρ c_p A, so this binds above a Courant number of about 0.6 (0.45 by
+    /// default: it does not bind there); without it elastic impacts lost their energy balance
+    /// from a Courant number of 0.67 on.
+    fn dashpot_step_limit(&self) -> f64 {
+        let m = &self.particles.mass;
+        self.dashpots
+            .iter()
+            .map(|&(i, _, cp, cs)| 1.8 * m[i as usize] / cp.max(cs))
+            .fold(f64::INFINITY, f64::min)
     }
 
     /// Penalty contact, adhesion and absorbing-boundary forces, added to `f_other`.

@@ -435,6 +435,39 @@ fn ductile_damage_at_1000_m_s() {
     }
 }
 
+/// The absorbing block's dashpots are in the step limit: an elastic 100 m/s impact at Courant
+/// numbers 0.7 and 0.9 (the scene allows up to 1) keeps its energy balance (the dashpot at a
+/// block corner, 3 ρ c_p A on a node's mass, is unstable explicitly beyond c Δt/m = 2, which a
+/// Courant number above ≈ 0.6 passed: "energy balance lost" at 18 ns) and rebounds as at 0.45
+/// (within 0.1 %; measured 76.755 / 76.740 m/s).
+#[test]
+fn absorbing_block_is_stable_at_a_large_courant_number() {
+    let run = |cfl: &str| {
+        hard(&[
+            ("numerics.resolution", "6"),
+            ("effects.plasticity", "false"),
+            ("particle.velocity", "100"),
+            ("numerics.cfl", cfl),
+        ])
+    };
+    let base = run("0.45");
+    for cfl in ["0.7", "0.9"] {
+        let o = run(cfl);
+        assert!(
+            o.energy_error < 1e-3,
+            "CFL {cfl}: energy error {}",
+            o.energy_error
+        );
+        let rel = (o.rebound_velocity / base.rebound_velocity - 1.0).abs();
+        assert!(
+            rel < 1e-3,
+            "CFL {cfl}: {} against {} m/s",
+            o.rebound_velocity,
+            base.rebound_velocity
+        );
+    }
+}
+
 /// Output files are written atomically (issue 6): a writer that fails midway leaves neither the
 /// final name nor the temporary file, and an existing file under the final name is unchanged;
 /// a writer that succeeds produces the complete content under the final name only.
