@@ -395,7 +395,7 @@ impl Links {
     /// m, as in [`Links::forces`]) and is held at its envelope h = max(0, peak gap) (m). A link
     /// that has opened (h > 0) only pulls (`pull_only`): closing below its envelope the pair
     /// feels nothing from it, as the seed's law has no force while the gap closes, and its
-    /// contact at gap 0 needs a plain row of its own beside it ([`RowBound::needs_contact_row`]).
+    /// contact at gap 0 needs a plain row of its own beside it (`RowBound::pull_only`).
     /// At h = 0 one row is both (it pushes at gap 0 and pulls). A broken link, or `li` =
     /// [`NO_LINK`], gives a plain contact row (0, 0).
     pub fn bound(&self, law: &DugdaleLaw, li: usize, radii: &[f64], dt: f64) -> RowBound {
@@ -1126,7 +1126,7 @@ mod tests {
         // the rows as the solver builds them: the link's pull-only row and a contact row
         let solve = |gap: f64, solver: &mut LagrangeSolver, p: &mut Vec<f64>| {
             let b = links.bound(&law(), 0, &[R, R], dt);
-            assert!(b.pull_only && b.needs_contact_row() && b.level == h);
+            assert!(b.pull_only && b.level == h);
             let rows = [row(gap), row(gap)];
             solver
                 .solve_bounded(&rows, &[b, RowBound::default()], &inv, dt, p)

@@ -1253,7 +1253,7 @@ impl Solver {
                 );
                 // a link that has opened only pulls: its pair's contact is a plain row beside it
                 for k in 0..self.rows.len() {
-                    if self.row_bounds[k].needs_contact_row() {
+                    if self.row_bounds[k].pull_only {
                         self.rows.push(self.rows[k]);
                         self.row_link.push(crate::adhesion::NO_LINK);
                         self.row_bounds

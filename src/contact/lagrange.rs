@@ -484,7 +484,12 @@ impl LagrangeSolver {
         let mut act: Vec<usize> = Vec::new();
         let mut x: Vec<f64> = Vec::new();
         let mut infeasible: Vec<(usize, Bound)> = Vec::new();
-        let mut w0 = vec![0.0; m];
+        // the free rows' gaps with the upper-bound rows pulling nothing (pull-only rows only)
+        let mut w0 = if cap.is_empty() {
+            Vec::new()
+        } else {
+            vec![0.0; m]
+        };
         let mut best = usize::MAX;
         let mut backup = 0usize;
         let mut converged = false;
@@ -900,13 +905,6 @@ pub struct RowBound {
     pub pull_only: bool,
 }
 
-impl RowBound {
-    /// True for a pull-only row: its pair's contact at gap 0 must be a row of its own.
-    pub fn needs_contact_row(&self) -> bool {
-        self.pull_only
-    }
-}
-
 fn validate_bounds(rows: &[ContactRow], bounds: &[RowBound]) -> Result<(), Error> {
     let bad = |name: String, reason: String| Error::InvalidArgument { name, reason };
     if !bounds.is_empty() && bounds.len() != rows.len() {
@@ -985,6 +983,16 @@ mod tests {
             .zip(&w)
             .fold(0.0_f64, |a, (&pk, &wk)| a.max((pk * wk).abs()));
         (pen, comp)
+    }
+
+    /// A reproducible uniform generator on [0, 1) (xorshift64 from `seed`).
+    fn uniform(mut seed: u64) -> impl FnMut() -> f64 {
+        move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        }
     }
 
     fn wall_row(a: u32, gap: f64) -> ContactRow {
@@ -1285,13 +1293,7 @@ mod tests {
     #[test]
     fn complementarity_holds_on_random_cloud_and_in_fallback() {
         let dt = 1e-9;
-        let mut seed = 12345u64;
-        let mut rnd = move || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            (seed >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rnd = uniform(12345);
         let n = 400;
         let s = 1e-6;
         let x: Vec<Vector3<f64>> = (0..n)
@@ -1470,13 +1472,7 @@ mod tests {
         let (mut rows, inv_mass) = pressed_faces(10, false, 5.0, dt);
         let n_contact = rows.len();
         let mut bounds = vec![RowBound::default(); n_contact];
-        let mut seed = 777u64;
-        let mut rnd = move || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            (seed >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rnd = uniform(777);
         for k in (0..n_contact).step_by(3) {
             let r = rows[k];
             let m = 1.0 / inv_mass[r.a as usize];
