@@ -731,3 +731,93 @@ fn flow_stress_and_heating(damage: bool) {
         300 * np
     );
 }
+
+/// Brittle damage in the solver is Rankine's criterion on the stress (physics.md §2: it "grows
+/// on the maximum principal (tensile) stress and removes tensile capacity"), with the crack
+/// band's exponential softening (Bažant & Oh 1983, `BrittleDamage::damage`).
+///
+/// Elastic copper under uniaxial strain F = diag(1 + e, 1, 1), prescribed on every particle as
+/// in the patch test: the undamaged stress along x is σ̄1 = (4/3) G ln(1 + e) − p(J = 1 + e)
+/// (hypoelastic deviator, Mie-Grüneisen pressure). The crack opens where σ̄1 reaches σ_t
+/// = 2 (A + B) = 764 MPa (e ≈ 0.0038; spall, −p > σ_t, would come at e ≈ 0.0055, beyond the
+/// ramp): D = 0 below, D > 0 above (tolerance ±0.1 % of σ_t around the onset, the ramp's
+/// steps are 1 %). Beyond it the stress the particle carries along x, (1 − D) σ̄1, is the
+/// crack band's σ_t exp(−(ε̃ − ε0)/ε_f) with ε̃ = σ̄1/E, to 1e-9 relative (round-off), and never
+/// exceeds σ_t.
+///
+/// And plastic flow under isochoric compression F = diag(1/λ, √λ, √λ) to λ = 2: the lateral
+/// Green strain reaches 0.5, eighty times σ_t/E, but the largest principal stress is σ_y/3
+/// ≪ σ_t, so no crack opens (D = 0 everywhere). A criterion on the strain cracked it in the
+/// first percent.
+#[test]
+fn brittle_damage_opens_at_the_tensile_strength() {
+    let mat = coldspray::material::library_material("Cu-OFHC").unwrap();
+    let (e_mod, g) = (mat.youngs_modulus, mat.shear_modulus());
+    let sigma_t = 2.0 * (90e6 + 292e6);
+    assert_eq!(mat.brittle.tensile_strength, sigma_t);
+    let mut s = free_sphere(6);
+    s.effects.damage = true;
+    s.damage.model = coldspray::scene::DamageModel::Brittle;
+    let mut solver = Solver::new(&s).unwrap();
+    let n = solver.len();
+    let dx = solver.particles.spacing;
+    let eps0 = sigma_t / e_mod;
+    let eps_f = mat.brittle.softening_strain(e_mod, dx);
+    let (mut below, mut above) = (0, 0);
+    for k in 1..=52 {
+        let e = 1e-4 * k as f64;
+        let f = Matrix3::from_diagonal(&Vector3::new(1.0 + e, 1.0, 1.0));
+        for i in 0..n {
+            solver.particles.x[i] = f * solver.particles.x0[i];
+        }
+        solver.compute_forces(1e-9).unwrap();
+        let sigma_1 = 4.0 / 3.0 * g * (1.0 + e).ln() - mat.eos.pressure(mat.density, 1.0 + e, 0.0);
+        let p = &solver.particles;
+        let d = p.effects.damage.as_ref().unwrap();
+        for i in 0..n {
+            if sigma_1 < sigma_t * (1.0 - 1e-3) {
+                assert_eq!(
+                    d[i], 0.0,
+                    "e = {e}: σ̄1 = {sigma_1:e} Pa < σ_t, D = {}",
+                    d[i]
+                );
+                below += 1;
+            } else if sigma_1 > sigma_t * (1.0 + 1e-3) {
+                assert!(d[i] > 0.0, "e = {e}: σ̄1 = {sigma_1:e} Pa > σ_t, no damage");
+                let carried = (1.0 - d[i]) * sigma_1;
+                let band = sigma_t * (-(sigma_1 / e_mod - eps0) / eps_f).exp();
+                assert!(
+                    (carried / band - 1.0).abs() < 1e-9 && carried <= sigma_t,
+                    "e = {e}, particle {i}: carries {carried:e} Pa, crack band {band:e} Pa"
+                );
+                above += 1;
+            }
+        }
+    }
+    assert!(
+        below > 30 * n && above > 10 * n,
+        "{below} / {above} particle-steps"
+    );
+
+    let mut s = free_sphere(6);
+    s.effects.plasticity = true;
+    s.effects.strain_rate = false;
+    s.effects.damage = true;
+    s.damage.model = coldspray::scene::DamageModel::Brittle;
+    let mut solver = Solver::new(&s).unwrap();
+    for k in 1..=100 {
+        let l = 1.0 + 0.01 * k as f64;
+        let f = Matrix3::from_diagonal(&Vector3::new(1.0 / l, l.sqrt(), l.sqrt()));
+        for i in 0..n {
+            solver.particles.x[i] = f * solver.particles.x0[i];
+        }
+        solver.compute_forces(0.01).unwrap();
+        let d = solver.particles.effects.damage.as_ref().unwrap();
+        let lateral = 0.5 * (l - 1.0);
+        assert!(
+            d.iter().all(|&x| x == 0.0),
+            "λ = {l}: a crack under compression (lateral Green strain {lateral}, {:.0} σ_t/E)",
+            lateral / eps0
+        );
+    }
+}

@@ -231,21 +231,23 @@ impl BrittleDamage {
         ef.max(1e-3 * eps0)
     }
 
-    /// Target damage D in [0, 1] for the largest principal strain `max_principal_strain` ε1
-    /// (dimensionless), Young's modulus `youngs` (Pa) and band width `char_length` h (m,
-    /// usually the particle spacing). Rankine onset ε0 = σ_t/E; D = 0 for ε1 ≤ ε0, else
+    /// Target damage D in [0, 1] for the Rankine equivalent strain `equivalent_strain`
+    /// ε1 = ⟨σ̄1⟩/E (dimensionless; σ̄1 the largest principal value of the undamaged stress, so
+    /// in uniaxial tension the elastic strain), Young's modulus `youngs` (Pa) and band width
+    /// `char_length` h (m, usually the particle spacing). Rankine onset ε0 = σ_t/E, i.e.
+    /// σ̄1 = σ_t; D = 0 for ε1 ≤ ε0, else
     /// D = 1 − (ε0/ε1) exp(−(ε1 − ε0)/ε_f) with ε_f from [`Self::softening_strain`], so the
     /// stress (1 − D) E ε1 = σ_t exp(−(ε1 − ε0)/ε_f) softens exponentially. Monotone in ε1;
     /// the caller keeps the maximum over time (no healing). Once the softened stress is below
     /// [`BRITTLE_RESIDUAL`] σ_t, i.e. ε1 ≥ ε0 + ε_f ln(1/[`BRITTLE_RESIDUAL`]), D = 1 (failed).
     /// Invalid parameters give 0.
     #[inline]
-    pub fn damage(&self, max_principal_strain: f64, youngs: f64, char_length: f64) -> f64 {
+    pub fn damage(&self, equivalent_strain: f64, youngs: f64, char_length: f64) -> f64 {
         if !(youngs > 0.0) || !(self.tensile_strength > 0.0) || !(self.fracture_energy >= 0.0) {
             return 0.0;
         }
         let eps0 = self.tensile_strength / youngs;
-        let e1 = max_principal_strain;
+        let e1 = equivalent_strain;
         if !(e1 > eps0) {
             return 0.0;
         }

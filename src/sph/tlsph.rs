@@ -649,9 +649,7 @@ unsafe fn stress_chunk<
                         0.0
                     },
                     t_star,
-                    // (F since the reference: damage and reference updates exclude each
-                    // other, `Scene::validate`)
-                    f: &f_new,
+                    dev: &s,
                     dx,
                 },
             );
@@ -786,8 +784,8 @@ struct DamageInput<'a> {
     rate_star: f64,
     /// Homologous temperature.
     t_star: f64,
-    /// Deformation gradient.
-    f: &'a M3,
+    /// Deviatoric Cauchy stress of the undamaged material (after the return map), Pa.
+    dev: &'a M3,
     /// Lattice spacing (crack-band width), m.
     dx: f64,
 }
@@ -829,10 +827,14 @@ fn update_damage(d: f64, model: DamageModel, mat: &Material, s: DamageInput) -> 
             }
         }
         DamageModel::Brittle => {
-            let c = s.f.transpose() * s.f;
-            let green = 0.5 * (c - M3::identity());
-            let e1 = green.symmetric_eigenvalues().max();
-            d.max(mat.brittle.damage(e1, mat.youngs_modulus, s.dx))
+            // Rankine: the largest principal value σ̄1 of the undamaged Cauchy stress drives
+            // the crack band through the equivalent strain ε̃ = ⟨σ̄1⟩/E. A strain measure
+            // would crack a particle that flows plastically under compression (its lateral
+            // strain is large while every principal stress is compressive).
+            let sigma = s.dev - M3::identity() * s.pressure;
+            let sigma_1 = sigma.symmetric_eigenvalues().max();
+            let equivalent = sigma_1.max(0.0) / mat.youngs_modulus;
+            d.max(mat.brittle.damage(equivalent, mat.youngs_modulus, s.dx))
         }
     };
     if next.is_finite() {
