@@ -400,9 +400,11 @@ pub struct Numerics {
     pub hourglass: f64,
     /// Hourglass form on plastic pairs: "stiffness" (default) or "viscous".
     pub hourglass_plastic: HourglassForm,
-    /// Linear artificial-viscosity coefficient Q1 (dimensionless, in [0, 1000]).
+    /// Linear artificial-viscosity coefficient Q1 (dimensionless, in [0, 1]: the stable step
+    /// does not hold the viscosity's dampers beyond that, [`MAX_VISCOSITY_LINEAR`]).
     pub viscosity_linear: f64,
-    /// Quadratic artificial-viscosity coefficient Q2 (dimensionless, in [0, 1000]).
+    /// Quadratic artificial-viscosity coefficient Q2 (dimensionless, in [0, 10],
+    /// [`MAX_VISCOSITY_QUADRATIC`]).
     pub viscosity_quadratic: f64,
     /// Selective mass scaling (dimensionless, in [0, 1)): the stable time step is kept at or
     /// above this fraction of the initial one by adding mass to the particles that would set
@@ -465,6 +467,16 @@ pub fn available_memory() -> Option<u64> {
     let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
     Some(kb.saturating_mul(1024))
 }
+
+/// Largest linear artificial-viscosity coefficient Q1 a scene may set (dimensionless): the
+/// stable step holds the wave speed, the hourglass springs and the viscous hourglass form's
+/// dampers, not the pair viscosity's, whose linear term acts like a damper of rate ∝ Q1 c0/dx.
+/// Measured at resolution 6 and Courant number 1: Q1 = 2 loses 1.2 % of the energy at
+/// 500 m/s and 3 fails (test `pair_viscosity_within_its_range_is_stable_at_courant_number_1`).
+pub const MAX_VISCOSITY_LINEAR: f64 = 1.0;
+/// Largest quadratic artificial-viscosity coefficient Q2 a scene may set (dimensionless); as
+/// [`MAX_VISCOSITY_LINEAR`]: at 1000 m/s Q2 = 20 keeps an energy error of 1.8e-3, 50 fails.
+pub const MAX_VISCOSITY_QUADRATIC: f64 = 10.0;
 
 /// Particles that [`Scene::validate`] allows ([`Scene::check_size`]).
 pub const MAX_PARTICLES: usize = 20_000_000;
@@ -983,19 +995,32 @@ impl Scene {
             "finite, > 0 s",
             n.end_time > 0.0,
         )?;
-        for (field, v) in [
-            ("numerics.hourglass", n.hourglass),
-            ("numerics.viscosity_linear", n.viscosity_linear),
-            ("numerics.viscosity_quadratic", n.viscosity_quadratic),
+        // Dimensionless coefficients of order 1 (defaults 3, 0.2, 0.5). The stable step holds
+        // the hourglass springs' stiffness at any coefficient (`tlsph::step_chunk`; beyond
+        // 1000 a value is a typo and the step would collapse), but not the pair viscosity's
+        // dampers, so the viscosity's ranges are where a run at Courant number 1 keeps its
+        // energy balance with a margin (measured at resolution 6, 500 and 1000 m/s: Q1 = 2
+        // gives an energy error of 1.2e-2 and 3 a numerical failure; Q2 = 20 stays at
+        // 1.8e-3 and 50 fails; Monaghan's usual values are Q1 ≈ 1, Q2 ≈ 2).
+        for (field, v, max) in [
+            ("numerics.hourglass", n.hourglass, 1000.0),
+            (
+                "numerics.viscosity_linear",
+                n.viscosity_linear,
+                MAX_VISCOSITY_LINEAR,
+            ),
+            (
+                "numerics.viscosity_quadratic",
+                n.viscosity_quadratic,
+                MAX_VISCOSITY_QUADRATIC,
+            ),
         ] {
-            // dimensionless coefficients of order 1 (defaults 3, 0.2, 0.5): far beyond that
-            // a value is a typo, and the step would collapse
             check(
                 field,
                 v,
                 "",
-                "finite, in [0, 1000]",
-                (0.0..=1000.0).contains(&v),
+                &format!("finite, in [0, {max}]"),
+                (0.0..=max).contains(&v),
             )?;
         }
         check(

@@ -271,8 +271,10 @@ pub struct Solver {
     f_other_prev: Vec<V3>,
     /// Relative speed bound for the contact search margin (2 × impact speed), m/s.
     speed_scale: f64,
-    /// Absorbing-boundary dashpots: (node, outward normal, ρ0 c_p A, ρ0 c_s A).
-    dashpots: Vec<(u32, V3, f64, f64)>,
+    /// Absorbing-boundary dashpots: (node, damping coefficient along x, y and z, kg/s). The
+    /// faces are coordinate planes, so the per-face sum Σ_f A ρ0 [c_p e_f e_fᵀ + c_s (I − e_f
+    /// e_fᵀ)] is diagonal.
+    dashpots: Vec<(u32, V3)>,
     links: Option<Links>,
     law: DugdaleLaw,
     #[serde(skip)]
@@ -499,14 +501,16 @@ impl Solver {
                 }
                 if scene.substrate.absorbing {
                     if nrm.norm() > 0.0 {
-                        // Lysmer-Kuhlemeyer dashpots: σ_n = −ρ c_p v_n, τ = −ρ c_s v_t per face.
-                        let k = nrm.norm_squared();
-                        dashpots.push((
-                            i as u32,
-                            nrm / nrm.norm(),
-                            smat.density * cp * area * k,
-                            smat.density * cs * area * k,
-                        ));
+                        // Lysmer-Kuhlemeyer dashpots, σ_n = −ρ c_p v_n and τ = −ρ c_s v_t, on
+                        // each face the node's area A lies on (an edge node on two, a corner
+                        // node on three): along an axis, c_p A from the face normal to it
+                        // and c_s A from each face it lies in.
+                        let faces = nrm.norm_squared();
+                        let coef = nrm.map(|e| {
+                            let normal = e * e;
+                            smat.density * area * (cp * normal + cs * (faces - normal))
+                        });
+                        dashpots.push((i as u32, coef));
                     }
                 } else if at_bottom {
                     inv_mass[i] = 0.0;
@@ -818,26 +822,25 @@ impl Solver {
     }
 
     /// The largest step the absorbing dashpots allow (s; ∞ without them): an explicit damper
-    /// c on a mass m is stable for c Δt/m < 2, taken with a margin as 1.8 m/c. At a block's
-    /// corner c = 3 ρ c_p A, so this binds above a Courant number of about 0.6 (0.45 by
-    /// default: it does not bind there); without it elastic impacts lost their energy balance
-    /// from a Courant number of 0.67 on.
+    /// c on a mass m is stable for c Δt/m < 2, taken with a margin as 1.8 m/c over the
+    /// node's largest coefficient. At a block's corner c = ρ (c_p + 2 c_s) A, so this binds
+    /// above a Courant number of about 0.9 (0.45 by default: it does not bind there); without
+    /// it elastic impacts lost their energy balance from a Courant number of 0.67 on (with the
+    /// corner dampers lumped along the diagonal, 3 ρ c_p A).
     fn dashpot_step_limit(&self) -> f64 {
         let m = &self.particles.mass;
         self.dashpots
             .iter()
-            .map(|&(i, _, cp, cs)| 1.8 * m[i as usize] / cp.max(cs))
+            .map(|&(i, c)| 1.8 * m[i as usize] / c.max())
             .fold(f64::INFINITY, f64::min)
     }
 
     /// Penalty contact, adhesion and absorbing-boundary forces, added to `f_other`.
     fn external_forces(&mut self, dt: f64) {
         let p = &self.particles;
-        for &(i, nrm, cp, cs) in &self.dashpots {
+        for &(i, c) in &self.dashpots {
             let i = i as usize;
-            let v = p.v[i];
-            let vn = nrm * v.dot(&nrm);
-            self.f_other[i] -= cp * vn + cs * (v - vn);
+            self.f_other[i] -= c.component_mul(&p.v[i]);
         }
         if self.method == ContactMethod::Penalty {
             let mut total = 0.0;
@@ -1017,7 +1020,7 @@ impl Solver {
                 .filter(|&q| self.neighbors.w[q] != 0.0)
                 .map(|q| self.neighbors.index[q] as usize)
                 .collect();
-            self.neighbors.detach(i, &p.x0);
+            self.neighbors.detach(i, &p.x0, &p.vol0);
             // The neighbours' gradients changed: restart their F from the current positions
             // with the new gradients, so that the next increment ΔF carries no jump (the stress
             // history stays).
@@ -1583,6 +1586,57 @@ mod tests {
             let back: ContactStats = serde_json::from_str(&text).unwrap();
             assert_eq!(back.min_gap, g, "{text}");
         }
+    }
+
+    /// The absorbing block's dashpots are Lysmer & Kuhlemeyer's per face ("Finite dynamic
+    /// model for infinite media", J. Eng. Mech. Div. ASCE 95:859, 1969: σ_n = −ρ c_p v_n,
+    /// τ = −ρ c_s v_t over the node's area A = dx²), summed over the faces a node lies on: a
+    /// face node damps its normal velocity by ρ c_p A and the other two by ρ c_s A, an edge node
+    /// each of its two normals by ρ (c_p + c_s) A and the edge's direction by 2 ρ c_s A, a corner
+    /// node every axis by ρ (c_p + 2 c_s) A (they were lumped along the diagonal, 3 ρ c_p A
+    /// there). Each kind occurs; the force is −C v for each (1e-12 relative).
+    #[test]
+    fn absorbing_dashpots_sum_the_faces_of_each_node() {
+        let mut s = Scene::default_scene();
+        s.numerics.resolution = 6;
+        let mut sv = Solver::new(&s).unwrap();
+        let mat = sv.bodies[1].material.clone();
+        let (rho, a) = (mat.density, sv.particles.spacing.powi(2));
+        let cp = mat.wave_speed();
+        let cs = (mat.shear_modulus() / mat.density).sqrt();
+        let mut kinds = [0usize; 4];
+        for &(i, c) in &sv.dashpots {
+            let mut sorted = [c.x, c.y, c.z];
+            sorted.sort_by(f64::total_cmp);
+            // each face adds ρ A (c_p + 2 c_s) to the trace
+            let faces = (c.sum() / (rho * a * (cp + 2.0 * cs))).round() as usize;
+            let expect = match faces {
+                // one face: c_s, c_s, c_p
+                1 => [cs, cs, cp],
+                // an edge: 2 c_s along it, c_p + c_s along both normals
+                2 => [2.0 * cs, cp + cs, cp + cs],
+                _ => [cp + 2.0 * cs; 3],
+            };
+            for (got, want) in sorted.iter().zip(expect) {
+                assert!(
+                    (got / (rho * a * want) - 1.0).abs() < 1e-12,
+                    "node {i}: {c:?} against {expect:?} × ρA"
+                );
+            }
+            kinds[faces] += 1;
+        }
+        assert!(kinds[1] > 0 && kinds[2] > 0 && kinds[3] > 0, "{kinds:?}");
+        // the force: −C v
+        let (i, c) = sv.dashpots[0];
+        let v = V3::new(1.0, -2.0, 3.0);
+        sv.particles.v[i as usize] = v;
+        sv.f_other[i as usize] = V3::zeros();
+        sv.external_forces(1e-9);
+        let f = sv.f_other[i as usize];
+        assert!(
+            (f + c.component_mul(&v)).norm() <= 1e-12 * f.norm(),
+            "{f:?}"
+        );
     }
 
     /// Eroding a particle leaves its neighbours' J as it was: in a non-affine field (the

@@ -697,7 +697,7 @@ fn sweep_over_an_integer_key_runs_every_point() {
 
 /// A body thinner than three lattice spacings is refused by name (a one-layer substrate once
 /// eroded at once and let the particle through, reported as "undecided"), and a state that
-/// blows up (an absurd hourglass coefficient within its range) is a numerical failure, exit 1,
+/// blows up (a scene beyond what the discretisation can carry) is a numerical failure, exit 1,
 /// not a bad argument naming an internal contact row.
 #[test]
 fn thin_bodies_are_refused_and_a_blow_up_is_numerical() {
@@ -714,24 +714,21 @@ fn thin_bodies_are_refused_and_a_blow_up_is_numerical() {
         assert_eq!(out.status.code(), Some(2), "{set}: {e}");
         assert!(e.contains(field) && e.contains("allowed"), "{set}: {e}");
     }
+    // copper at 1000 m/s onto a rigid wall with sphere pinballs: the README's known limit
+    // (hard_cases `unsound_run_stops_with_a_named_failure`)
     let out = coldspray()
-        .args([
-            "impact",
-            "--set",
-            "numerics.resolution=6",
-            "--set",
-            "numerics.end_time=3e-8",
-        ])
+        .args(["impact", "--set", "numerics.resolution=8"])
         .args([
             "--set",
-            "numerics.hourglass=1000",
+            "substrate.kind=rigid",
             "--set",
-            "numerics.cfl=1",
+            "effects.adhesion=false",
         ])
+        .args(["--set", "particle.velocity=1000"])
         .output()
         .unwrap();
     let e = String::from_utf8_lossy(&out.stderr);
-    // measured: "numerical failure at t = 1.3e-9 s, particle 53: energy balance lost"
+    // measured: "numerical failure at t = 9.2e-8 s, particle 10: energy balance lost"
     assert_eq!(out.status.code(), Some(1), "{e}");
     assert!(e.contains("numerical failure at t ="), "{e}");
 }

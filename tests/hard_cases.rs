@@ -264,17 +264,19 @@ fn lemaitre_at_1000_m_s_returns_a_sound_run() {
 }
 
 /// A run that cannot be sound stops with a clear numerical failure naming the time and the
-/// particle instead of returning NaN: hourglass springs 333× the default's at Courant number 1
-/// (an unstable step for them) lose the energy balance within nanoseconds (measured: t = 1.3 ns,
-/// "energy balance lost"; the CLI test `thin_bodies_are_refused_and_a_blow_up_is_numerical` runs
-/// the same scene through `coldspray impact`).
+/// particle instead of returning NaN: copper at 1000 m/s onto a rigid wall with sphere pinballs,
+/// the known limit of "Hard cases" in the README (the particle spreads into a sheet thinner
+/// than the spacing; measured: t = 92 ns, "energy balance lost", error 2.0 of the initial
+/// energy; the CLI test `thin_bodies_are_refused_and_a_blow_up_is_numerical` runs the same
+/// scene through `coldspray impact`). (It was hourglass springs 333× the default's at Courant
+/// number 1 until the stable step held the springs' stiffness.)
 #[test]
 fn unsound_run_stops_with_a_named_failure() {
     let mut s = Scene::default_scene();
-    s.numerics.resolution = 6;
-    s.numerics.end_time = 3e-8;
-    s.numerics.hourglass = 1000.0;
-    s.numerics.cfl = 1.0;
+    s.numerics.resolution = 8;
+    s.substrate.kind = coldspray::scene::SubstrateKind::Rigid;
+    s.effects.adhesion = false;
+    s.particle.velocity = 1000.0;
     let n = Impact::new(&s).unwrap().solver().len();
     match Impact::new(&s).unwrap().run() {
         Err(coldspray::Error::Numerical {
@@ -284,9 +286,88 @@ fn unsound_run_stops_with_a_named_failure() {
         }) => {
             assert!(time > 0.0 && time < s.numerics.end_time, "t = {time} s");
             assert!(particle < n, "particle {particle} of {n}");
-            assert!(!reason.is_empty());
+            assert!(reason.contains("energy balance lost"), "{reason}");
         }
         other => panic!("expected a numerical failure, got {other:?}"),
+    }
+}
+
+/// The stable step holds the elastic hourglass springs (`tlsph::step_chunk`: their stiffness
+/// α E V0_i Σ_j V0_j W_ij / r0², Gershgorin's bound on their frequency, added to the wave
+/// speed's): an elastic copper particle at 100 m/s onto a rigid wall at resolution 6 and Courant
+/// number 1, the largest the scene allows, keeps its energy balance for every hourglass
+/// coefficient from 1 to 1000, the largest allowed (measured energy errors 2.4e-3 / 1.0e-3 /
+/// 3.9e-4 / 1.6e-4 at α = 1 / 3 / 30 / 1000; bound 5e-3). Before, the step held the wave speed
+/// alone, and α = 1 and the default 3 lost the energy balance at Courant number 1, 10 at
+/// 0.8 and 30 at 0.5.
+#[test]
+fn hourglass_springs_at_any_coefficient_are_stable_at_courant_number_1() {
+    for alpha in ["1", "3", "30", "1000"] {
+        let mut s = Scene::default_scene();
+        for (k, v) in [
+            ("numerics.resolution", "6"),
+            ("substrate.kind", "rigid"),
+            ("effects.plasticity", "false"),
+            ("effects.adhesion", "false"),
+            ("particle.velocity", "100"),
+            ("numerics.cfl", "1"),
+            ("numerics.hourglass", alpha),
+        ] {
+            s.set(k, v).unwrap();
+        }
+        s.validate().unwrap();
+        let o = Impact::new(&s)
+            .unwrap()
+            .run()
+            .unwrap_or_else(|e| panic!("α = {alpha}: {e}"));
+        assert!(
+            o.energy_error < 5e-3,
+            "α = {alpha}: energy error {}",
+            o.energy_error
+        );
+        assert_eq!(o.outcome, coldspray::Outcome::Rebounded, "α = {alpha}");
+    }
+}
+
+/// The pair viscosity's dampers are not in the stable step; its coefficients are limited to
+/// where they need not be ([`coldspray::scene::MAX_VISCOSITY_LINEAR`], `_QUADRATIC`): at the
+/// largest allowed, Q1 = 1 at 500 m/s and Q2 = 10 at 1000 m/s, a copper impact at resolution 6
+/// and Courant number 1 keeps its energy balance over 30 ns (measured 8.3e-4 and 2.1e-3; bound
+/// 5e-3, as above), and a scene beyond them is refused naming the field.
+#[test]
+fn pair_viscosity_within_its_range_is_stable_at_courant_number_1() {
+    use coldspray::scene::{MAX_VISCOSITY_LINEAR, MAX_VISCOSITY_QUADRATIC};
+    for (field, max, velocity) in [
+        ("numerics.viscosity_linear", MAX_VISCOSITY_LINEAR, "500"),
+        (
+            "numerics.viscosity_quadratic",
+            MAX_VISCOSITY_QUADRATIC,
+            "1000",
+        ),
+    ] {
+        let mut s = Scene::default_scene();
+        for (k, v) in [
+            ("numerics.resolution", "6"),
+            ("numerics.cfl", "1"),
+            ("numerics.end_time", "3e-8"),
+            ("particle.velocity", velocity),
+        ] {
+            s.set(k, v).unwrap();
+        }
+        s.set(field, &max.to_string()).unwrap();
+        s.validate().unwrap();
+        let o = Impact::new(&s)
+            .unwrap()
+            .run()
+            .unwrap_or_else(|e| panic!("{field} = {max}: {e}"));
+        assert!(
+            o.energy_error < 5e-3,
+            "{field} = {max}: energy error {}",
+            o.energy_error
+        );
+        s.set(field, &(1.01 * max).to_string()).unwrap();
+        let e = s.validate().unwrap_err().to_string();
+        assert!(e.contains(field) && e.contains("allowed"), "{e}");
     }
 }
 

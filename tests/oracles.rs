@@ -293,17 +293,19 @@ fn stuck_hold_sets_when_sticking_is_decided() {
 }
 
 /// Free flight is not stuck (physics: only the contact and the links act on the projectile, so
-/// with neither its centre of mass keeps its velocity). A 13.0 µm particle at the draft preset
-/// (critical diameter 12.8–13.0 µm) loses its last link while it moves away at 2.2 m/s, below
+/// with neither its centre of mass keeps its velocity). A 13.2 µm particle at the draft preset
+/// (critical diameter 12.88–13.14 µm) loses its last link while it moves away at 3.7 m/s, below
 /// the stuck rule's 1 % of the impact speed, within 0.1 dx of the substrate: the rule before
-/// called it stuck at 67 ns. It rebounds, and from the step the last link let go with no
+/// called such a particle stuck (13.0 µm at 67 ns, the case until the stable step held the
+/// hourglass springs and the block's corner dashpots were summed per face: the critical
+/// diameter moved up from 12.62–12.88 µm). It rebounds, and from the step the last link let go with no
 /// contact acting its centre-of-mass velocity stays what it was, to 1e-9 relative (momentum
 /// is conserved in flight: the internal forces cancel pairwise).
 #[test]
 fn a_projectile_in_free_flight_is_not_stuck() {
     let mut s = Scene::default_scene();
     s.set("numerics.accuracy", "draft").unwrap();
-    s.particle.diameter = 13.0e-6;
+    s.particle.diameter = 13.2e-6;
     let mut imp = Impact::new(&s).unwrap();
     let mut free_since: Option<(f64, f64)> = None;
     while !imp.is_finished() {

@@ -774,17 +774,13 @@ fn brittle_damage_opens_at_the_tensile_strength() {
         let sigma_1 = 4.0 / 3.0 * g * (1.0 + e).ln() - mat.eos.pressure(mat.density, 1.0 + e, 0.0);
         let p = &solver.particles;
         let d = p.effects.damage.as_ref().unwrap();
-        for i in 0..n {
+        for (i, &di) in d.iter().enumerate() {
             if sigma_1 < sigma_t * (1.0 - 1e-3) {
-                assert_eq!(
-                    d[i], 0.0,
-                    "e = {e}: σ̄1 = {sigma_1:e} Pa < σ_t, D = {}",
-                    d[i]
-                );
+                assert_eq!(di, 0.0, "e = {e}: σ̄1 = {sigma_1:e} Pa < σ_t, D = {di}");
                 below += 1;
             } else if sigma_1 > sigma_t * (1.0 + 1e-3) {
-                assert!(d[i] > 0.0, "e = {e}: σ̄1 = {sigma_1:e} Pa > σ_t, no damage");
-                let carried = (1.0 - d[i]) * sigma_1;
+                assert!(di > 0.0, "e = {e}: σ̄1 = {sigma_1:e} Pa > σ_t, no damage");
+                let carried = (1.0 - di) * sigma_1;
                 let band = sigma_t * (-(sigma_1 / e_mod - eps0) / eps_f).exp();
                 assert!(
                     (carried / band - 1.0).abs() < 1e-9 && carried <= sigma_t,

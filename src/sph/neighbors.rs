@@ -76,6 +76,11 @@ pub struct Neighbors {
     pub sum_grad: Vec<V3>,
     /// K_i⁻ᵀ per particle (dimensionless).
     pub kinv_t: Vec<M3>,
+    /// Σ_j V0_j W_ij / |X_j − X_i|² per particle over its attached pairs (of the rounded
+    /// hourglass weights, [`PairKernel::coef`]), 1/m²: the elastic hourglass springs' total
+    /// stiffness on particle i is α E V0_i times this, and the stable step reads it
+    /// (`tlsph::step_chunk`).
+    pub hg_weight: Vec<f64>,
     /// Surface (boundary) particle flags, from the reference configuration.
     pub surface: Vec<bool>,
     /// Outward unit normal estimate at surface particles (zero inside).
@@ -224,6 +229,7 @@ impl Neighbors {
         let mut w = vec![0.0; m];
         let mut kinv_t = vec![M3::zeros(); n];
         let mut sum_grad_vol = vec![V3::zeros(); n];
+        let mut hg_weight = vec![0.0; n];
         let mut k_ratio = vec![1.0; n];
         for i in 0..n {
             let mut k = M3::zeros();
@@ -252,6 +258,7 @@ impl Neighbors {
                 let gv = widen(pk.grad);
                 k += d * gv.transpose();
                 sum_grad_vol[i] += gv;
+                hg_weight[i] += vol0[j] * pk.coef[0] as f64 * pk.coef[2] as f64;
             }
             kinv_t[i] = if gone(i) {
                 M3::zeros()
@@ -275,6 +282,7 @@ impl Neighbors {
             own,
             sum_grad: sum_grad_vol,
             kinv_t,
+            hg_weight,
             surface,
             normal,
         };
@@ -290,15 +298,17 @@ impl Neighbors {
     }
 
     /// Detaches particle `i` from all its neighbours (both directions of every pair lose their
-    /// kernel weights) and re-corrects the gradients of the neighbours from their remaining
+    /// kernel weights) and re-corrects the gradients (and the hourglass weights,
+    /// [`Neighbors::hg_weight`], of volumes `vol0`) of the neighbours from their remaining
     /// pairs. Linear momentum stays conserved: the pair forces vanish in both directions.
-    pub fn detach(&mut self, i: usize, x0: &[V3]) {
+    pub fn detach(&mut self, i: usize, x0: &[V3], vol0: &[f64]) {
         let mine: Vec<usize> = self.range(i).map(|q| self.index[q] as usize).collect();
         for q in self.range(i) {
             self.zero_pair(q);
         }
         self.kinv_t[i] = M3::zeros();
         self.sum_grad[i] = V3::zeros();
+        self.hg_weight[i] = 0.0;
         for j in mine {
             let r = self.range(j);
             if let Ok(k) = self.index[r.clone()].binary_search(&(i as u32)) {
@@ -307,14 +317,19 @@ impl Neighbors {
             // Re-correct j from its remaining pairs.
             let mut kmat = M3::zeros();
             let mut sum = V3::zeros();
+            let mut weight = 0.0;
             for q in self.range(j) {
-                let d = x0[self.index[q] as usize] - x0[j];
+                let k = self.index[q] as usize;
+                let d = x0[k] - x0[j];
                 kmat += d * self.grad(q).transpose();
                 sum += self.grad(q);
+                let c = self.kernel(q).coef;
+                weight += vol0[k] * c[0] as f64 * c[2] as f64;
             }
             let kinv_t = robust_inverse(&kmat).transpose();
             self.kinv_t[j] = kinv_t;
             self.sum_grad[j] = sum;
+            self.hg_weight[j] = weight;
         }
     }
 
@@ -454,6 +469,18 @@ impl Neighbors {
         for (name, len) in per_pair {
             if len != m {
                 return Err(format!("{name} has {len} entries for {m} pairs"));
+            }
+        }
+        let per_particle = [
+            ("neighbors.sum_grad", self.sum_grad.len()),
+            ("neighbors.kinv_t", self.kinv_t.len()),
+            ("neighbors.hg_weight", self.hg_weight.len()),
+            ("neighbors.surface", self.surface.len()),
+            ("neighbors.normal", self.normal.len()),
+        ];
+        for (name, len) in per_particle {
+            if len != n {
+                return Err(format!("{name} has {len} entries for {n} particles"));
             }
         }
         if self.kernels.first() != Some(&PairKernel::default()) {
@@ -640,6 +667,7 @@ mod tests {
             own,
             sum_grad: vec![V3::zeros(); n],
             kinv_t: vec![M3::zeros(); n],
+            hg_weight: vec![0.0; n],
             surface: vec![false; n],
             normal: vec![V3::zeros(); n],
         }
@@ -696,8 +724,18 @@ mod tests {
             nb.index.len()
         );
         assert!(nb.kernels.len() * 20 < nb.index.len());
+        // a full support's Σ_j V0_j W_ij / r0² on the cubic lattice, summed over the lattice
+        // offsets within 2.2 dx in double precision: 0.586537 / dx² (f32 weights: 1e-6)
+        let interior: Vec<usize> = (0..x0.len())
+            .filter(|&i| nb.range(i).len() == offsets)
+            .collect();
+        assert!(!interior.is_empty(), "no particle with a full support");
+        for &i in &interior {
+            let s = nb.hg_weight[i] * dx * dx;
+            assert!((s / 0.5865372067 - 1.0).abs() < 1e-6, "particle {i}: {s}");
+        }
         let q = nb.range(0).start;
-        nb.detach(0, &x0);
+        nb.detach(0, &x0, &vol0);
         assert_eq!(nb.pair_kernel[q], 0);
         assert_eq!(nb.kernel(q), &PairKernel::default());
         nb.check_table(x0.len()).unwrap();
@@ -746,6 +784,15 @@ mod tests {
         re.check_table(n).unwrap();
         assert!(re.range(5).is_empty() && !re.index.contains(&5));
         assert_eq!(re.kinv_t[5], M3::zeros());
+        // detaching 5 leaves its neighbours the hourglass weights a table without it has
+        // (the weights the stable step reads), to the rounding of the capped W
+        let mut cut = nb.clone();
+        cut.detach(5, &x0, &vol0);
+        for i in 0..n {
+            let (a, b) = (cut.hg_weight[i], re.hg_weight[i]);
+            assert!((a - b).abs() <= 1e-6 * b.abs(), "particle {i}: {a} vs {b}");
+        }
+        assert_eq!(cut.hg_weight[5], 0.0);
         let squeezed: Vec<V3> = x0.iter().map(|x| V3::new(x.x, x.y, 0.6 * x.z)).collect();
         let (re, _) = nb.rebuild(
             &squeezed,

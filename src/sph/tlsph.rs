@@ -1245,7 +1245,10 @@ unsafe fn step_chunk_wide(
 /// pair slots into `out`, the smallest stable step of the chunk and, with mass scaling, the
 /// masses to raise.
 ///
-/// The step is the Courant limit `cfl · dx · λ / (c + |v|)` over the smallest pair stretch λ.
+/// The step is the Courant limit `cfl · dx · λ / (c + |v|)` over the smallest pair stretch λ,
+/// with c the speed √(c_wave² + c_hg²) that adds the elastic hourglass springs' stiffness to
+/// the wave speed (below; without it the default coefficient 3 lost the energy balance at
+/// Courant number 1, test `hourglass_springs_at_any_coefficient_are_stable_at_courant_number_1`).
 /// With the viscous hourglass form (`damp` not empty: each pair's damper coefficient η, kg/s,
 /// where the damper acts) the particle's damping rate ζ = Σ_j η_ij / m_i (1/s) enters as a
 /// third speed, `dx λ ζ`: where damping dominates, the step is `cfl / ζ`. Central differences
@@ -1257,7 +1260,9 @@ unsafe fn step_chunk_wide(
 /// 30 µm copper particle at 500 m/s onto a rigid wall lost its energy balance at resolution 16
 /// and the default CFL 0.3 (test `hard_cases_with_the_viscous_hourglass_form`). The pair
 /// viscosity's dampers, of bounded coefficient (Q1 = 0.2 of the wave speed by default, plus
-/// Q2 |μ|), are left out in either form: the hard cases pass at CFL 0.9 without them.
+/// Q2 |μ|), are left out in either form: a bound on them would shorten the default step by a
+/// fifth while the runs are stable without it; instead the scene limits Q1 and Q2 to where
+/// they are ([`crate::scene::MAX_VISCOSITY_LINEAR`]).
 #[inline(always)]
 fn step_chunk<T: F4>(
     p: &Particles,
@@ -1309,6 +1314,19 @@ fn step_chunk<T: F4>(
             1.0
         };
         let reach = pp.cfl * p.spacing * lam;
+        // The elastic hourglass springs stiffen the lattice beyond its wave speed: their
+        // stiffness on i is K = α E V0_i Σ_j V0_j W_ij / r0² (N/m, undamaged), and by
+        // Gershgorin's bound on the pair springs their highest frequency is ω² ≤ 2 K / m0
+        // (m0 = ρ0 V0_i). The material's own limit is ω = 2c / (dx λ); the two stiffnesses
+        // add, so the step is that of the speed √(c² + c_hg²), c_hg = ½ dx λ ω_hg, i.e.
+        // c_hg² = ½ α (E/ρ0) Σ_j V0_j W_ij / r0² (dx λ)².
+        let c = if pp.hourglass > 0.0 {
+            let e_rho = bp.material.youngs_modulus / bp.material.density;
+            let reach_sq = (p.spacing * lam).powi(2);
+            (c * c + 0.5 * pp.hourglass * e_rho * nb.hg_weight[i] * reach_sq).sqrt()
+        } else {
+            c
+        };
         // the dampers' speed dx λ ζ (0 without the viscous hourglass form)
         let damping = if damp.is_empty() {
             0.0
