@@ -581,7 +581,15 @@ impl Solver {
         };
         let ellipsoid = scene.contact.pinball_radius == crate::scene::PinballRadius::Ellipsoid;
         let vmax = scene.particle.velocity;
-        let cmax = bodies.iter().map(|b| b.wave_speed).fold(0.0, f64::max);
+        // the undeformed lattice's step (λ = 1, J = 1), with the hourglass springs as the
+        // passes take them (`tlsph::with_hourglass_springs`)
+        let cmax = (0..n)
+            .map(|i| {
+                let bp = &bodies[particles.body[i] as usize];
+                let hg = neighbors.hg_weight[i];
+                tlsph::with_hourglass_springs(bp.wave_speed, pass.hourglass, bp, hg, dx)
+            })
+            .fold(0.0, f64::max);
         let dt0 = pass.cfl * dx / (cmax + vmax);
         let mut pass = pass;
         pass.dt_floor = scene.numerics.mass_scaling * dt0;
@@ -823,10 +831,12 @@ impl Solver {
 
     /// The largest step the absorbing dashpots allow (s; ∞ without them): an explicit damper
     /// c on a mass m is stable for c Δt/m < 2, taken with a margin as 1.8 m/c over the
-    /// node's largest coefficient. At a block's corner c = ρ (c_p + 2 c_s) A, so this binds
-    /// above a Courant number of about 0.9 (0.45 by default: it does not bind there); without
-    /// it elastic impacts lost their energy balance from a Courant number of 0.67 on (with the
-    /// corner dampers lumped along the diagonal, 3 ρ c_p A).
+    /// node's largest coefficient. At a block's corner c = ρ (c_p + 2 c_s) A: against the
+    /// wave speed's step alone this would bind above a Courant number of about 0.9, against
+    /// the step with the default hourglass springs (`tlsph::with_hourglass_springs`) only
+    /// above ≈ 1.1, so by the estimate it does not bind at the default coefficient; without it
+    /// elastic impacts lost their energy balance from a Courant number of 0.67 on (with the
+    /// corner dampers lumped along the diagonal, 3 ρ c_p A, and the wave speed's step).
     fn dashpot_step_limit(&self) -> f64 {
         let m = &self.particles.mass;
         self.dashpots

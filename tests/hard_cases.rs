@@ -293,7 +293,7 @@ fn unsound_run_stops_with_a_named_failure() {
 }
 
 /// The stable step holds the elastic hourglass springs (`tlsph::step_chunk`: their stiffness
-/// α E V0_i Σ_j V0_j W_ij / r0², Gershgorin's bound on their frequency, added to the wave
+/// α E V0_i Σ_j V0_j W_ij / r0², the bound ω² ≤ 2K/m on their frequency, added to the wave
 /// speed's): an elastic copper particle at 100 m/s onto a rigid wall at resolution 6 and Courant
 /// number 1, the largest the scene allows, keeps its energy balance for every hourglass
 /// coefficient from 1 to 1000, the largest allowed (measured energy errors 2.4e-3 / 1.0e-3 /

@@ -740,8 +740,8 @@ fn flow_stress_and_heating(damage: bool) {
 /// in the patch test: the undamaged stress along x is σ̄1 = (4/3) G ln(1 + e) − p(J = 1 + e)
 /// (hypoelastic deviator, Mie-Grüneisen pressure). The crack opens where σ̄1 reaches σ_t
 /// = 2 (A + B) = 764 MPa (e ≈ 0.0038; spall, −p > σ_t, would come at e ≈ 0.0055, beyond the
-/// ramp): D = 0 below, D > 0 above (tolerance ±0.1 % of σ_t around the onset, the ramp's
-/// steps are 1 %). Beyond it the stress the particle carries along x, (1 − D) σ̄1, is the
+/// ramp): D = 0 below, D > 0 above, at every ramp point outside ±0.1 % of σ_t around the onset
+/// (the ramp's steps are 2.6 % of σ_t, so the onset is placed within one step). Beyond it the stress the particle carries along x, (1 − D) σ̄1, is the
 /// crack band's σ_t exp(−(ε̃ − ε0)/ε_f) with ε̃ = σ̄1/E, to 1e-9 relative (round-off), and never
 /// exceeds σ_t.
 ///

@@ -190,7 +190,7 @@ struct SerializedState {
     snapshot: Snapshot,
 }
 
-const STATE_FORMAT: &str = "coldspray-fmu-state/5";
+const STATE_FORMAT: &str = "coldspray-fmu-state/6";
 
 /// An FMU state handed to the master (`fmi2FMUstate` points to one).
 pub struct StateBox {

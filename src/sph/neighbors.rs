@@ -483,6 +483,9 @@ impl Neighbors {
                 return Err(format!("{name} has {len} entries for {n} particles"));
             }
         }
+        if self.hg_weight.iter().any(|w| !(w.is_finite() && *w >= 0.0)) {
+            return Err("neighbors.hg_weight holds a negative or non-finite weight".into());
+        }
         if self.kernels.first() != Some(&PairKernel::default()) {
             return Err("neighbors.kernels does not start with the detached pair's zeros".into());
         }

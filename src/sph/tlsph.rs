@@ -1314,19 +1314,7 @@ fn step_chunk<T: F4>(
             1.0
         };
         let reach = pp.cfl * p.spacing * lam;
-        // The elastic hourglass springs stiffen the lattice beyond its wave speed: their
-        // stiffness on i is K = α E V0_i Σ_j V0_j W_ij / r0² (N/m, undamaged), and by
-        // Gershgorin's bound on the pair springs their highest frequency is ω² ≤ 2 K / m0
-        // (m0 = ρ0 V0_i). The material's own limit is ω = 2c / (dx λ); the two stiffnesses
-        // add, so the step is that of the speed √(c² + c_hg²), c_hg = ½ dx λ ω_hg, i.e.
-        // c_hg² = ½ α (E/ρ0) Σ_j V0_j W_ij / r0² (dx λ)².
-        let c = if pp.hourglass > 0.0 {
-            let e_rho = bp.material.youngs_modulus / bp.material.density;
-            let reach_sq = (p.spacing * lam).powi(2);
-            (c * c + 0.5 * pp.hourglass * e_rho * nb.hg_weight[i] * reach_sq).sqrt()
-        } else {
-            c
-        };
+        let c = with_hourglass_springs(c, pp.hourglass, bp, nb.hg_weight[i], p.spacing * lam);
         // the dampers' speed dx λ ζ (0 without the viscous hourglass form)
         let damping = if damp.is_empty() {
             0.0
@@ -1361,6 +1349,31 @@ fn step_chunk<T: F4>(
         }
     }
     (best, rescale, least_sq)
+}
+
+/// The speed that sets the stable step of a particle of body `bp` with wave speed `c` (m/s),
+/// hourglass coefficient `alpha`, hourglass weight `hg_weight` ([`Neighbors::hg_weight`],
+/// 1/m²) and stretched spacing `reach` = dx λ (m): √(c² + c_hg²). The elastic hourglass
+/// springs stiffen the lattice beyond its wave speed: their stiffness on i is K = α E V0_i
+/// Σ_j V0_j W_ij / r0² (N/m, undamaged), and since a spring k_ij between i and j has the
+/// energy ½ k_ij (u_i − u_j)² ≤ k_ij (u_i² + u_j²), the springs' highest frequency is ω² ≤
+/// 2 K / m0 (m0 = ρ0 V0_i; the block-diagonal bound, F̄ frozen). The material's own limit is
+/// ω = 2c / (dx λ); the two stiffnesses add, so the step is that of the speed √(c² + c_hg²),
+/// c_hg = ½ dx λ ω_hg, i.e. c_hg² = ½ α (E/ρ0) Σ_j V0_j W_ij / r0² (dx λ)².
+#[inline(always)]
+pub fn with_hourglass_springs(
+    c: f64,
+    alpha: f64,
+    bp: &BodyParams,
+    hg_weight: f64,
+    reach: f64,
+) -> f64 {
+    if alpha > 0.0 {
+        let e_rho = bp.material.youngs_modulus / bp.material.density;
+        (c * c + 0.5 * alpha * e_rho * hg_weight * reach * reach).sqrt()
+    } else {
+        c
+    }
 }
 
 /// Whether the viscous hourglass form acts in a pass compiled with plasticity `PLAST`: the

@@ -382,7 +382,7 @@ def test_serialized_fmu_state_restores_in_another_instance(slave):
     s.run_to(t1, H)
     state = s.fmu.getFMUstate()
     data = s.fmu.serializeFMUstate(state)
-    assert data.startswith(b'{"format":"coldspray-fmu-state/5"')
+    assert data.startswith(b'{"format":"coldspray-fmu-state/6"')
     s.fmu.freeFMUstate(state)
     s.run_to(t2, H)
     later = s.outputs()
