@@ -315,18 +315,24 @@ fn hourglass_springs_at_any_coefficient_are_stable_at_courant_number_1() {
         ] {
             s.set(k, v).unwrap();
         }
-        s.validate().unwrap();
-        let o = Impact::new(&s)
-            .unwrap()
-            .run()
-            .unwrap_or_else(|e| panic!("α = {alpha}: {e}"));
-        assert!(
-            o.energy_error < 5e-3,
-            "α = {alpha}: energy error {}",
-            o.energy_error
-        );
+        let o = keeps_its_balance(&s, &format!("α = {alpha}"));
         assert_eq!(o.outcome, coldspray::Outcome::Rebounded, "α = {alpha}");
     }
+}
+
+/// Runs `s` (validated) and asserts that it returns with an energy error below 5e-3.
+fn keeps_its_balance(s: &Scene, what: &str) -> coldspray::Outputs {
+    s.validate().unwrap();
+    let o = Impact::new(s)
+        .unwrap()
+        .run()
+        .unwrap_or_else(|e| panic!("{what}: {e}"));
+    assert!(
+        o.energy_error < 5e-3,
+        "{what}: energy error {}",
+        o.energy_error
+    );
+    o
 }
 
 /// The pair viscosity's dampers are not in the stable step; its coefficients are limited to
@@ -355,16 +361,7 @@ fn pair_viscosity_within_its_range_is_stable_at_courant_number_1() {
             s.set(k, v).unwrap();
         }
         s.set(field, &max.to_string()).unwrap();
-        s.validate().unwrap();
-        let o = Impact::new(&s)
-            .unwrap()
-            .run()
-            .unwrap_or_else(|e| panic!("{field} = {max}: {e}"));
-        assert!(
-            o.energy_error < 5e-3,
-            "{field} = {max}: energy error {}",
-            o.energy_error
-        );
+        keeps_its_balance(&s, &format!("{field} = {max}"));
         s.set(field, &(1.01 * max).to_string()).unwrap();
         let e = s.validate().unwrap_err().to_string();
         assert!(e.contains(field) && e.contains("allowed"), "{e}");

@@ -153,8 +153,13 @@ mod tests {
         let path = dir.path().join("out.csv");
         let rows = vec![vec![0.0, 0.1 + 0.2], vec![1e-9, -123.456e-7]];
         write_csv_atomic(&path, &["time".into(), "v".into()], &rows).unwrap();
-        let files: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
-        assert_eq!(files.len(), 1, "{files:?}");
+        // (beside the directory's own lock file)
+        let files: Vec<_> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .filter(|n| n != crate::master::archive::LOCK_NAME)
+            .collect();
+        assert_eq!(files, ["out.csv"], "{files:?}");
         let back = InputTable::parse(&std::fs::read_to_string(&path).unwrap(), "out").unwrap();
         assert_eq!(back.columns, vec!["v"]);
         assert_eq!(back.rows[0], (0.0, vec![0.1 + 0.2]));
