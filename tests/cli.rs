@@ -516,7 +516,7 @@ fn wide_and_generic_kernels_agree_to_the_bit() {
     for extra in [
         &[][..],
         &["effects.damage=true", "particle.velocity=900"][..],
-        &["numerics.mass_scaling=0.5"][..],
+        &["numerics.mass_scaling=0.7"][..],
         &["numerics.hourglass_plastic=viscous"][..],
     ] {
         let wide = run("auto", extra);
@@ -530,7 +530,7 @@ fn wide_and_generic_kernels_agree_to_the_bit() {
         if extra.contains(&"effects.damage=true") {
             assert!(wide["eroded_particles"].as_u64().unwrap() > 0);
         }
-        if extra.contains(&"numerics.mass_scaling=0.5") {
+        if extra.contains(&"numerics.mass_scaling=0.7") {
             assert!(wide["added_mass"].as_f64().unwrap() > 0.0);
         }
     }
