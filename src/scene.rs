@@ -996,12 +996,8 @@ impl Scene {
             n.end_time > 0.0,
         )?;
         // Dimensionless coefficients of order 1 (defaults 3, 0.2, 0.5). The stable step holds
-        // the hourglass springs' stiffness at any coefficient (`tlsph::step_chunk`; beyond
-        // 1000 a value is a typo and the step would collapse), but not the pair viscosity's
-        // dampers, so the viscosity's ranges are where a run at Courant number 1 keeps its
-        // energy balance with a margin (measured at resolution 6, 500 and 1000 m/s: Q1 = 2
-        // gives an energy error of 1.2e-2 and 3 a numerical failure; Q2 = 20 stays at
-        // 1.8e-3 and 50 fails; Monaghan's usual values are Q1 ≈ 1, Q2 ≈ 2).
+        // the hourglass springs at any coefficient (beyond 1000 a value is a typo), not the
+        // pair viscosity's dampers: its bounds are where the step holds (MAX_VISCOSITY_*).
         for (field, v, max) in [
             ("numerics.hourglass", n.hourglass, 1000.0),
             (

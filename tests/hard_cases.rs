@@ -514,10 +514,11 @@ fn ductile_damage_at_1000_m_s() {
 }
 
 /// The absorbing block's dashpots are in the step limit: an elastic 100 m/s impact at Courant
-/// numbers 0.7 and 0.9 (the scene allows up to 1) keeps its energy balance (the dashpot at a
-/// block corner, 3 ρ c_p A on a node's mass, is unstable explicitly beyond c Δt/m = 2, which a
-/// Courant number above ≈ 0.6 passed: "energy balance lost" at 18 ns) and rebounds as at 0.45
-/// (within 0.1 %; measured 76.755 / 76.740 m/s).
+/// numbers 0.7 and 0.9 (the scene allows up to 1) keeps its energy balance (an explicit
+/// damper c on a mass m is unstable beyond c Δt/m = 2; when the corner dashpot was lumped as
+/// 3 ρ c_p A and the step held the wave speed alone, a Courant number above ≈ 0.6 passed that:
+/// "energy balance lost" at 18 ns) and rebounds as at 0.45 (within 0.1 %; measured 76.439 /
+/// 76.381 / 76.398 m/s at 0.45 / 0.7 / 0.9).
 #[test]
 fn absorbing_block_is_stable_at_a_large_courant_number() {
     let run = |cfl: &str| {

@@ -40,6 +40,13 @@ pub struct PairKernel {
 }
 
 impl PairKernel {
+    /// The pair's term V0_j W_ij / r0² of [`Neighbors::hg_weight`] (1/m²), for the
+    /// neighbour's volume `vol0_j` (m³).
+    #[inline]
+    fn hg_weight(&self, vol0_j: f64) -> f64 {
+        vol0_j * self.coef[0] as f64 * self.coef[2] as f64
+    }
+
     /// The bit pattern, the key under which equal entries are shared.
     fn bits(&self) -> [u32; 6] {
         let (g, c) = (self.grad, self.coef);
@@ -258,7 +265,7 @@ impl Neighbors {
                 let gv = widen(pk.grad);
                 k += d * gv.transpose();
                 sum_grad_vol[i] += gv;
-                hg_weight[i] += vol0[j] * pk.coef[0] as f64 * pk.coef[2] as f64;
+                hg_weight[i] += pk.hg_weight(vol0[j]);
             }
             kinv_t[i] = if gone(i) {
                 M3::zeros()
@@ -323,8 +330,7 @@ impl Neighbors {
                 let d = x0[k] - x0[j];
                 kmat += d * self.grad(q).transpose();
                 sum += self.grad(q);
-                let c = self.kernel(q).coef;
-                weight += vol0[k] * c[0] as f64 * c[2] as f64;
+                weight += self.kernel(q).hg_weight(vol0[k]);
             }
             let kinv_t = robust_inverse(&kmat).transpose();
             self.kinv_t[j] = kinv_t;
