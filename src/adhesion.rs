@@ -69,14 +69,17 @@ pub fn glued_surface(r1: f64, r2: f64) -> f64 {
 }
 
 /// Shared glued surface of a pair (m²): each node's disc ½ π r² divided by its number of
-/// unbroken links k (≥ 1), S = ½ π (r1²/k1 + r2²/k2). With one link per node it is seed eq. 1.
+/// links k (≥ 1), S = ½ π (r1²/k1 + r2²/k2). With one link per node it is seed eq. 1.
 pub fn shared_surface(r1: f64, k1: u32, r2: f64, k2: u32) -> f64 {
     let k = |k: u32| f64::from(k.max(1));
     0.5 * std::f64::consts::PI * (r1 * r1 / k(k1) + r2 * r2 / k(k2))
 }
 
-/// Unbroken links per node of `links` into `degree` (cleared; indexed by global node index).
-fn unbroken_degrees(links: &[Link], degree: &mut Vec<u32>) {
+/// Links per node of `links` into `degree` (cleared; indexed by global node index), the broken
+/// ones included: the share of a node's disc a link has peeled stays unglued, it does not pass
+/// to the node's other links (which would let a node's links, peeling one after another,
+/// dissipate up to (1 + ½ + … + 1/k) times its disc's G_adh·½ π R², 1.83 times at k = 3).
+fn link_degrees(links: &[Link], degree: &mut Vec<u32>) {
     let n = links
         .iter()
         .map(|l| l.a.max(l.b) as usize + 1)
@@ -84,7 +87,7 @@ fn unbroken_degrees(links: &[Link], degree: &mut Vec<u32>) {
         .unwrap_or(0);
     degree.clear();
     degree.resize(n, 0);
-    for l in links.iter().filter(|l| !l.broken) {
+    for l in links {
         degree[l.a as usize] += 1;
         degree[l.b as usize] += 1;
     }
@@ -137,9 +140,10 @@ pub struct Links {
     /// every opening increment counts, wherever the gap is.
     pub envelope: bool,
     /// Shared glued surface (`adhesion.glued_surface = "shared"`): a node's disc ½ π R² is
-    /// split among its unbroken links, S = ½ π (R_a²/k_a + R_b²/k_b) with k the node's
-    /// number of unbroken links, so the Dugdale stress over a contact patch is σ_adh whatever
-    /// the number of pinball pairs covering it. False (default, "pair"): seed eq. 1 per pair,
+    /// split among its links, S = ½ π (R_a²/k_a + R_b²/k_b) with k the node's number of links
+    /// (broken ones included: a peeled share stays unglued), so the Dugdale stress over a
+    /// contact patch is σ_adh whatever the number of pinball pairs covering it, and a node's
+    /// links together dissipate at most its disc's G_adh·½ π R². False (default, "pair"): seed eq. 1 per pair,
     /// which counts a node's disc once per partner.
     pub shared: bool,
     /// Implicit links (`adhesion.integration = "implicit"`, multiplier contact with envelope
@@ -147,7 +151,7 @@ pub struct Links {
     /// ([`Links::match_rows`], [`Links::bound`], [`Links::book_implicit`]) instead of forces
     /// of the next force pass ([`Links::forces`]).
     pub implicit: bool,
-    /// Unbroken links per node (global index), rebuilt by [`Links::forces`] and
+    /// Links per node (global index, broken ones included), rebuilt by [`Links::forces`] and
     /// [`Links::match_rows`] when `shared`.
     degree: Vec<u32>,
 }
@@ -299,7 +303,7 @@ impl Links {
         let u_c = law.critical_opening();
         let mut total = 0.0;
         if self.shared {
-            unbroken_degrees(&self.links, &mut self.degree);
+            link_degrees(&self.links, &mut self.degree);
         }
         let (shared, degree) = (self.shared, &self.degree);
         for link in self.links.iter_mut().filter(|l| !l.broken) {
@@ -360,7 +364,7 @@ impl Links {
     /// Implicit links, step 1: the unbroken link of each row between two nodes (its index, or
     /// [`NO_LINK`]) into `row_link`, and the unbroken links no row covers, as (a, b, link
     /// index), into `missing` (both cleared first): the caller adds a row for each, so that a
-    /// link keeps acting however far its pair has opened. Also counts the unbroken links per
+    /// link keeps acting however far its pair has opened. Also counts the links per
     /// node for a shared glued surface.
     pub fn match_rows(
         &mut self,
@@ -371,7 +375,7 @@ impl Links {
         row_link.clear();
         missing.clear();
         if self.shared {
-            unbroken_degrees(&self.links, &mut self.degree);
+            link_degrees(&self.links, &mut self.degree);
         }
         let mut covered = vec![false; self.links.len()];
         for r in rows {
@@ -513,7 +517,7 @@ impl Links {
     pub fn remaining_capacity(&self, law: &DugdaleLaw, radii: &[f64]) -> f64 {
         let mut degree = Vec::new();
         if self.shared {
-            unbroken_degrees(&self.links, &mut degree);
+            link_degrees(&self.links, &mut degree);
         }
         self.links
             .iter()
@@ -941,6 +945,55 @@ mod tests {
             };
             assert!(rel(f.norm(), expected) <= 1e-12, "link ({a}, {b})");
         }
+    }
+
+    /// Shared glued surface, links peeling one after another: node 0 (radius R) linked to
+    /// nodes 1, 2, 3 (radius 2R), each partner pulled off in turn until its link breaks. A
+    /// peeled share of node 0's disc stays unglued, so the three links dissipate exactly
+    /// G_adh (disc(R) + 3 disc(2R)), the discs' capacity (1e-12 relative: sums of the same
+    /// terms). Counting only the unbroken links gave the later links the earlier ones' shares:
+    /// node 0's disc paid 1/3 + 1/2 + 1 = 1.83 times.
+    #[test]
+    fn shared_links_peeling_in_turn_spend_each_disc_once() {
+        let radii = [R, 2.0 * R, 2.0 * R, 2.0 * R];
+        let disc = |r: f64| 0.5 * std::f64::consts::PI * r * r;
+        let mut links = Links::new();
+        links.shared = true;
+        for b in 1..4 {
+            assert!(links.touch(0, b));
+        }
+        let capacity = law().energy * (disc(R) + 3.0 * disc(2.0 * R));
+        let rel = |a: f64, b: f64| (a - b).abs() / b;
+        assert!(rel(links.remaining_capacity(&law(), &radii), capacity) <= 1e-14);
+        // partners at contact (gap 0) around node 0, on the three axes' directions
+        let dirs = [
+            Vector3::new(-1.0, 0.0, 0.0),
+            Vector3::new(0.0, 0.0, -1.0),
+            Vector3::new(1.0, 0.0, 0.0),
+        ];
+        let mut x = vec![Vector3::zeros(); 4];
+        for (k, d) in dirs.iter().enumerate() {
+            x[k + 1] = d * (3.0 * R);
+        }
+        let (dt, speed) = (1e-12, 5.0);
+        let mut total = 0.0;
+        let mut out = Vec::new();
+        for k in 0..3 {
+            let mut v = vec![Vector3::zeros(); 4];
+            v[k + 1] = dirs[k] * speed;
+            let mut steps = 0;
+            while !links.get(0, k as u32 + 1).unwrap().broken {
+                total += links.forces(&law(), &x, &v, &radii, dt, &mut out);
+                x[k + 1] += v[k + 1] * dt;
+                steps += 1;
+                assert!(steps < 100_000, "link {k} never broke");
+            }
+        }
+        assert_eq!(links.alive(), 0);
+        assert!(
+            rel(total, capacity) <= 1e-12,
+            "dissipated {total:e} J, the discs hold {capacity:e} J"
+        );
     }
 
     /// The free pair of [`free_pair`] with the links inside the multiplier solve

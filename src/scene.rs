@@ -283,8 +283,10 @@ pub enum GluedSurface {
     /// with the number of partners, which grows with resolution.
     #[default]
     Pair,
-    /// Each node's disc ½ π R² split among its k unbroken links, S = ½ π (R₁²/k₁ + R₂²/k₂):
-    /// the Dugdale stress over a contact patch is σ_adh however many pairs cover it.
+    /// Each node's disc ½ π R² split among its k links, S = ½ π (R₁²/k₁ + R₂²/k₂), the
+    /// broken ones included (a peeled share stays unglued): the Dugdale stress over a contact
+    /// patch is σ_adh however many pairs cover it, and a node's links together dissipate at
+    /// most G_adh·½ π R².
     Shared,
 }
 

@@ -283,6 +283,10 @@ pub struct Solver {
     lagrange: LagrangeSolver,
     #[serde(skip)]
     rows: Vec<ContactRow>,
+    /// The rows of the last multiplier solve, which `impulses` belong to (`rows` is rebuilt
+    /// at the end of the step for the contact statistics).
+    #[serde(skip)]
+    solved_rows: Vec<ContactRow>,
     #[serde(skip)]
     impulses: Vec<f64>,
     #[serde(skip)]
@@ -641,6 +645,7 @@ impl Solver {
             grid: ContactGrid::default(),
             lagrange: LagrangeSolver::default(),
             rows: Vec::new(),
+            solved_rows: Vec::new(),
             impulses: Vec::new(),
             pairs: Vec::new(),
             ext_scratch: Vec::new(),
@@ -727,8 +732,14 @@ impl Solver {
                 reason: why.to_string(),
             });
         }
+        // The stress pass booked only the first half of the step's work for the particles it
+        // fails (½ Pₙ:ΔF, the kick that used Pₙ): their stress carries no second half, which
+        // `erode` reads from P (its booking correction).
+        for &(i, _) in &sums.erode {
+            self.particles.pk1[i] = M3::zeros();
+        }
         for &(i, cause) in &sums.erode {
-            self.erode(i, cause);
+            self.erode(i, cause, dt);
         }
         if track_rate {
             let inv = if dt > 0.0 { 1.0 / dt } else { 0.0 };
@@ -750,7 +761,7 @@ impl Solver {
             && eroded_now < MAX_DT_EROSIONS
             && !self.particles.eroded[fs.dt_particle]
         {
-            self.erode(fs.dt_particle, tlsph::Erosion::TimeStep);
+            self.erode(fs.dt_particle, tlsph::Erosion::TimeStep, dt);
             eroded_now += 1;
             // the first pass read the previous step's hourglass forces (and replaced them):
             // its share of the trapezoid stands (erosion changes no velocity)
@@ -1012,12 +1023,27 @@ impl Solver {
     /// forces; it goes on as a free point mass with its momentum and leaves the contact
     /// surfaces. A neighbour left with fewer than [`MIN_INTACT_PAIRS`] intact pairs cannot
     /// define a 3D deformation gradient any more and is eroded too (cascade). Idempotent.
-    fn erode(&mut self, first: usize, cause: tlsph::Erosion) {
+    ///
+    /// Called between the stress pass and the kick that ends a step of `dt` (velocities v½,
+    /// xₙ₊₁ = xₙ + Δt v½; `dt` = 0 books nothing), it corrects the ledger's stress work to
+    /// what the kick will do: the pass booked the second half ½ Pₙ₊₁:ΔF of every particle
+    /// with the gradients before the erosion, but the eroded particle's force is now zero,
+    /// and each affected neighbour's force comes from its re-corrected gradients. ΔF is
+    /// linear in the positions, Δt times F's rate from v½ ([`Neighbors::def_grad`] on the
+    /// velocities), so the correction is exact: −½ V0 Pₙ₊₁:ΔF for the eroded particle and
+    /// ½ V0 Pₙ₊₁:(ΔF_after − ΔF_before) for each neighbour (the particles the stress pass
+    /// failed carry P = 0 here: only their first half was booked).
+    fn erode(&mut self, first: usize, cause: tlsph::Erosion, dt: f64) {
         let mut stack = vec![(first, cause)];
         while let Some((i, cause)) = stack.pop() {
             let p = &mut self.particles;
             if p.eroded[i] {
                 continue;
+            }
+            let half = 0.5 * dt;
+            let mut booked = 0.0;
+            if dt != 0.0 {
+                booked -= half * p.vol0[i] * p.pk1[i].dot(&self.neighbors.def_grad(i, &p.v));
             }
             p.eroded[i] = true;
             p.dev_stress[i] = M3::zeros();
@@ -1030,7 +1056,25 @@ impl Solver {
                 .filter(|&q| self.neighbors.w[q] != 0.0)
                 .map(|q| self.neighbors.index[q] as usize)
                 .collect();
+            // F's rate of each affected neighbour with the gradients before the detach
+            let rate_before: Vec<M3> = if dt != 0.0 {
+                affected
+                    .iter()
+                    .map(|&j| self.neighbors.def_grad(j, &p.v))
+                    .collect()
+            } else {
+                Vec::new()
+            };
             self.neighbors.detach(i, &p.x0, &p.vol0);
+            if dt != 0.0 {
+                for (&j, before) in affected.iter().zip(&rate_before) {
+                    if !p.eroded[j] {
+                        let change = self.neighbors.def_grad(j, &p.v) - before;
+                        booked += half * p.vol0[j] * p.pk1[j].dot(&change);
+                    }
+                }
+            }
+            self.ledger.stress_energy += booked;
             // The neighbours' gradients changed: restart their F from the current positions
             // with the new gradients, so that the next increment ΔF carries no jump (the stress
             // history stays).
@@ -1216,7 +1260,7 @@ impl Solver {
     /// pushing the pair apart along the row's normal; empty with penalty contact): which
     /// nodes the contact held and how hard, for probes.
     pub fn contact_rows(&self) -> impl Iterator<Item = (&ContactRow, f64)> {
-        self.rows.iter().zip(self.impulses.iter().copied())
+        self.solved_rows.iter().zip(self.impulses.iter().copied())
     }
 
     /// Smallest pinball gap after the last step, m (∞ when no pair is near).
@@ -1365,7 +1409,11 @@ impl Solver {
                 self.contact.impulse_out += j_out;
                 self.contact.impulse_in += j_in;
                 self.contact.impulse_pull += j_pull;
+            } else {
+                self.impulses.clear();
             }
+            // kept with their impulses for `contact_rows` (the statistics rebuild `rows`)
+            std::mem::swap(&mut self.rows, &mut self.solved_rows);
         }
         self.stage_times.contact += lap(&mut t);
         // 3. drift
@@ -1598,6 +1646,41 @@ mod tests {
         }
     }
 
+    /// `contact_rows` pairs each impulse of the last multiplier solve with the row it was
+    /// solved for: the rows of the solve (with the adhesion links' extra rows) are kept apart
+    /// from the ones the statistics rebuild at the end of the step, which it used to return
+    /// (another count and order: the sum below missed by up to the whole force). Through
+    /// contact, the returned pushes sum to the step's contact force (same order: 1e-12
+    /// relative), one impulse per row.
+    #[test]
+    fn contact_rows_carry_the_impulses_of_their_own_solve() {
+        let mut s = Scene::default_scene();
+        s.numerics.resolution = 6;
+        let mut sv = Solver::new(&s).unwrap();
+        let mut checked = 0;
+        for _ in 0..400 {
+            let dt = sv.dt;
+            sv.advance().unwrap();
+            let rows: Vec<(ContactRow, f64)> = sv.contact_rows().map(|(r, j)| (*r, j)).collect();
+            if rows.is_empty() {
+                continue;
+            }
+            assert_eq!(rows.len(), sv.impulses.len());
+            let push: f64 = rows.iter().map(|(_, j)| j.max(0.0) / dt).sum();
+            let f = sv.last_contact_force;
+            assert!(
+                (push - f).abs() <= 1e-12 * f.abs().max(1e-300),
+                "step {}: rows give {push} N, the solve {f} N",
+                sv.steps
+            );
+            if sv.solved_rows.len() != sv.rows.len() {
+                checked += 1;
+            }
+        }
+        // steps where the statistics' rows differ from the solve's happen
+        assert!(checked > 0);
+    }
+
     /// The absorbing block's dashpots are Lysmer & Kuhlemeyer's per face ("Finite dynamic
     /// model for infinite media", J. Eng. Mech. Div. ASCE 95:859, 1969: σ_n = −ρ c_p v_n,
     /// τ = −ρ c_s v_t over the node's area A = dx²), summed over the faces a node lies on: a
@@ -1686,7 +1769,7 @@ mod tests {
             .range(i)
             .map(|q| solver.neighbors.index[q] as usize)
             .collect();
-        solver.erode(i, tlsph::Erosion::Damage);
+        solver.erode(i, tlsph::Erosion::Damage, 0.0);
         let p = &solver.particles;
         let mut moved = 0;
         for &j in &nbrs {

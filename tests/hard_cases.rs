@@ -368,17 +368,44 @@ fn pair_viscosity_within_its_range_is_stable_at_courant_number_1() {
     }
 }
 
-/// A damage scene at resolution 8 over 150 ns: everything [`run_hard`] asserts, and fragment
-/// bookkeeping that accounts for the whole particle: the masses of all fragments plus
-/// the free (eroded) particles sum to the projectile mass to 1e-12 relative.
+/// Energy error bound of a damage scene, of the initial energy. Each erosion used to leave
+/// about one step's stress work of the eroded particle and its re-corrected neighbours in the
+/// ledger (booked with the gradients and the stress before the erosion, while the kick that
+/// ends the step used the new ones): measured 1.2e-3 (brittle at 600 m/s), 1.7e-3 / 1.6e-3
+/// (Johnson-Cook / Lemaitre at 1000 m/s) and 2.2e-3 (Johnson-Cook without the spall rule).
+/// With the erosion's booking correction (`Solver::erode`): 4.2e-4, 1.1e-4 / 1.1e-4 and
+/// 1.0e-4. The bound is the other steps' integration error, Δt² terms (< 2e-4 in the
+/// scenes without erosion at resolution 8), with a margin of 5.
+const DAMAGE_ENERGY_ERROR: f64 = 1e-3;
+
+/// A damage scene at resolution 8 over 150 ns: everything [`run_hard`] asserts, an energy
+/// error below [`DAMAGE_ENERGY_ERROR`], and fragment bookkeeping that accounts for the whole
+/// particle: the masses of all fragments plus the free (eroded) particles sum to the
+/// projectile mass to 1e-12 relative.
 fn damaged(model: &str, velocity: &str) -> (coldspray::Outputs, Impact) {
-    let set = [
+    damaged_with(model, velocity, &[])
+}
+
+/// [`damaged`] with more scene keys.
+fn damaged_with(
+    model: &str,
+    velocity: &str,
+    more: &[(&str, &str)],
+) -> (coldspray::Outputs, Impact) {
+    let mut set = vec![
         ("effects.damage", "true"),
         ("damage.model", model),
         ("particle.velocity", velocity),
     ];
+    set.extend_from_slice(more);
     // 150 ns: the impact and the fragmentation are over (≈ 15 transit times of the particle)
     let (o, imp) = run_hard(&set, Some(1.5e-7));
+    assert!(
+        o.energy_error < DAMAGE_ENERGY_ERROR,
+        "{set:?}: energy error {:.3e} with {} erosions",
+        o.energy_error,
+        o.eroded_particles
+    );
     let sv = imp.solver();
     let p = &sv.particles;
     // Fragment bookkeeping.
@@ -478,6 +505,34 @@ fn brittle_particle_at_600_m_s() {
     let p = &imp.solver().particles;
     let vmax = p.v.iter().map(|v| v.norm()).fold(0.0, f64::max);
     assert!(vmax < 2.0 * 600.0, "speed {vmax} m/s: something exploded");
+}
+
+/// Johnson-Cook damage without the spall rule (σ_t = 1e12 Pa for OFHC copper, both bodies) at
+/// 1000 m/s: the particle fails by damage during the rebound (README "Hard cases": measured
+/// fragmented at 27 ns, 208 damage, 4 crushed and 28 cascade erosions), and every erosion
+/// cause but the time step's books its step's work right ([`DAMAGE_ENERGY_ERROR`]).
+#[test]
+fn damage_erosions_without_spall_keep_the_energy_balance() {
+    let (o, imp) = damaged_with(
+        "johnson-cook",
+        "1000",
+        &[
+            ("materials.cu.base", "Cu-OFHC"),
+            ("materials.cu.brittle_tensile_strength", "1e12"),
+            ("particle.material", "cu"),
+            ("substrate.material", "cu"),
+        ],
+    );
+    let sv = imp.solver();
+    let by = |e: coldspray::sph::tlsph::Erosion| sv.erosions[e.index()];
+    use coldspray::sph::tlsph::Erosion::{Cascade, Damage, Spall};
+    assert_eq!(by(Spall), 0, "erosions {:?}", sv.erosions);
+    assert!(
+        by(Damage) > 0 && by(Cascade) > 0,
+        "erosions {:?}",
+        sv.erosions
+    );
+    assert_eq!(o.outcome, Outcome::Fragmented);
 }
 
 /// Ductile damage (Johnson-Cook failure strain and Lemaitre) at 1000 m/s: particles fail (D = 1

@@ -551,13 +551,17 @@ unsafe fn stress_chunk<
             }
             continue;
         }
+        let df = f_new - f_old;
         if !(J_MIN..=J_MAX).contains(&j_det) {
+            // the first half of the step's work (the kick with Pₙ) stands; erosion zeroes
+            // the second
+            out.stress_work += vol0[i] * 0.5 * ddot(pk_ref, &df);
             out.erode.push((i, Erosion::Distortion));
             continue;
         }
-        let df = f_new - f_old;
         let f_mid = 0.5 * (f_new + f_old);
         let (Some(f_mid_inv), Some(f_inv)) = (f_mid.try_inverse(), f_new.try_inverse()) else {
+            out.stress_work += vol0[i] * 0.5 * ddot(pk_ref, &df);
             out.erode.push((i, Erosion::Distortion));
             continue;
         };
