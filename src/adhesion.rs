@@ -143,7 +143,9 @@ pub struct Links {
     /// split among its links, S = ½ π (R_a²/k_a + R_b²/k_b) with k the node's number of links
     /// (broken ones included: a peeled share stays unglued), so the Dugdale stress over a
     /// contact patch is σ_adh whatever the number of pinball pairs covering it, and a node's
-    /// links together dissipate at most its disc's G_adh·½ π R². False (default, "pair"): seed eq. 1 per pair,
+    /// links made before any of them opened together dissipate at most its disc's
+    /// G_adh·½ π R² (at the radii they open with; a link made later takes a share of the
+    /// whole disc again). False (default, "pair"): seed eq. 1 per pair,
     /// which counts a node's disc once per partner.
     pub shared: bool,
     /// Implicit links (`adhesion.integration = "implicit"`, multiplier contact with envelope

@@ -284,9 +284,10 @@ pub enum GluedSurface {
     #[default]
     Pair,
     /// Each node's disc ½ π R² split among its k links, S = ½ π (R₁²/k₁ + R₂²/k₂), the
-    /// broken ones included (a peeled share stays unglued): the Dugdale stress over a contact
-    /// patch is σ_adh however many pairs cover it, and a node's links together dissipate at
-    /// most G_adh·½ π R².
+    /// broken ones included (a peeled share stays unglued; links broken by an erosion keep
+    /// theirs too): the Dugdale stress over a contact patch is σ_adh however many pairs cover
+    /// it, and the links a node has when they start to open together dissipate at most
+    /// G_adh·½ π R².
     Shared,
 }
 

@@ -738,8 +738,10 @@ impl Solver {
         for &(i, _) in &sums.erode {
             self.particles.pk1[i] = M3::zeros();
         }
+        // (the first call, from the constructor, has had no drift: nothing to correct)
+        let book_dt = if self.steps > 0 { dt } else { 0.0 };
         for &(i, cause) in &sums.erode {
-            self.erode(i, cause, dt);
+            self.erode(i, cause, book_dt);
         }
         if track_rate {
             let inv = if dt > 0.0 { 1.0 / dt } else { 0.0 };
@@ -761,7 +763,7 @@ impl Solver {
             && eroded_now < MAX_DT_EROSIONS
             && !self.particles.eroded[fs.dt_particle]
         {
-            self.erode(fs.dt_particle, tlsph::Erosion::TimeStep, dt);
+            self.erode(fs.dt_particle, tlsph::Erosion::TimeStep, book_dt);
             eroded_now += 1;
             // the first pass read the previous step's hourglass forces (and replaced them):
             // its share of the trapezoid stands (erosion changes no velocity)
@@ -1257,8 +1259,11 @@ impl Solver {
     }
 
     /// The multiplier contact's rows of the last step with their impulses (N·s, positive:
-    /// pushing the pair apart along the row's normal; empty with penalty contact): which
-    /// nodes the contact held and how hard, for probes.
+    /// pushing the pair apart along the row's normal, negative: an implicit adhesion link's
+    /// pull; empty with penalty contact): which nodes the contact held and how hard, for
+    /// probes. The rows are those of the solve: gaps predicted at xₙ + Δt v½ before the
+    /// impulses, with the implicit links' extra rows (a link whose pair left the search
+    /// margin, and the plain contact row beside a link that only pulls).
     pub fn contact_rows(&self) -> impl Iterator<Item = (&ContactRow, f64)> {
         self.solved_rows.iter().zip(self.impulses.iter().copied())
     }
@@ -1289,6 +1294,8 @@ impl Solver {
         // 2. contact constraints (Lagrange multipliers)
         self.last_contact_force = 0.0;
         if self.method == ContactMethod::Lagrange {
+            // (a failed solve leaves no rows for `contact_rows`)
+            self.solved_rows.clear();
             self.rows.clear();
             self.current_rows(true);
             self.row_bounds.clear();
@@ -1789,6 +1796,63 @@ mod tests {
         // the field is non-affine: the re-corrected F changed the determinant somewhere
         assert!(moved > 0);
         assert_eq!(solver.reference_updates(), 0);
+    }
+
+    /// An erosion between the stress pass and the closing kick corrects the ledger's stress
+    /// work by exactly the change of the internal forces' second-half work: the pass booked
+    /// ½ Σ V0 Pₙ₊₁:ΔF = −½ Δt Σ f_before·v½ (TLSPH's force is the stress work's gradient), the
+    /// kick does −½ Δt Σ f_after·v½ with the eroded particle's stress gone and its neighbours'
+    /// re-corrected gradients. A free sphere compressed by 3 % with positions and velocities
+    /// perturbed at random (a non-affine field, so the re-correction matters), an interior
+    /// particle eroded: the booked change equals −½ Δt Σ (f_after − f_before)·v½ to 1e-9 of
+    /// the second-half work (sums of a few thousand terms). Without the correction the
+    /// change was zero.
+    #[test]
+    fn erosion_corrects_the_stress_work_to_what_the_kick_does() {
+        let mut s = Scene::default_scene();
+        s.substrate.kind = SubstrateKind::Rigid;
+        s.numerics.resolution = 8;
+        s.effects.adhesion = false;
+        s.effects.damage = true;
+        let mut solver = Solver::new(&s).unwrap();
+        let n = solver.len();
+        let dx = solver.particles.spacing;
+        let mut seed = 7u64;
+        let mut rnd = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for i in 0..n {
+            let d = V3::new(rnd(), rnd(), rnd()) * 0.02 * dx;
+            solver.particles.x[i] = 0.97 * solver.particles.x0[i] + d;
+            solver.particles.v[i] = V3::new(rnd(), rnd(), rnd()) * 20.0;
+        }
+        let dt = 1e-11;
+        solver.compute_forces(dt).unwrap();
+        let i = (0..n)
+            .find(|&i| !solver.neighbors.surface[i] && solver.neighbors.range(i).len() > 30)
+            .unwrap();
+        let second_half = |f: &[V3], v: &[V3]| -> f64 {
+            -0.5 * dt * f.iter().zip(v).map(|(f, v)| f.dot(v)).sum::<f64>()
+        };
+        let v = solver.particles.v.clone();
+        let w_before = second_half(&solver.f_int, &v);
+        let e_before = solver.ledger.stress_energy;
+        solver.erode(i, tlsph::Erosion::Cascade, dt);
+        let _ = solver.force_pass();
+        let w_after = second_half(&solver.f_int, &v);
+        let booked = solver.ledger.stress_energy - e_before;
+        let expected = w_after - w_before;
+        assert!(
+            expected.abs() > 1e-3 * w_before.abs(),
+            "{expected:e} of {w_before:e}"
+        );
+        assert!(
+            (booked - expected).abs() <= 1e-9 * w_before.abs(),
+            "booked {booked:e} J, the kick's change {expected:e} J (second half {w_before:e} J)"
+        );
     }
 
     /// Per-pair values follow their pair (i, j) into a rebuilt table: a block's lattice

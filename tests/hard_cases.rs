@@ -373,9 +373,11 @@ fn pair_viscosity_within_its_range_is_stable_at_courant_number_1() {
 /// ledger (booked with the gradients and the stress before the erosion, while the kick that
 /// ends the step used the new ones): measured 1.2e-3 (brittle at 600 m/s), 1.7e-3 / 1.6e-3
 /// (Johnson-Cook / Lemaitre at 1000 m/s) and 2.2e-3 (Johnson-Cook without the spall rule).
-/// With the erosion's booking correction (`Solver::erode`): 4.2e-4, 1.1e-4 / 1.1e-4 and
-/// 1.0e-4. The bound is the other steps' integration error, Δt² terms (< 2e-4 in the
-/// scenes without erosion at resolution 8), with a margin of 5.
+/// With the erosion's booking correction (`Solver::erode`, exact to rounding: unit test
+/// `erosion_corrects_the_stress_work_to_what_the_kick_does`): 4.2e-4, 1.1e-4 / 1.1e-4 and
+/// 1.0e-4. What remains is the integration's Δt² error (< 2e-4 in scenes without erosion at
+/// resolution 8), larger with the brittle particle's fast fragments (not traced further);
+/// the bound leaves a margin of 2.4 over the largest.
 const DAMAGE_ENERGY_ERROR: f64 = 1e-3;
 
 /// A damage scene at resolution 8 over 150 ns: everything [`run_hard`] asserts, an energy
@@ -509,8 +511,9 @@ fn brittle_particle_at_600_m_s() {
 
 /// Johnson-Cook damage without the spall rule (σ_t = 1e12 Pa for OFHC copper, both bodies) at
 /// 1000 m/s: the particle fails by damage during the rebound (README "Hard cases": measured
-/// fragmented at 27 ns, 208 damage, 4 crushed and 28 cascade erosions), and every erosion
-/// cause but the time step's books its step's work right ([`DAMAGE_ENERGY_ERROR`]).
+/// fragmented at 27 ns, 208 damage, 4 crushed and 28 cascade erosions), and the erosion
+/// causes this scene produces (damage, crushed, cascade) book their step's work as the
+/// kick does it ([`DAMAGE_ENERGY_ERROR`]).
 #[test]
 fn damage_erosions_without_spall_keep_the_energy_balance() {
     let (o, imp) = damaged_with(
