@@ -1739,6 +1739,45 @@ mod tests {
         );
     }
 
+    /// A free damage-enabled sphere at resolution 8 (rigid wall, no adhesion), compressed by
+    /// 3 % with its positions perturbed by ±1 % of the spacing at random (xorshift from
+    /// `seed`), and with random velocities of up to `speed` m/s per component when > 0.
+    fn perturbed_sphere(seed: u64, speed: f64) -> Solver {
+        let mut s = Scene::default_scene();
+        s.substrate.kind = SubstrateKind::Rigid;
+        s.numerics.resolution = 8;
+        s.effects.adhesion = false;
+        s.effects.damage = true;
+        let mut solver = Solver::new(&s).unwrap();
+        let dx = solver.particles.spacing;
+        let mut seed = seed;
+        let mut rnd = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let p = &mut solver.particles;
+        for i in 0..p.len() {
+            let d = V3::new(rnd(), rnd(), rnd()) * 0.02 * dx;
+            p.x[i] = 0.97 * p.x0[i] + d;
+        }
+        if speed > 0.0 {
+            for v in p.v.iter_mut() {
+                *v = V3::new(rnd(), rnd(), rnd()) * (2.0 * speed);
+            }
+        }
+        solver
+    }
+
+    /// An interior particle with a full list: all its neighbours keep enough pairs when it
+    /// is eroded.
+    fn interior_particle(solver: &Solver) -> usize {
+        (0..solver.len())
+            .find(|&i| !solver.neighbors.surface[i] && solver.neighbors.range(i).len() > 30)
+            .unwrap()
+    }
+
     /// Eroding a particle leaves its neighbours' J as it was: in a non-affine field (the
     /// positions of a free sphere perturbed by 1 % of the spacing at random) the re-corrected
     /// F of a neighbour has another determinant, and without the reference's J factor its
@@ -1746,30 +1785,9 @@ mod tests {
     /// relative (one product).
     #[test]
     fn erosion_keeps_the_neighbours_volume() {
-        let mut s = Scene::default_scene();
-        s.substrate.kind = SubstrateKind::Rigid;
-        s.numerics.resolution = 8;
-        s.effects.adhesion = false;
-        s.effects.damage = true;
-        let mut solver = Solver::new(&s).unwrap();
-        let n = solver.len();
-        let dx = solver.particles.spacing;
-        let mut seed = 99u64;
-        let mut rnd = move || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
-        for i in 0..n {
-            let d = V3::new(rnd(), rnd(), rnd()) * 0.02 * dx;
-            solver.particles.x[i] = 0.97 * solver.particles.x0[i] + d;
-        }
+        let mut solver = perturbed_sphere(99, 0.0);
         solver.compute_forces(1e-12).unwrap();
-        // an interior particle: all its neighbours keep enough pairs
-        let i = (0..n)
-            .find(|&i| !solver.neighbors.surface[i] && solver.neighbors.range(i).len() > 30)
-            .unwrap();
+        let i = interior_particle(&solver);
         let before = solver.particles.det_f.clone();
         let nbrs: Vec<usize> = solver
             .neighbors
@@ -1809,31 +1827,10 @@ mod tests {
     /// change was zero.
     #[test]
     fn erosion_corrects_the_stress_work_to_what_the_kick_does() {
-        let mut s = Scene::default_scene();
-        s.substrate.kind = SubstrateKind::Rigid;
-        s.numerics.resolution = 8;
-        s.effects.adhesion = false;
-        s.effects.damage = true;
-        let mut solver = Solver::new(&s).unwrap();
-        let n = solver.len();
-        let dx = solver.particles.spacing;
-        let mut seed = 7u64;
-        let mut rnd = move || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
-        for i in 0..n {
-            let d = V3::new(rnd(), rnd(), rnd()) * 0.02 * dx;
-            solver.particles.x[i] = 0.97 * solver.particles.x0[i] + d;
-            solver.particles.v[i] = V3::new(rnd(), rnd(), rnd()) * 20.0;
-        }
+        let mut solver = perturbed_sphere(7, 20.0);
         let dt = 1e-11;
         solver.compute_forces(dt).unwrap();
-        let i = (0..n)
-            .find(|&i| !solver.neighbors.surface[i] && solver.neighbors.range(i).len() > 30)
-            .unwrap();
+        let i = interior_particle(&solver);
         let second_half = |f: &[V3], v: &[V3]| -> f64 {
             -0.5 * dt * f.iter().zip(v).map(|(f, v)| f.dot(v)).sum::<f64>()
         };
