@@ -1043,10 +1043,7 @@ impl Solver {
                 continue;
             }
             let half = 0.5 * dt;
-            let mut booked = 0.0;
-            if dt != 0.0 {
-                booked -= half * p.vol0[i] * p.pk1[i].dot(&self.neighbors.def_grad(i, &p.v));
-            }
+            let mut booked = -half * p.vol0[i] * p.pk1[i].dot(&self.neighbors.def_grad(i, &p.v));
             p.eroded[i] = true;
             p.dev_stress[i] = M3::zeros();
             p.pressure[i] = 0.0;
@@ -1059,21 +1056,15 @@ impl Solver {
                 .map(|q| self.neighbors.index[q] as usize)
                 .collect();
             // F's rate of each affected neighbour with the gradients before the detach
-            let rate_before: Vec<M3> = if dt != 0.0 {
-                affected
-                    .iter()
-                    .map(|&j| self.neighbors.def_grad(j, &p.v))
-                    .collect()
-            } else {
-                Vec::new()
-            };
+            let rate_before: Vec<M3> = affected
+                .iter()
+                .map(|&j| self.neighbors.def_grad(j, &p.v))
+                .collect();
             self.neighbors.detach(i, &p.x0, &p.vol0);
-            if dt != 0.0 {
-                for (&j, before) in affected.iter().zip(&rate_before) {
-                    if !p.eroded[j] {
-                        let change = self.neighbors.def_grad(j, &p.v) - before;
-                        booked += half * p.vol0[j] * p.pk1[j].dot(&change);
-                    }
+            for (&j, before) in affected.iter().zip(&rate_before) {
+                if !p.eroded[j] {
+                    let change = self.neighbors.def_grad(j, &p.v) - before;
+                    booked += half * p.vol0[j] * p.pk1[j].dot(&change);
                 }
             }
             self.ledger.stress_energy += booked;
@@ -1192,16 +1183,9 @@ impl Solver {
             ("f_other", self.f_other.len()),
             ("f_int_prev", self.f_int_prev.len()),
             ("f_other_prev", self.f_other_prev.len()),
-            ("neighbors.sum_grad", self.neighbors.sum_grad.len()),
-            ("neighbors.kinv_t", self.neighbors.kinv_t.len()),
-            ("neighbors.surface", self.neighbors.surface.len()),
-            ("neighbors.normal", self.neighbors.normal.len()),
         ];
-        for (name, len) in per_particle {
-            if len != n {
-                return Err(format!("{name} has {len} entries for {n} particles"));
-            }
-        }
+        // (the neighbour table's per-particle arrays: `check_table` below)
+        crate::sph::neighbors::check_lengths(&per_particle, n, "particles")?;
         let k = &self.kernel;
         if !p.effects.matches(n, k.plasticity, k.thermal, k.damage) {
             return Err("the effect state arrays do not match the particles and effects".into());

@@ -472,11 +472,7 @@ impl Neighbors {
             ("neighbors.w", self.w.len()),
             ("neighbors.rev", self.rev.len()),
         ];
-        for (name, len) in per_pair {
-            if len != m {
-                return Err(format!("{name} has {len} entries for {m} pairs"));
-            }
-        }
+        check_lengths(&per_pair, m, "pairs")?;
         let per_particle = [
             ("neighbors.sum_grad", self.sum_grad.len()),
             ("neighbors.kinv_t", self.kinv_t.len()),
@@ -484,11 +480,7 @@ impl Neighbors {
             ("neighbors.surface", self.surface.len()),
             ("neighbors.normal", self.normal.len()),
         ];
-        for (name, len) in per_particle {
-            if len != n {
-                return Err(format!("{name} has {len} entries for {n} particles"));
-            }
-        }
+        check_lengths(&per_particle, n, "particles")?;
         if self.hg_weight.iter().any(|w| !(w.is_finite() && *w >= 0.0)) {
             return Err("neighbors.hg_weight holds a negative or non-finite weight".into());
         }
@@ -637,6 +629,19 @@ fn robust_inverse_cond(k: &M3) -> (M3, f64) {
         .pseudo_inverse(1e-6 * smax)
         .unwrap_or_else(|_| M3::zeros());
     (inv, ratio)
+}
+
+/// Checks that every named array of `lengths` (name, length) has `expected` entries, one per
+/// `unit` ("particles", "pairs"): the first that does not is named in the error.
+pub(crate) fn check_lengths(
+    lengths: &[(&str, usize)],
+    expected: usize,
+    unit: &str,
+) -> Result<(), String> {
+    match lengths.iter().find(|(_, len)| *len != expected) {
+        Some((name, len)) => Err(format!("{name} has {len} entries for {expected} {unit}")),
+        None => Ok(()),
+    }
 }
 
 #[cfg(test)]

@@ -120,17 +120,13 @@ impl Reference {
     /// Checks that every array has `n` entries (the particle count): the stress pass reads
     /// them unchecked.
     pub fn check(&self, n: usize) -> Result<(), String> {
-        for (name, len) in [
+        let lengths = [
             ("particles.reference.x_init", self.x_init.len()),
             ("particles.reference.def_grad", self.def_grad.len()),
             ("particles.reference.det_f", self.det_f.len()),
             ("particles.reference.area", self.area.len()),
-        ] {
-            if len != n {
-                return Err(format!("{name} has {len} entries for {n} particles"));
-            }
-        }
-        Ok(())
+        ];
+        crate::sph::neighbors::check_lengths(&lengths, n, "particles")
     }
 }
 
