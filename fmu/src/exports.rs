@@ -602,12 +602,12 @@ pub unsafe extern "C" fn fmi2GetStatus(
     kind: c_int,
     value: *mut Fmi2Status,
 ) -> Fmi2Status {
-    guard(c, "fmi2GetStatus", mask::GET_STATUS, |_| {
+    guard(c, "fmi2GetStatus", mask::GET_STATUS, |i| {
         let f = "fmi2GetStatus";
         match kind {
             FMI2_DO_STEP_STATUS => put(value, FMI2_OK, "value").map(|_| FMI2_OK),
-            FMI2_PENDING_STATUS => Err(format!("{f}: no asynchronous step is pending")),
-            _ => Err(format!(
+            FMI2_PENDING_STATUS => i.discard(&format!("{f}: no asynchronous step is pending")),
+            _ => i.discard(&format!(
                 "{f}: status kind {kind} is not defined for fmi2GetStatus"
             )),
         }
@@ -622,7 +622,7 @@ pub unsafe extern "C" fn fmi2GetRealStatus(
 ) -> Fmi2Status {
     guard(c, "fmi2GetRealStatus", mask::GET_STATUS, |i| match kind {
         FMI2_LAST_SUCCESSFUL_TIME => put(value, i.time, "value").map(|_| FMI2_OK),
-        _ => Err(format!(
+        _ => i.discard(&format!(
             "fmi2GetRealStatus: status kind {kind} is not defined (only fmi2LastSuccessfulTime = 2)"
         )),
     })
@@ -634,8 +634,8 @@ pub unsafe extern "C" fn fmi2GetIntegerStatus(
     kind: c_int,
     _value: *mut Fmi2Integer,
 ) -> Fmi2Status {
-    guard(c, "fmi2GetIntegerStatus", mask::GET_STATUS, |_| {
-        Err(format!(
+    guard(c, "fmi2GetIntegerStatus", mask::GET_STATUS, |i| {
+        i.discard(&format!(
             "fmi2GetIntegerStatus: FMI 2.0 defines no integer status (kind {kind})"
         ))
     })
@@ -660,7 +660,7 @@ pub unsafe extern "C" fn fmi2GetBooleanStatus(
                 };
                 put(value, t, "value").map(|_| FMI2_OK)
             }
-            _ => Err(format!(
+            _ => i.discard(&format!(
                 "fmi2GetBooleanStatus: status kind {kind} is not defined (only fmi2Terminated = 3)"
             )),
         },
@@ -673,8 +673,8 @@ pub unsafe extern "C" fn fmi2GetStringStatus(
     kind: c_int,
     _value: *mut Fmi2String,
 ) -> Fmi2Status {
-    guard(c, "fmi2GetStringStatus", mask::GET_STATUS, |_| {
-        Err(format!(
+    guard(c, "fmi2GetStringStatus", mask::GET_STATUS, |i| {
+        i.discard(&format!(
             "fmi2GetStringStatus: no asynchronous step is pending (status kind {kind})"
         ))
     })

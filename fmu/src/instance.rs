@@ -344,6 +344,14 @@ impl Instance {
         self.log.log(FMI2_WARNING, category::WARNING, msg);
     }
 
+    /// Logs why a status query gets fmi2Discard and returns it: FMI 2.0 §2.1.3, "fmi2Discard
+    /// is returned also if the slave is not able to return the required status information";
+    /// the instance stays in its state.
+    pub fn discard(&self, msg: &str) -> CallResult {
+        self.log.log(FMI2_DISCARD, category::WARNING, msg);
+        Ok(FMI2_DISCARD)
+    }
+
     pub fn setup_experiment(&mut self, start: f64, stop: Option<f64>) -> CallResult {
         if !start.is_finite() {
             return Err(format!(

@@ -338,6 +338,55 @@ fn unsupported_functions_are_errors() {
     }
 }
 
+/// A status the FMU cannot give is fmi2Discard (FMI 2.0 §2.1.3: "fmi2Discard is returned also
+/// if the slave is not able to return the required status information"), and the instance
+/// stays usable: the next step goes on from where it was.
+#[test]
+fn unavailable_status_is_discard_and_keeps_the_instance() {
+    let t = CString::new(
+        "[substrate]\nkind = \"rigid\"\n[numerics]\nresolution = 6\nend_time = 1e-7\n",
+    )
+    .unwrap();
+    let c = instantiate();
+    unsafe {
+        assert_eq!(fmi2SetString(c, &114, 1, &t.as_ptr()), FMI2_OK);
+        assert_eq!(fmi2SetupExperiment(c, 0, 0.0, 0.0, 0, 0.0), FMI2_OK);
+        assert_eq!(fmi2EnterInitializationMode(c), FMI2_OK);
+        assert_eq!(fmi2ExitInitializationMode(c), FMI2_OK);
+        assert_eq!(fmi2DoStep(c, 0.0, 1e-9, FMI2_TRUE), FMI2_OK);
+        let mut st = FMI2_ERROR;
+        assert_eq!(fmi2GetStatus(c, FMI2_PENDING_STATUS, &mut st), FMI2_DISCARD);
+        assert_eq!(fmi2GetStatus(c, FMI2_DO_STEP_STATUS, &mut st), FMI2_OK);
+        assert_eq!(st, FMI2_OK);
+        let mut s: Fmi2String = null();
+        assert_eq!(
+            fmi2GetStringStatus(c, FMI2_PENDING_STATUS, &mut s),
+            FMI2_DISCARD
+        );
+        let (mut x, mut i, mut b) = (0.0, 0, FMI2_TRUE);
+        assert_eq!(
+            fmi2GetRealStatus(c, FMI2_PENDING_STATUS, &mut x),
+            FMI2_DISCARD
+        );
+        assert_eq!(
+            fmi2GetIntegerStatus(c, FMI2_PENDING_STATUS, &mut i),
+            FMI2_DISCARD
+        );
+        assert_eq!(
+            fmi2GetBooleanStatus(c, FMI2_DO_STEP_STATUS, &mut b),
+            FMI2_DISCARD
+        );
+        assert_eq!(state_of(c), state::STEP_COMPLETE);
+        assert_eq!(
+            fmi2GetRealStatus(c, FMI2_LAST_SUCCESSFUL_TIME, &mut x),
+            FMI2_OK
+        );
+        assert_eq!(x, 1e-9);
+        assert_eq!(fmi2DoStep(c, 1e-9, 1e-9, FMI2_TRUE), FMI2_OK);
+        fmi2FreeInstance(c);
+    }
+}
+
 /// Two instances keep separate data.
 #[test]
 fn instances_are_independent() {

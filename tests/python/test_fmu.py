@@ -15,7 +15,13 @@ import numpy as np
 import pytest
 from fmpy import simulate_fmu
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import fmi2Error, fmi2LastSuccessfulTime, fmi2Terminated
+from fmpy.fmi2 import (
+    fmi2Discard,
+    fmi2Error,
+    fmi2LastSuccessfulTime,
+    fmi2PendingStatus,
+    fmi2Terminated,
+)
 from fmpy.validation import validate_fmu
 
 from conftest import TINY_END, TINY_SCENE
@@ -556,6 +562,22 @@ def test_do_step_time_rules_and_status(slave):
     with pytest.raises(FMICallException):
         s.step(H)
     assert "stop time" in s.messages()
+
+
+def test_unavailable_status_is_discard_and_the_run_goes_on(slave):
+    """A status the FMU cannot give (a pending step's: it never has one) is fmi2Discard with a
+    logged reason (FMI 2.0 2.1.3), not fmi2Error: the next step goes on from where it was."""
+    s = slave(name="discarding", logging_on=True)
+    s.init(scene=TINY_SCENE, stop=10e-9)
+    s.run_to(2e-9, H)
+    for get in (s.fmu.getRealStatus, s.fmu.getIntegerStatus, s.fmu.getStringStatus):
+        with pytest.raises(FMICallException) as e:
+            get(fmi2PendingStatus)
+        assert e.value.status == fmi2Discard
+    assert any(st == fmi2Discard and "pending" in m for st, _, m in s.log), s.messages()
+    assert s.fmu.getRealStatus(fmi2LastSuccessfulTime) == pytest.approx(2e-9)
+    s.run_to(4e-9, H)
+    assert s.fmu.getRealStatus(fmi2LastSuccessfulTime) == pytest.approx(4e-9)
 
 
 def test_setting_without_effect_is_logged_as_a_warning(slave):
