@@ -103,7 +103,8 @@ pub fn critical_ladder(
             None => String::new(),
             Some(prev) => format!(
                 " (this rung's ends {:.4}–{:.4} µm are a bracket of ratio {RUNG_RATIO} around \
-                 resolution {}'s estimate, not --lo/--hi: raise --expand)",
+                 resolution {}'s estimate: --lo/--hi set only the first rung's, --expand how far \
+                 a rung's bracket may slide)",
                 a * 1e6,
                 b * 1e6,
                 prev.resolution

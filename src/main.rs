@@ -567,18 +567,19 @@ fn sweep_axes(
     diameter: Option<String>,
     params: &[String],
 ) -> Result<Vec<coldspray::sweep::Axis>, Usage> {
-    let mut raw: Vec<(String, String)> = Vec::new();
+    // (scene key, values, the flag that gave them: an error names the flag typed)
+    let mut raw: Vec<(String, String, &str)> = Vec::new();
     if let Some(v) = velocity {
-        raw.push(("particle.velocity".into(), v));
+        raw.push(("particle.velocity".into(), v, "--velocity"));
     }
     if let Some(d) = diameter {
-        raw.push(("particle.diameter".into(), d));
+        raw.push(("particle.diameter".into(), d, "--diameter"));
     }
     for kv in params {
         let (k, v) = kv
             .split_once('=')
             .ok_or_else(|| Usage(format!("--param {kv}: expected KEY=VALUES")))?;
-        raw.push((k.trim().to_string(), v.trim().to_string()));
+        raw.push((k.trim().to_string(), v.trim().to_string(), "--param"));
     }
     if raw.is_empty() {
         return Err(Usage(
@@ -586,10 +587,10 @@ fn sweep_axes(
         ));
     }
     raw.into_iter()
-        .map(|(key, text)| {
+        .map(|(key, text, flag)| {
             coldspray::sweep::parse_values(&key, &text)
                 .map(|values| coldspray::sweep::Axis { key, values })
-                .map_err(|e| Usage(e.to_string()))
+                .map_err(|e| Usage(format!("{flag}: {e}")))
         })
         .collect()
 }

@@ -51,6 +51,13 @@ pub fn line_in_spacing(rungs: &[(u32, f64)], from: u32) -> Result<Line, Error> {
         .iter()
         .map(|p| (limit + slope * p.0 - p.1).abs())
         .fold(0.0, f64::max);
+    // the coarsest rung fitted (the plot draws the line from it), not the threshold asked for
+    let from = rungs
+        .iter()
+        .map(|&(r, _)| r)
+        .filter(|&r| r >= from)
+        .min()
+        .unwrap_or(from);
     Ok(Line {
         limit,
         slope,
@@ -202,5 +209,8 @@ mod tests {
         assert_eq!(line_in_spacing(&bent, 24).unwrap(), l);
         assert!(line_in_spacing(&rungs, 40).is_err());
         assert!(line_in_spacing(&[(24, f64::NAN), (32, 1.0)], 8).is_err());
+        // `from` is the coarsest rung fitted, where the plot starts the line: not a
+        // threshold below every rung
+        assert_eq!(line_in_spacing(&rungs, 20).unwrap().from, 24);
     }
 }

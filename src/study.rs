@@ -26,13 +26,20 @@
 //! (h = 1/resolution) with values f1, f2, f3, the observed order p solves
 //! (f1 − f2)/(f2 − f3) = (h1^p − h2^p)/(h2^p − h3^p); then f∞ = f3 + (f3 − f2)/((h2/h3)^p − 1).
 //! When the sequence is not monotone (the differences change sign) or the differences shrink
-//! slower than order 0.1 (or grow), order 1 is used instead; when they shrink faster than order
-//! 8 the sequence has settled and the finest value is the reference. Both are flagged with the
-//! reason ([`Fallback`]).
+//! slower than order 0.1, order 1 is used instead; when they shrink faster than order 8 the
+//! sequence has settled and the finest value is the reference. Both are flagged with the
+//! reason ([`Fallback`]). "Slower than order 0.1" is the observed order's own scale, not the
+//! differences' ratio: on a ladder whose last two steps are equal in h (12, 16, 24) an order
+//! below 1 means growing differences, and differences that grow by up to g(0.1) = 1/0.7345 =
+//! 1.36× still give an observed order in 0.1..1, whose extrapolation amplifies the last
+//! difference up to ≈ 24× (the reference line says "observed order p = …"; read a p below 1
+//! as a weak reference). A rebound-velocity reference that comes out ≤ 0 m/s is no speed:
+//! the finest run is the reference then, flagged [`Fallback::NotPositive`].
 //!
 //! Flattening ratio: the final largest lateral extent of the projectile (twice the largest
-//! distance of a projectile particle from the impact axis through the centre of mass, plus one
-//! particle spacing) over the initial diameter; 1 for an undeformed sphere or cylinder.
+//! distance of an intact projectile particle from the impact axis through the intact ones'
+//! centre of mass, plus one particle spacing) over the initial diameter; 1 for an undeformed
+//! sphere or cylinder.
 //!
 //! The critical diameter is not part of the study (it needs a bisection over diameters at each
 //! rung, too costly for the ladder); `coldspray sweep` brackets it at one resolution.
@@ -256,7 +263,13 @@ impl Richardson {
             None => format!("observed order p = {:.2}", self.order),
             Some(Fallback::NotMonotone) => "not monotone: order 1 assumed, unreliable".into(),
             Some(Fallback::NotShrinking) => {
-                "the differences shrink slower than order 0.1 or grow: order 1 assumed, unreliable"
+                "the differences shrink slower than order 0.1 (or grow faster than that order \
+                 allows): order 1 assumed, unreliable"
+                    .into()
+            }
+            Some(Fallback::NotPositive) => {
+                "the extrapolation is not a positive speed: the finest run is the reference, \
+                 unreliable"
                     .into()
             }
             Some(Fallback::Settled) => {
@@ -272,12 +285,15 @@ impl Richardson {
 pub enum Fallback {
     /// The differences change sign (or the finest one is zero): order 1 assumed.
     NotMonotone,
-    /// Monotone, but the differences shrink slower than order 0.1 in h, or grow: order 1
-    /// assumed.
+    /// Monotone, but the differences shrink slower than order 0.1 in h (or grow by more than
+    /// that order allows): order 1 assumed.
     NotShrinking,
     /// Monotone with the differences shrinking faster than order 8 in h: the finest value is
     /// the reference (no extrapolation).
     Settled,
+    /// The extrapolation of a magnitude (the rebound velocity) is ≤ 0: the finest value is
+    /// the reference. Set by the study, not by [`richardson`], which extrapolates any value.
+    NotPositive,
 }
 
 /// Richardson extrapolation from three runs, coarse to fine: spacings `h` (h1 > h2 > h3 > 0,
@@ -368,17 +384,23 @@ pub fn hertz_reference(scene: &Scene) -> Result<(f64, f64), Error> {
 }
 
 /// Final largest lateral extent of the projectile over its initial diameter (module docs).
+///
+/// Eroded particles are free point masses that have left the body, so only intact ones count
+/// (unless none is left), as for [`crate::Outputs::face_diameter`]: one particle thrown off
+/// the rim would otherwise set the width.
 pub fn flattening_ratio(solver: &Solver, diameter: f64) -> f64 {
     let p = &solver.particles;
     let n = solver.n_projectile;
+    let all_eroded = p.eroded[..n].iter().all(|&e| e);
+    let body = || (0..n).filter(move |&i| all_eroded || !p.eroded[i]);
     let (mut m, mut cx, mut cy) = (0.0, 0.0, 0.0);
-    for i in 0..n {
+    for i in body() {
         m += p.mass[i];
         cx += p.mass[i] * p.x[i].x;
         cy += p.mass[i] * p.x[i].y;
     }
     let (cx, cy) = (cx / m, cy / m);
-    let rmax = (0..n)
+    let rmax = body()
         .map(|i| ((p.x[i].x - cx).powi(2) + (p.x[i].y - cy).powi(2)).sqrt())
         .fold(0.0, f64::max);
     (2.0 * rmax + p.spacing) / diameter
@@ -585,7 +607,18 @@ impl CaseStudy {
             1.0 / t[2].0 as f64,
         ];
         let f = [t[0].1, t[1].1, t[2].1];
-        (richardson(h, f).ok(), t.iter().map(|(r, _)| *r).collect())
+        let r = richardson(h, f).ok().map(|r| {
+            if r.value > 0.0 {
+                r
+            } else {
+                Richardson {
+                    value: f[2],
+                    fallback: Some(Fallback::NotPositive),
+                    ..r
+                }
+            }
+        });
+        (r, t.iter().map(|(r, _)| *r).collect())
     }
 }
 
@@ -1098,9 +1131,19 @@ pub fn command(opts: &StudyOptions) -> Result<Study, Error> {
         .collect::<Result<_, _>>()?;
     std::fs::create_dir_all(&opts.output_dir)
         .map_err(|e| Error::Io(format!("{}: {e}", opts.output_dir.display())))?;
+    // every file can be written, before any run: a long study must not end with nothing saved
+    let csv = opts.output_dir.join("study.csv");
+    let mdp = opts.output_dir.join("study.md");
+    let pngs: Vec<PathBuf> = scenes
+        .iter()
+        .map(|(c, _)| opts.output_dir.join(format!("study_{}.png", c.name())))
+        .collect();
+    for p in [&csv, &mdp].into_iter().chain(&pngs) {
+        crate::vtk::check_writable("--output-dir", p)?;
+    }
     let t0 = std::time::Instant::now();
     let mut study = Study { cases: vec![] };
-    for (case, scene) in scenes {
+    for ((case, scene), png) in scenes.into_iter().zip(&pngs) {
         let plan = match &opts.resolutions {
             Some(r) => Plan::with_resolutions(r.clone(), opts.quick, scene.numerics.cfl),
             None => Plan::for_case(case, opts.quick, scene.numerics.cfl),
@@ -1127,15 +1170,15 @@ pub fn command(opts: &StudyOptions) -> Result<Study, Error> {
             );
         };
         let cs = CaseStudy::run(case, &scene, plan, &mut progress);
-        let png = opts.output_dir.join(format!("study_{}.png", case.name()));
-        cs.write_png(&png)?;
+        // a plot that fails is a warning: the runs still go into the CSV and the table
+        if let Err(e) = cs.write_png(png) {
+            eprintln!("warning: {}: the plot was not written: {e}", png.display());
+        }
         study.cases.push(cs);
     }
-    let csv = opts.output_dir.join("study.csv");
     crate::vtk::write_atomic(&csv, study.to_csv().as_bytes())
         .map_err(|e| Error::Io(format!("{}: {e}", csv.display())))?;
     let md = study.to_markdown();
-    let mdp = opts.output_dir.join("study.md");
     crate::vtk::write_atomic(&mdp, md.as_bytes())
         .map_err(|e| Error::Io(format!("{}: {e}", mdp.display())))?;
     println!("{md}");
@@ -1204,6 +1247,94 @@ mod tests {
         let (tc, f) = hertz_reference(&s).unwrap();
         assert!((tc / 30.8e-9 - 1.0).abs() < 0.01, "t_c {tc}");
         assert!((f / 0.224 - 1.0).abs() < 0.01, "F {f}");
+    }
+
+    /// An eroded particle (a free point mass far off the rim) does not set the flattening
+    /// ratio, as it does not set the outputs' face diameter.
+    #[test]
+    fn flattening_ignores_eroded_particles() {
+        let s = Scene::parse_toml_str(TAYLOR_SCENE).unwrap();
+        let mut sv = Solver::new(&s).unwrap();
+        let d = s.particle.diameter;
+        let before = flattening_ratio(&sv, d);
+        assert!(before > 0.5 && before < 1.5, "{before}");
+        sv.particles.eroded[0] = true;
+        sv.particles.x[0].x += 10.0 * d;
+        let after = flattening_ratio(&sv, d);
+        // the others' centre moves by one particle's share: well below a spacing here
+        assert!((after - before).abs() < 0.05, "{before} → {after}");
+        sv.particles.eroded[0] = false;
+        assert!(flattening_ratio(&sv, d) > 10.0);
+    }
+
+    /// Rebound velocities whose extrapolation is below zero (20, 12, 5 m/s at 12, 16, 24:
+    /// observed order 1.39, limit −4.2 m/s) give the finest run as the reference, flagged.
+    #[test]
+    fn a_rebound_reference_below_zero_is_the_finest_run() {
+        let h = [1.0 / 12.0, 1.0 / 16.0, 1.0 / 24.0];
+        let raw = richardson(h, [20.0, 12.0, 5.0]).unwrap();
+        assert!(raw.observed() && raw.value < 0.0, "{raw:?}");
+        let scene = Scene::parse_toml_str(HERTZ_SCENE).unwrap();
+        let one = run_one(&scene, ContactMethod::Lagrange, 4, 0.3).unwrap();
+        let plan = Plan::with_resolutions(vec![12, 16, 24], false, 0.3);
+        let runs = [(12, 20.0), (16, 12.0), (24, 5.0)]
+            .map(|(res, v)| {
+                let mut o = one.clone();
+                o.outputs.outcome = Outcome::Rebounded;
+                o.outputs.rebound_velocity = v;
+                Run {
+                    method: ContactMethod::Lagrange,
+                    resolution: res,
+                    cfl: plan.cfl,
+                    result: Ok(o),
+                    errors: Errors::default(),
+                }
+            })
+            .to_vec();
+        let mut cs = CaseStudy {
+            case: Case::Default,
+            scene,
+            plan,
+            runs,
+            reference: None,
+        };
+        cs.evaluate();
+        let Some(Reference::Richardson(per)) = &cs.reference else {
+            panic!("{:?}", cs.reference)
+        };
+        let (_, r, _) = per
+            .iter()
+            .find(|(m, _, _)| *m == ContactMethod::Lagrange)
+            .unwrap();
+        let r = r.as_ref().unwrap();
+        assert_eq!(r.fallback, Some(Fallback::NotPositive));
+        assert_eq!(r.value, 5.0);
+        assert!(r.describe().contains("not a positive speed"));
+        assert_eq!(cs.runs[2].errors.rebound_velocity, Some(0.0));
+    }
+
+    /// An output the study could not write fails before the first run, naming the flag.
+    #[test]
+    fn an_unwritable_output_fails_before_any_run() {
+        let dir = std::env::temp_dir().join(format!("coldspray-study-out-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(dir.join("study_default.png")).unwrap();
+        let opts = StudyOptions {
+            cases: vec![Case::Default],
+            resolutions: Some(vec![4]),
+            quick: true,
+            output_dir: dir.clone(),
+            ..Default::default()
+        };
+        let t = std::time::Instant::now();
+        let e = command(&opts).unwrap_err().to_string();
+        assert!(
+            e.contains("--output-dir") && e.contains("is a directory"),
+            "{e}"
+        );
+        assert!(!dir.join("study.csv").exists());
+        assert!(t.elapsed().as_secs_f64() < 5.0, "ran before failing");
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     /// The plans follow the documented ladders; extra CFL values are 0.5× and 1.5×.
