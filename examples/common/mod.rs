@@ -12,12 +12,21 @@ pub fn scene_and_interval(every: f64) -> Result<(Scene, f64), Box<dyn std::error
 
 /// The default scene with the command line's `key=value` overrides, validated, and the values
 /// of the probe's own keys `probe.NAME=VALUE` (the given defaults where absent, in their order).
+#[allow(dead_code)] // not every probe uses it
 pub fn scene_and_probe_keys<const N: usize>(
+    defaults: [(&str, f64); N],
+) -> Result<(Scene, [f64; N]), Box<dyn std::error::Error>> {
+    scene_and_probe_keys_from(std::env::args().skip(1), defaults)
+}
+
+/// [`scene_and_probe_keys`] over the given `key=value` arguments.
+pub fn scene_and_probe_keys_from<const N: usize>(
+    args: impl Iterator<Item = String>,
     defaults: [(&str, f64); N],
 ) -> Result<(Scene, [f64; N]), Box<dyn std::error::Error>> {
     let mut s = Scene::default_scene();
     let mut values = defaults.map(|(_, v)| v);
-    for kv in std::env::args().skip(1) {
+    for kv in args {
         let (k, v) = kv
             .split_once('=')
             .ok_or_else(|| format!("expected key=value, got {kv}"))?;
@@ -42,15 +51,9 @@ pub fn scene_and_probe_keys<const N: usize>(
 pub fn run_probe(
     imp: &mut coldspray::Impact,
     every: f64,
-    mut row: impl FnMut(&coldspray::Impact),
+    row: impl FnMut(&coldspray::Impact),
 ) -> Result<(), Box<dyn std::error::Error>> {
-    loop {
-        row(imp);
-        if imp.is_finished() {
-            break;
-        }
-        imp.step(every)?;
-    }
+    run_probe_quiet(imp, every, row)?;
     let o = imp.outputs();
     println!(
         "outcome {} at {:.1} ns, {} steps, rebound {:.3} m/s",
@@ -60,6 +63,22 @@ pub fn run_probe(
         o.rebound_velocity
     );
     Ok(())
+}
+
+/// [`run_probe`] without the outcome line.
+#[allow(dead_code)] // not every probe uses it
+pub fn run_probe_quiet(
+    imp: &mut coldspray::Impact,
+    every: f64,
+    mut row: impl FnMut(&coldspray::Impact),
+) -> Result<(), Box<dyn std::error::Error>> {
+    loop {
+        row(imp);
+        if imp.is_finished() {
+            return Ok(());
+        }
+        imp.step(every)?;
+    }
 }
 
 /// The (x, y) centroid of `points` (m): the axis of a normal impact, from the projectile's
