@@ -468,7 +468,8 @@ pub unsafe extern "C" fn cs_impact_new_from_path(
 /// They take effect at the next impact start: immediately if the impact has not been stepped
 /// yet (since creation or the last `cs_impact_reset`), otherwise at the next `cs_impact_reset`.
 /// Returns `CS_OK`, `CS_ERR_NULL`, `CS_ERR_INVALID_ARGUMENT` or `CS_ERR_TOO_LARGE` (a larger
-/// diameter makes the scene's particle estimate exceed the limit).
+/// diameter makes the scene's particle estimate exceed the limit), or `CS_ERR_PANIC` (a
+/// handle poisoned by a panic).
 ///
 /// # Safety
 /// `h` is NULL or a live handle from `cs_impact_new*`, not used concurrently.
@@ -538,7 +539,8 @@ pub unsafe extern "C" fn cs_impact_step(h: *mut CsImpact, dt_s: f64) -> CsStatus
 }
 
 /// Writes the outputs at the current time into `*out` (caller-owned storage).
-/// Returns `CS_OK`, `CS_ERR_NULL`, or an error from building the impact (see `cs_impact_step`).
+/// Returns `CS_OK`, `CS_ERR_NULL`, an error from building the impact (see `cs_impact_step`),
+/// or `CS_ERR_PANIC` (a handle poisoned by a panic).
 ///
 /// # Safety
 /// `h` is NULL or a live handle, not used concurrently; `out` is NULL or valid for a write.
