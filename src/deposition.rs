@@ -788,6 +788,7 @@ pub fn run_cli(scene: &Scene, args: &DepositionArgs) -> anyhow::Result<()> {
     }
     crate::vtk::check_writable("--output", &args.output)?;
     crate::vtk::check_writable("--png", &args.png)?;
+    crate::vtk::check_distinct(&[("--output", &args.output), ("--png", &args.png)])?;
     let pb = indicatif::ProgressBar::new(classes.len() as u64);
     pb.set_draw_target(indicatif::ProgressDrawTarget::stderr());
     let t0 = std::time::Instant::now();

@@ -38,7 +38,7 @@ enum Command {
         /// Write ParaView particle snapshots (legacy VTK) into this directory.
         #[arg(long, value_name = "DIR")]
         vtk: Option<PathBuf>,
-        /// Number of VTK snapshots over the run (with --vtk).
+        /// Number of VTK snapshots over the run (with --vtk), 1 to 10000.
         #[arg(long, default_value_t = 40)]
         vtk_frames: usize,
     },
@@ -231,10 +231,13 @@ fn main() -> ExitCode {
             vtk,
             vtk_frames,
         } => match load_scene(&scene) {
-            Ok(_) if vtk_frames == 0 => {
-                return usage(Usage(
-                    "--vtk-frames: must be ≥ 1 (snapshots over the run)".into(),
-                ))
+            // more frames than that would split the run into chunks below one step, whose
+            // sum no longer moves the clock
+            Ok(_) if !(1..=MAX_VTK_FRAMES).contains(&vtk_frames) => {
+                return usage(Usage(format!(
+                    "--vtk-frames: must be in 1..={MAX_VTK_FRAMES} (snapshots over the run), \
+                     got {vtk_frames}"
+                )))
             }
             Ok(s) => run_impact(&s, json, vtk, vtk_frames),
             Err(u) => return usage(u),
@@ -432,8 +435,19 @@ fn writable(paths: &[(&str, &Option<PathBuf>)]) -> bool {
             }
         }
     }
+    let given: Vec<(&str, &std::path::Path)> = paths
+        .iter()
+        .filter_map(|(w, p)| p.as_deref().map(|p| (*w, p)))
+        .collect();
+    if let Err(e) = coldspray::vtk::check_distinct(&given) {
+        eprintln!("error: {e}");
+        return false;
+    }
     true
 }
+
+/// Most VTK snapshots one `impact --vtk` run writes.
+const MAX_VTK_FRAMES: usize = 10_000;
 
 fn usage(u: Usage) -> ExitCode {
     eprintln!("error: {}", u.0);
@@ -653,6 +667,7 @@ fn run_sweep(
     coldspray::vtk::check_writable("--output", csv)?;
     if axes.len() >= 2 {
         coldspray::vtk::check_writable("--png", png)?;
+        coldspray::vtk::check_distinct(&[("--output", csv), ("--png", png)])?;
     }
     let total: usize = axes.iter().map(|a| a.values.len()).product();
     let pb = indicatif::ProgressBar::new(total as u64);

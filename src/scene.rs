@@ -649,7 +649,16 @@ impl Scene {
         // an inline table sets its keys into an existing section (`--set
         // 'particle={velocity=700}'` keeps the particle's material and diameter), as a
         // scene file's later keys would; any other value replaces the entry
-        match (table.get_mut(*last), parse_set_value(value)) {
+        let new_value = parse_set_value(value);
+        // `--set 'numerics={accuracy="draft"}'` names the preset as a scene file's section
+        // would: its resolution and cfl, unless the inline table gives them
+        let inline_numerics = match (&parts[..], &new_value) {
+            (["numerics"], toml::Value::Table(t)) if t.contains_key("accuracy") => Some(
+                toml::Table::from_iter([("numerics".to_string(), toml::Value::Table(t.clone()))]),
+            ),
+            _ => None,
+        };
+        match (table.get_mut(*last), new_value) {
             (Some(toml::Value::Table(old)), toml::Value::Table(new)) => merge_tables(old, new),
             (_, v) => {
                 table.insert(last.to_string(), v);
@@ -668,6 +677,8 @@ impl Scene {
             if let Some(a) = self.numerics.accuracy {
                 self.apply_accuracy(a);
             }
+        } else if let Some(t) = inline_numerics {
+            self.fill_accuracy_preset(&t);
         }
         Ok(())
     }
@@ -925,6 +936,23 @@ impl Scene {
             "finite, > 0",
             c.penalty_factor > 0.0,
         )?;
+        // The penalty spring is stable at the SPH step only up to (4 / C)² (src/contact/penalty.rs;
+        // less with several contacts per node); the step does not hold it beyond. A Courant
+        // number out of range is the cfl check's to report, below.
+        let cfl = self.numerics.cfl;
+        if cfl > 0.0 && cfl <= 1.0 {
+            let most = (4.0 / cfl).powi(2);
+            check(
+                "contact.penalty_factor",
+                c.penalty_factor,
+                "",
+                &format!(
+                    "at most (4 / numerics.cfl)² = {most:.1} at numerics.cfl = {cfl}: the penalty \
+                     spring's stability limit at the SPH step, which the step does not follow"
+                ),
+                c.penalty_factor <= most,
+            )?;
+        }
         let a = &self.adhesion;
         check(
             "adhesion.energy",
@@ -1107,6 +1135,18 @@ mod tests {
         s.set("numerics.resolution", "10").unwrap();
         assert_eq!(s.numerics.resolution, 10);
         let before = s.clone();
+        // an inline [numerics] table names the preset as a file's section does: its
+        // resolution and cfl, unless the table gives them
+        let mut t = Scene::default();
+        t.set("numerics", "{accuracy = \"draft\"}").unwrap();
+        assert_eq!(
+            (t.numerics.resolution, t.numerics.cfl),
+            Accuracy::Draft.numerics()
+        );
+        t.set("numerics", "{accuracy = \"fine\", cfl = 0.2}")
+            .unwrap();
+        assert_eq!(t.numerics.resolution, Accuracy::Fine.numerics().0);
+        assert_eq!(t.numerics.cfl, 0.2);
         let e = s.set("numerics.accuracy", "ultra").unwrap_err().to_string();
         assert!(
             e.contains("numerics.accuracy") && e.contains("standard"),
@@ -1256,6 +1296,7 @@ mod tests {
             ("adhesion.energy", "-1", "adhesion.energy"),
             ("adhesion.stress", "0", "adhesion.stress"),
             ("contact.penalty_factor", "0", "contact.penalty_factor"),
+            ("contact.penalty_factor", "1e5", "contact.penalty_factor"),
         ];
         for (key, value, field) in cases {
             let s = with(key, value);

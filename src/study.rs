@@ -1032,8 +1032,11 @@ pub fn load_scene(
 ) -> Result<Scene, Error> {
     let mut scene = match (path, default_text) {
         (Some(p), _) => {
-            let text = std::fs::read_to_string(p)
-                .map_err(|e| Error::Io(format!("{}: {e}", p.display())))?;
+            // an unreadable scene file is a bad argument (exit code 2), as for `impact`
+            let text = std::fs::read_to_string(p).map_err(|e| Error::InvalidArgument {
+                name: "SCENE".into(),
+                reason: format!("{}: {e}", p.display()),
+            })?;
             Scene::parse_toml_str(&text).map_err(|e| match e {
                 Error::Parse(m) => Error::Parse(format!("{}: {m}", p.display())),
                 other => other,

@@ -94,8 +94,16 @@ fn point_scene(base: &Scene, axes: &[Axis], values: &[f64]) -> Result<Scene, Err
     Ok(s)
 }
 
+/// Most points [`check`] validates one by one; a larger grid gets every value of every axis
+/// checked with the other axes at their first value (a point's check costs a scene round
+/// trip per key, ≈ 50 µs).
+pub const MAX_POINTS_CHECKED: usize = 100_000;
+
 /// Checks a sweep before any impact runs: no key twice, at most [`MAX_POINTS`] points, and
-/// every point's scene valid (the first invalid one is the error, naming its values).
+/// every point's scene valid (the first invalid one is the error, naming its values); past
+/// [`MAX_POINTS_CHECKED`] points, every value of every axis with the others at their first
+/// (rules that tie two keys, like the substrate's width against the diameter, then show in
+/// the error column of the points they fail).
 pub fn check(base: &Scene, axes: &[Axis]) -> Result<(), Error> {
     for (i, ax) in axes.iter().enumerate() {
         if axes[..i].iter().any(|a| a.key == ax.key) {
@@ -105,7 +113,8 @@ pub fn check(base: &Scene, axes: &[Axis]) -> Result<(), Error> {
             });
         }
     }
-    axes.iter()
+    let points = axes
+        .iter()
         .try_fold(1usize, |n, a| n.checked_mul(a.values.len()))
         .filter(|n| *n <= MAX_POINTS)
         .ok_or_else(|| Error::InvalidArgument {
@@ -118,8 +127,20 @@ pub fn check(base: &Scene, axes: &[Axis]) -> Result<(), Error> {
                     .join(" × ")
             ),
         })?;
-    // every value of every axis, each with the other axes at their first value: a range
-    // check fails here rather than in the error column
+    // a check fails here rather than in the error column
+    if points <= MAX_POINTS_CHECKED {
+        for values in grid(axes) {
+            point_scene(base, axes, &values).map_err(|e| Error::InvalidArgument {
+                name: match &e {
+                    Error::InvalidScene { field, .. } => field.clone(),
+                    _ => "sweep".into(),
+                },
+                reason: format!("the sweep point {}: {e}", describe(axes, &values)),
+            })?;
+        }
+        return Ok(());
+    }
+    // every value of every axis, each with the other axes at their first value
     let first: Vec<f64> = axes.iter().map(|a| a.values[0]).collect();
     for (k, ax) in axes.iter().enumerate() {
         for v in &ax.values {
@@ -132,6 +153,24 @@ pub fn check(base: &Scene, axes: &[Axis]) -> Result<(), Error> {
         }
     }
     Ok(())
+}
+
+/// The grid's points: the cartesian product of the axes' values, the last axis fastest.
+fn grid(axes: &[Axis]) -> Vec<Vec<f64>> {
+    let mut grid: Vec<Vec<f64>> = vec![vec![]];
+    for ax in axes {
+        grid = grid
+            .into_iter()
+            .flat_map(|p| {
+                ax.values.iter().map(move |v| {
+                    let mut q = p.clone();
+                    q.push(*v);
+                    q
+                })
+            })
+            .collect();
+    }
+    grid
 }
 
 fn describe(axes: &[Axis], values: &[f64]) -> String {
@@ -155,20 +194,7 @@ pub struct Point {
 /// [`check`]. `progress` is called once per finished point.
 pub fn run(base: &Scene, axes: &[Axis], progress: &(dyn Fn() + Sync)) -> Result<Vec<Point>, Error> {
     check(base, axes)?;
-    let mut grid: Vec<Vec<f64>> = vec![vec![]];
-    for ax in axes {
-        grid = grid
-            .into_iter()
-            .flat_map(|p| {
-                ax.values.iter().map(move |v| {
-                    let mut q = p.clone();
-                    q.push(*v);
-                    q
-                })
-            })
-            .collect();
-    }
-    Ok(grid
+    Ok(grid(axes)
         .into_par_iter()
         .map(|values| {
             let result = point_scene(base, axes, &values).and_then(|s| Impact::new(&s)?.run());
@@ -621,6 +647,34 @@ pub(crate) fn register_font() -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A point that only a pair of values makes invalid (a 50 µm particle on a 20 µm wide
+    /// block; each value is valid with the other axis's first) is refused before any impact.
+    #[test]
+    fn check_refuses_a_point_two_axes_make_invalid() {
+        let axes = [
+            Axis {
+                key: "particle.diameter".into(),
+                values: vec![10e-6, 50e-6],
+            },
+            Axis {
+                key: "substrate.width".into(),
+                values: vec![100e-6, 20e-6],
+            },
+        ];
+        let e = check(&Scene::default_scene(), &axes)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("substrate.width") && e.contains("particle.diameter = 0.00005"),
+            "{e}"
+        );
+        let fine = [Axis {
+            key: "particle.diameter".into(),
+            values: vec![10e-6, 20e-6],
+        }];
+        check(&Scene::default_scene(), &fine).unwrap();
+    }
 
     /// Axis labels carry the swept key's unit, material keys included.
     #[test]

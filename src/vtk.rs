@@ -94,6 +94,24 @@ pub fn check_writable(what: &str, path: &Path) -> Result<(), crate::Error> {
     Ok(())
 }
 
+/// Checks that no two of a command's output files are the same path (`(flag, path)` pairs):
+/// the second write would replace the first (`--output X --png X` left only the plot).
+pub fn check_distinct(outputs: &[(&str, &Path)]) -> Result<(), crate::Error> {
+    let abs = |p: &Path| std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf());
+    for (i, (a, pa)) in outputs.iter().enumerate() {
+        if let Some((b, _)) = outputs[..i].iter().find(|(_, pb)| abs(pb) == abs(pa)) {
+            return Err(crate::Error::InvalidArgument {
+                name: a.to_string(),
+                reason: format!(
+                    "{} is also {b}: give each output its own file",
+                    pa.display()
+                ),
+            });
+        }
+    }
+    Ok(())
+}
+
 /// One snapshot of all particles: position (m), velocity (m/s), plastic strain, temperature (K),
 /// damage, pressure (Pa), body index.
 pub fn snapshot(solver: &Solver) -> Vec<u8> {

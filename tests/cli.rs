@@ -542,7 +542,8 @@ fn wide_and_generic_kernels_agree_to_the_bit() {
 /// values outside the scene's ranges (they once ran and overwrote the CSV with an all-error
 /// grid), a key swept twice, output paths in a missing directory (found once only after the
 /// impacts ran), a size distribution that leaves the diameter range (it once hung the plot),
-/// a malformed first CSV row (once dropped silently as a header), a missing FMU.
+/// a malformed first CSV row (once dropped silently as a header), a missing FMU, one file
+/// for two outputs, a missing scene file, a flag value that would hang the run.
 #[test]
 fn refusals_come_before_any_work_and_keep_earlier_outputs() {
     let dir = std::env::temp_dir().join(format!("coldspray_refusals_{}", std::process::id()));
@@ -638,6 +639,35 @@ fn refusals_come_before_any_work_and_keep_earlier_outputs() {
             vec!["impact", "--vtk-frames", "0", "--vtk", missing_s],
             "--vtk-frames",
         ),
+        // chunks far below one step once summed no longer moved the clock: the run hung
+        (
+            vec!["impact", "--vtk-frames", "100000000000000000"],
+            "--vtk-frames",
+        ),
+        // the flag typed, not the scene key it sets
+        (vec!["sweep", "--velocity", "abc"], "--velocity"),
+        // one file for two outputs: the plot replaced the CSV
+        (
+            vec![
+                "sweep",
+                "--velocity",
+                "500,600",
+                "--diameter",
+                "1e-5,2e-5",
+                "--output",
+                keep_s,
+                "--png",
+                keep_s,
+            ],
+            "its own file",
+        ),
+        (
+            dep("1.6", &["--output", keep_s, "--png", keep_s]),
+            "its own file",
+        ),
+        // a missing scene file is a bad argument in every command (bench and study said 1)
+        (vec!["bench", "/no/such/scene.toml"], "/no/such/scene.toml"),
+        (vec!["study", "/no/such/scene.toml"], "/no/such/scene.toml"),
     ];
     for (mut args, why) in cases {
         let sub = args.remove(0);

@@ -35,6 +35,14 @@ const NAMES: [&str; 6] = [
 /// Taylor-Quinney coefficient used for every library material (physics.md §2).
 pub const TAYLOR_QUINNEY: f64 = 0.9;
 
+/// Largest ratio allowed of the equation of state's pressure-wave speed √((ρ0 c0² + 4G/3)/ρ0)
+/// to the elastic one √((K + 4G/3)/ρ0) of E and ν (dimensionless). The stable time step
+/// follows the elastic speed while the pressure comes from the equation of state, so the real
+/// Courant number is the scene's times this ratio; the library's materials lie within
+/// 0.98–1.04 (steel 0.98, Cu 1.03, Al 1.03), and 1.1 keeps every run within 10 % of the
+/// Courant number asked for.
+pub const MAX_EOS_WAVE_SPEED_RATIO: f64 = 1.1;
+
 /// One row of data (SI units).
 struct Row {
     name: &'static str,
@@ -462,6 +470,27 @@ impl Material {
                 ),
             ));
         }
+        let g43 = 4.0 / 3.0 * self.shear_modulus();
+        let eos_speed = ((self.density * self.eos.c0.powi(2) + g43) / self.density).sqrt(); // m/s
+        let ratio = eos_speed / self.wave_speed();
+        if !(ratio <= MAX_EOS_WAVE_SPEED_RATIO) {
+            return Err(Error::scene(
+                format!("{prefix}.eos_c0"),
+                format!(
+                    "is {} m/s: the equation of state's pressure waves then travel at {:.0} m/s, \
+                     {ratio:.2}× the {:.0} m/s of youngs_modulus = {:e} Pa and poisson_ratio = \
+                     {}, which set the stable time step; allowed: at most \
+                     {MAX_EOS_WAVE_SPEED_RATIO}× (make them consistent: ρ0 c0² is the bulk \
+                     modulus, E / (3 (1 − 2ν)) = {:e} Pa here)",
+                    self.eos.c0,
+                    eos_speed,
+                    self.wave_speed(),
+                    self.youngs_modulus,
+                    self.poisson_ratio,
+                    self.bulk_modulus()
+                ),
+            ));
+        }
         Ok(())
     }
 }
@@ -547,6 +576,20 @@ impl MaterialSpec {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Every library material's equation of state agrees with its E and ν on the pressure-wave
+    /// speed to within 0.98–1.04 (MAX_EOS_WAVE_SPEED_RATIO's doc), so each validates.
+    #[test]
+    fn library_equations_of_state_match_their_elastic_wave_speeds() {
+        for name in library_names() {
+            let m = library_material(name).unwrap();
+            let g43 = 4.0 / 3.0 * m.shear_modulus();
+            let eos = ((m.density * m.eos.c0.powi(2) + g43) / m.density).sqrt();
+            let r = eos / m.wave_speed();
+            assert!((0.98..=1.04).contains(&r), "{name}: {r}");
+            m.validate(name).unwrap();
+        }
+    }
 
     #[test]
     fn library_has_the_six_materials_of_physics_md() {
@@ -699,6 +742,15 @@ mod tests {
                     ..Default::default()
                 },
                 "lemaitre_critical",
+            ),
+            // E lowered alone: the equation of state's pressure waves (c0 = 4650 m/s) would
+            // outrun the elastic speed the time step follows by ≈ 9×
+            (
+                MaterialSpec {
+                    youngs_modulus: Some(1e9),
+                    ..Default::default()
+                },
+                "eos_c0",
             ),
         ] {
             let spec = MaterialSpec {
