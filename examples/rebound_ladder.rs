@@ -12,8 +12,10 @@
 //! the substrate), µm below the substrate's surface; the hourglass energy's peak and what it
 //! gave back after it (µJ, [`coldspray::Outputs::hourglass_given_back`]); the rebound energy
 //! (% of the impact energy); the projectile's centre-of-mass velocity at 20 and 36 ns (m/s,
-//! positive away from the substrate; the samples at those times); the plastic work done
-//! after the turn (µJ); the run's wall time (s).
+//! positive away from the substrate; the samples at those times, empty when `probe.every`
+//! does not divide them); the plastic work done after the turn (µJ); the run's wall time
+//! (s, stepping only). A value a run does not have (no turn) is an empty field; spacing_plot
+//! reads only its own columns.
 
 mod common;
 
@@ -53,7 +55,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         common::run_probe_quiet(&mut imp, every, |imp| {
             let sv = imp.solver();
             for (v, t) in vz_at.iter_mut().zip([20e-9, 36e-9]) {
-                if sample == (t / every).round() as u64 {
+                // the sample at t itself (none when `every` does not divide t: empty)
+                if (sample as f64 * every - t).abs() <= 1e-6 * every {
                     *v = Some(imp.com_velocity_z());
                 }
             }

@@ -27,14 +27,23 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             .position(|h| h.trim() == name)
             .ok_or_else(|| format!("{csv}: no column {name}"))
     };
-    let rows: Vec<Vec<f64>> = lines
-        .map(|l| l.split(',').map(|f| f.trim().parse::<f64>()).collect())
-        .collect::<Result<_, _>>()
-        .map_err(|e| format!("{csv}: {e}"))?;
+    // the fields as text: only the columns plotted are parsed (others may be empty)
+    let rows: Vec<Vec<&str>> = lines
+        .map(|l| l.split(',').map(str::trim).collect())
+        .collect();
     let ires = col("resolution")?;
     let series = |name: &str| -> Result<Vec<(u32, f64)>, String> {
         let c = col(name)?;
-        Ok(rows.iter().map(|r| (r[ires] as u32, r[c])).collect())
+        rows.iter()
+            .map(|r| {
+                let field = |i: usize| -> Result<f64, String> {
+                    let f = r.get(i).copied().unwrap_or("");
+                    f.parse::<f64>()
+                        .map_err(|e| format!("{csv}: {} `{f}`: {e}", header[i]))
+                };
+                Ok((field(ires)? as u32, field(c)?))
+            })
+            .collect()
     };
     let mut panels = Vec::new();
     for (name, label, from) in [

@@ -15,6 +15,7 @@
   <LogCategories>
     <Category name="logEvents" description="Impacts started and decided, initialization"/>
     <Category name="logStatusWarning" description="Warnings"/>
+    <Category name="logStatusDiscard" description="Status queries the FMU cannot answer (fmi2Discard)"/>
     <Category name="logStatusError" description="Errors (always logged)"/>
     <Category name="logStatusFatal" description="Fatal errors (always logged)"/>
     <Category name="logAll" description="Everything, including every doStep"/>

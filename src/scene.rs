@@ -940,7 +940,7 @@ impl Scene {
         // less with several contacts per node); the step does not hold it beyond. A Courant
         // number out of range is the cfl check's to report, below.
         let cfl = self.numerics.cfl;
-        if cfl > 0.0 && cfl <= 1.0 {
+        if c.method == ContactMethod::Penalty && cfl > 0.0 && cfl <= 1.0 {
             let most = (4.0 / cfl).powi(2);
             check(
                 "contact.penalty_factor",
@@ -1296,12 +1296,19 @@ mod tests {
             ("adhesion.energy", "-1", "adhesion.energy"),
             ("adhesion.stress", "0", "adhesion.stress"),
             ("contact.penalty_factor", "0", "contact.penalty_factor"),
-            ("contact.penalty_factor", "1e5", "contact.penalty_factor"),
         ];
         for (key, value, field) in cases {
             let s = with(key, value);
             assert_eq!(field_of(s.validate()), *field, "{key} = {value}");
         }
+        // a penalty spring stiffer than (4 / cfl)² is refused with penalty contact; with the
+        // multiplier contact the factor has no effect (a warning, not a refusal)
+        let mut p = with("contact.method", "penalty");
+        p.set("contact.penalty_factor", "1e5").unwrap();
+        assert_eq!(field_of(p.validate()), "contact.penalty_factor");
+        p.set("contact.penalty_factor", "100").unwrap();
+        assert!(p.validate().is_ok());
+        assert!(with("contact.penalty_factor", "1e5").validate().is_ok());
         // The reason states the value and the range; unknown materials list the known names.
         match with("particle.velocity", "3500").validate() {
             Err(Error::InvalidScene { reason, .. }) => {

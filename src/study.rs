@@ -613,8 +613,8 @@ impl CaseStudy {
             } else {
                 Richardson {
                     value: f[2],
+                    order: f64::INFINITY, // as for a settled sequence: no extrapolation
                     fallback: Some(Fallback::NotPositive),
-                    ..r
                 }
             }
         });

@@ -129,16 +129,19 @@ pub fn check(base: &Scene, axes: &[Axis]) -> Result<(), Error> {
         })?;
     // a check fails here rather than in the error column
     if points <= MAX_POINTS_CHECKED {
-        for values in grid(axes) {
-            point_scene(base, axes, &values).map_err(|e| Error::InvalidArgument {
-                name: match &e {
-                    Error::InvalidScene { field, .. } => field.clone(),
-                    _ => "sweep".into(),
-                },
-                reason: format!("the sweep point {}: {e}", describe(axes, &values)),
-            })?;
-        }
-        return Ok(());
+        // in parallel; the first invalid point in grid order is the error
+        let bad = grid(axes).into_par_iter().find_map_first(|values| {
+            point_scene(base, axes, &values)
+                .err()
+                .map(|e| Error::InvalidArgument {
+                    name: match &e {
+                        Error::InvalidScene { field, .. } => field.clone(),
+                        _ => "sweep".into(),
+                    },
+                    reason: format!("the sweep point {}: {e}", describe(axes, &values)),
+                })
+        });
+        return bad.map_or(Ok(()), Err);
     }
     // every value of every axis, each with the other axes at their first value
     let first: Vec<f64> = axes.iter().map(|a| a.values[0]).collect();

@@ -65,11 +65,12 @@ pub mod mask {
 pub mod category {
     pub const EVENTS: u32 = 1 << 0;
     pub const WARNING: u32 = 1 << 1;
-    pub const ERROR: u32 = 1 << 2;
-    pub const FATAL: u32 = 1 << 3;
-    pub const ALL: u32 = 1 << 4;
+    pub const DISCARD: u32 = 1 << 2;
+    pub const ERROR: u32 = 1 << 3;
+    pub const FATAL: u32 = 1 << 4;
+    pub const ALL: u32 = 1 << 5;
     /// Every category.
-    pub const EVERY: u32 = EVENTS | WARNING | ERROR | FATAL | ALL;
+    pub const EVERY: u32 = EVENTS | WARNING | DISCARD | ERROR | FATAL | ALL;
     /// Always enabled: a failing call must say why (FMI 2.0 §2.1.3).
     pub const ALWAYS: u32 = ERROR | FATAL;
 }
@@ -344,11 +345,12 @@ impl Instance {
         self.log.log(FMI2_WARNING, category::WARNING, msg);
     }
 
-    /// Logs why a status query gets fmi2Discard and returns it: FMI 2.0 §2.1.3, "fmi2Discard
-    /// is returned also if the slave is not able to return the required status information";
-    /// the instance stays in its state.
+    /// Logs why a status query gets fmi2Discard (category `logStatusDiscard`, when enabled:
+    /// a discard is not an error) and returns it: FMI 2.0 §2.1.3, "fmi2Discard is returned
+    /// also if the slave is not able to return the required status information"; the
+    /// instance stays in its state.
     pub fn discard(&self, msg: &str) -> CallResult {
-        self.log.log(FMI2_DISCARD, category::WARNING, msg);
+        self.log.log(FMI2_DISCARD, category::DISCARD, msg);
         Ok(FMI2_DISCARD)
     }
 

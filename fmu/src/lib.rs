@@ -60,11 +60,12 @@
 //! - **Status.** `fmi2GetBooleanStatus(fmi2Terminated)` is true after `fmi2Terminate` or once
 //!   the stop time is reached; `fmi2GetRealStatus(fmi2LastSuccessfulTime)` is the current
 //!   time; `fmi2GetStatus(fmi2DoStepStatus)` is fmi2OK. A status the FMU cannot give (a
-//!   pending step's, any other kind) is fmi2Discard with a logged reason, as FMI 2.0 §2.1.3
-//!   has it, and the instance keeps its state. No other call returns fmi2Discard; none
-//!   returns fmi2Pending.
+//!   pending step's, any other kind) is fmi2Discard, as FMI 2.0 §2.1.3 has it, with the
+//!   reason logged under `logStatusDiscard` when that is enabled, and the instance keeps its
+//!   state. No other call returns fmi2Discard; none returns fmi2Pending.
 //! - **Logging.** Categories `logEvents` (impacts started/ended), `logStatusWarning`,
-//!   `logStatusError`, `logStatusFatal`, `logAll` (also one line per doStep). `loggingOn` or
+//!   `logStatusDiscard`, `logStatusError`, `logStatusFatal`, `logAll` (also one line per
+//!   doStep). `loggingOn` or
 //!   `fmi2SetDebugLogging(fmi2True, 0, NULL)` enables all; with names only those.
 //!   `logStatusError`/`logStatusFatal` are always on, so a failing call always says why.
 //! - **Unsupported** (fmi2Error with a logged reason): directional derivatives, input/output

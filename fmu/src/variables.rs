@@ -394,6 +394,10 @@ pub fn lookup(vr: u32, ty: BaseType) -> Option<&'static Variable> {
 pub const LOG_CATEGORIES: &[(&str, &str)] = &[
     ("logEvents", "Impacts started and decided, initialization"),
     ("logStatusWarning", "Warnings"),
+    (
+        "logStatusDiscard",
+        "Status queries the FMU cannot answer (fmi2Discard)",
+    ),
     ("logStatusError", "Errors (always logged)"),
     ("logStatusFatal", "Fatal errors (always logged)"),
     ("logAll", "Everything, including every doStep"),

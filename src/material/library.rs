@@ -744,7 +744,7 @@ mod tests {
                 "lemaitre_critical",
             ),
             // E lowered alone: the equation of state's pressure waves (c0 = 4650 m/s) would
-            // outrun the elastic speed the time step follows by ≈ 9×
+            // outrun the elastic speed the time step follows by ≈ 12×
             (
                 MaterialSpec {
                     youngs_modulus: Some(1e9),

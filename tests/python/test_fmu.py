@@ -113,6 +113,7 @@ def test_interface_is_as_specified(md):
     assert [c.name for c in md.logCategories] == [
         "logEvents",
         "logStatusWarning",
+        "logStatusDiscard",
         "logStatusError",
         "logStatusFatal",
         "logAll",
@@ -574,7 +575,9 @@ def test_unavailable_status_is_discard_and_the_run_goes_on(slave):
         with pytest.raises(FMICallException) as e:
             get(fmi2PendingStatus)
         assert e.value.status == fmi2Discard
-    assert any(st == fmi2Discard and "pending" in m for st, _, m in s.log), s.messages()
+    assert any(
+        st == fmi2Discard and cat == "logStatusDiscard" and "pending" in m for st, cat, m in s.log
+    ), s.messages()
     assert s.fmu.getRealStatus(fmi2LastSuccessfulTime) == pytest.approx(2e-9)
     s.run_to(4e-9, H)
     assert s.fmu.getRealStatus(fmi2LastSuccessfulTime) == pytest.approx(4e-9)
