@@ -37,6 +37,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         std::env::args().skip(2),
         [("every", 2e-9)], // s
     )?;
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    println!(
+        "# The rebound ladder of the default scene with {}:\n\
+         # cargo run --release --example rebound_ladder -- {} > docs/rebound_ladder.csv\n\
+         # (docs/accuracy.md, \"The rebound velocity beyond resolution 28\"; SI-prefixed units in \
+         the names; wall time on 2 threads, stepping only)",
+        args[1..].join(" "),
+        args.join(" ")
+    );
     println!(
         "resolution,particles,steps,rebound_velocity_m_s,depth_at_turn_um,hourglass_peak_uJ,\
          hourglass_given_back_uJ,rebound_energy_percent,com_velocity_20ns_m_s,\
