@@ -57,6 +57,22 @@ fn get_str(c: Fmi2Component, vr: u32) -> String {
     unsafe { CStr::from_ptr(p) }.to_str().unwrap().to_string()
 }
 
+/// An instance of a tiny rigid-wall scene (resolution 6, 100 ns), initialized at t = 0 and
+/// stepped once by 1 ns.
+fn stepped_tiny_instance() -> Fmi2Component {
+    let text = "[substrate]\nkind = \"rigid\"\n[numerics]\nresolution = 6\nend_time = 1e-7\n";
+    let t = CString::new(text).unwrap();
+    let c = instantiate();
+    unsafe {
+        assert_eq!(fmi2SetString(c, &114, 1, &t.as_ptr()), FMI2_OK);
+        assert_eq!(fmi2SetupExperiment(c, 0, 0.0, 0.0, 0, 0.0), FMI2_OK);
+        assert_eq!(fmi2EnterInitializationMode(c), FMI2_OK);
+        assert_eq!(fmi2ExitInitializationMode(c), FMI2_OK);
+        assert_eq!(fmi2DoStep(c, 0.0, 1e-9, FMI2_TRUE), FMI2_OK);
+    }
+    c
+}
+
 /// A temporary resources/ folder holding `default.toml` with `text`.
 fn resources_with(tag: &str, text: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("coldspray-fmu-test-{tag}-{}", std::process::id()));
@@ -343,17 +359,8 @@ fn unsupported_functions_are_errors() {
 /// stays usable: the next step goes on from where it was.
 #[test]
 fn unavailable_status_is_discard_and_keeps_the_instance() {
-    let t = CString::new(
-        "[substrate]\nkind = \"rigid\"\n[numerics]\nresolution = 6\nend_time = 1e-7\n",
-    )
-    .unwrap();
-    let c = instantiate();
+    let c = stepped_tiny_instance();
     unsafe {
-        assert_eq!(fmi2SetString(c, &114, 1, &t.as_ptr()), FMI2_OK);
-        assert_eq!(fmi2SetupExperiment(c, 0, 0.0, 0.0, 0, 0.0), FMI2_OK);
-        assert_eq!(fmi2EnterInitializationMode(c), FMI2_OK);
-        assert_eq!(fmi2ExitInitializationMode(c), FMI2_OK);
-        assert_eq!(fmi2DoStep(c, 0.0, 1e-9, FMI2_TRUE), FMI2_OK);
         let mut st = FMI2_ERROR;
         assert_eq!(fmi2GetStatus(c, FMI2_PENDING_STATUS, &mut st), FMI2_DISCARD);
         assert_eq!(fmi2GetStatus(c, FMI2_DO_STEP_STATUS, &mut st), FMI2_OK);
@@ -530,15 +537,8 @@ fn time_rules_hold_at_a_late_start_time() {
 /// point, refused once an impact exists, is not what fmi2GetReal reports afterwards.
 #[test]
 fn refused_input_is_not_stored() {
-    let text = "[substrate]\nkind = \"rigid\"\n[numerics]\nresolution = 6\nend_time = 1e-7\n";
-    let t = CString::new(text).unwrap();
-    let c = instantiate();
+    let c = stepped_tiny_instance();
     unsafe {
-        assert_eq!(fmi2SetString(c, &114, 1, &t.as_ptr()), FMI2_OK);
-        assert_eq!(fmi2SetupExperiment(c, 0, 0.0, 0.0, 0, 0.0), FMI2_OK);
-        assert_eq!(fmi2EnterInitializationMode(c), FMI2_OK);
-        assert_eq!(fmi2ExitInitializationMode(c), FMI2_OK);
-        assert_eq!(fmi2DoStep(c, 0.0, 1e-9, FMI2_TRUE), FMI2_OK);
         let mut before = 0.0;
         assert_eq!(fmi2GetReal(c, &3, 1, &mut before), FMI2_OK);
         assert_eq!(fmi2SetReal(c, &3, 1, &1500.0), FMI2_ERROR);
