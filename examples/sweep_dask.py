@@ -231,26 +231,40 @@ def power_law_velocity(d, v_ref, d_ref, alpha):
     return v_ref * (d / d_ref) ** (-alpha)
 
 
+def _is_number(field):
+    try:
+        float(field)
+        return True
+    except ValueError:
+        return False
+
+
 def parse_csv_rows(flag, path, cols):
-    """Numeric rows of a CSV (blank lines, # comments and a header line skipped)."""
+    """Numeric rows of a CSV, as deposition::parse_csv_rows: blank lines and # comments are
+    skipped, and so is one header line, the first other line, when none of its fields is or
+    starts like a number; every other line must hold exactly `cols` numbers."""
     rows = []
+    first = True
     with open(path, encoding="utf-8") as f:
         for i, line in enumerate(f):
             line = line.strip()
             if not line or line.startswith("#"):
                 continue
             fields = [x.strip() for x in line.split(",")]
-            try:
-                float(fields[0])
-            except ValueError:
-                if not rows:
-                    continue  # header
-            if len(fields) < cols:
-                raise SystemExit(f"error: {flag}: line {i + 1}: expected {cols} columns, got {len(fields)}")
-            try:
-                rows.append([float(x) for x in fields[:cols]])
-            except ValueError as e:
-                raise SystemExit(f"error: {flag}: line {i + 1}: {e}")
+            header = first and all(
+                not _is_number(x) and not (x[:1].isdigit() or x[:1] in ("+", "-", ".")) for x in fields
+            )
+            first = False
+            if header:
+                continue
+            if len(fields) != cols:
+                raise SystemExit(
+                    f"error: {flag}: line {i + 1}: expected {cols} comma-separated columns, got {len(fields)}"
+                )
+            for x in fields:
+                if not _is_number(x):
+                    raise SystemExit(f"error: {flag}: line {i + 1}: `{x}` is not a number")
+            rows.append([float(x) for x in fields])
     if not rows:
         raise SystemExit(f"error: {flag}: no data rows")
     return rows

@@ -185,3 +185,26 @@ def test_dask_deposition_equals_cli_deposition(fmu_path, cli, cluster, tmp_path,
     assert s["deposition_efficiency"] == ref["deposition_efficiency"]
     assert abs(sum(c["mass_fraction"] for c in s["classes"]) - 1.0) < 1e-14
     assert (tmp_path / "dask.png").stat().st_size > 1000
+
+
+@pytest.mark.parametrize(
+    "text, why",
+    [
+        ("O.5e-5,0.3\n10e-6,0.4\n", "line 1"),  # a typo in the first row is no header
+        ("diameter_m,mass_fraction\n10e-6,0.4,7\n", "line 2"),  # an extra column
+        ("diameter_m,mass_fraction\n10e-6,0.4\nabc,0.2\n", "line 3"),
+    ],
+)
+def test_dask_deposition_refuses_the_psd_rows_the_cli_refuses(fmu_path, cluster, tmp_path, text, why):
+    """The script reads a PSD CSV by the CLI's rules (deposition::parse_csv_rows): it refuses
+    what `coldspray deposition` refuses, naming the line (it skipped a malformed first row as
+    a header and accepted extra columns, so its DE could differ from the CLI's)."""
+    psd = tmp_path / "psd.csv"
+    psd.write_text(text)
+    c = subprocess.run([str(CLI), "deposition", "--psd", str(psd), "--v-ref", "600", *SETS],
+                       capture_output=True, text=True, cwd=ROOT, timeout=60)
+    assert c.returncode == 2 and why in c.stderr, c.stderr
+    p = subprocess.run([sys.executable, str(SCRIPT), fmu_path, "--psd", str(psd), "--v-ref", "600",
+                        *SETS, "--scheduler", cluster.scheduler_address, "--json"],
+                       capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert p.returncode != 0 and why in p.stderr, p.stderr[-2000:]
