@@ -67,6 +67,18 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             line,
         });
     }
+    // lines printed, not plotted: the centre-of-mass velocity at 20 and 36 ns (m/s)
+    for (name, from) in [
+        ("com_velocity_20ns_m_s", 32),
+        ("com_velocity_20ns_m_s", 28),
+        ("com_velocity_36ns_m_s", 28),
+    ] {
+        let line = line_in_spacing(&series(name)?, from)?;
+        println!(
+            "{name}: line in 1/res through res ≥ {from}: limit {:.4}, slope {:.4}, max deviation {:.3e}",
+            line.limit, line.slope, line.max_deviation
+        );
+    }
     // the rebound energy's line, as a velocity: v ∝ √E
     let energy = series("rebound_energy_percent")?;
     let el = line_in_spacing(&energy, 32)?;

@@ -470,9 +470,8 @@ impl Material {
                 ),
             ));
         }
-        let g43 = 4.0 / 3.0 * self.shear_modulus();
-        let eos_speed = ((self.density * self.eos.c0.powi(2) + g43) / self.density).sqrt(); // m/s
-        let ratio = eos_speed / self.wave_speed();
+        let (eos_speed, elastic_speed) = (self.eos_wave_speed(), self.wave_speed()); // m/s
+        let ratio = eos_speed / elastic_speed;
         if !(ratio <= MAX_EOS_WAVE_SPEED_RATIO) {
             return Err(Error::scene(
                 format!("{prefix}.eos_c0"),
@@ -484,7 +483,7 @@ impl Material {
                      modulus, E / (3 (1 − 2ν)) = {:e} Pa here)",
                     self.eos.c0,
                     eos_speed,
-                    self.wave_speed(),
+                    elastic_speed,
                     self.youngs_modulus,
                     self.poisson_ratio,
                     self.bulk_modulus()
@@ -583,9 +582,7 @@ mod tests {
     fn library_equations_of_state_match_their_elastic_wave_speeds() {
         for name in library_names() {
             let m = library_material(name).unwrap();
-            let g43 = 4.0 / 3.0 * m.shear_modulus();
-            let eos = ((m.density * m.eos.c0.powi(2) + g43) / m.density).sqrt();
-            let r = eos / m.wave_speed();
+            let r = m.eos_wave_speed() / m.wave_speed();
             assert!((0.98..=1.04).contains(&r), "{name}: {r}");
             m.validate(name).unwrap();
         }

@@ -53,6 +53,12 @@ impl Material {
     pub fn wave_speed(&self) -> f64 {
         ((self.bulk_modulus() + 4.0 / 3.0 * self.shear_modulus()) / self.density).sqrt()
     }
+    /// Pressure-wave speed of the equation of state √((ρ0 c0² + 4G/3)/ρ0), m/s: the
+    /// longitudinal wave speed with the equation of state's bulk modulus ρ0 c0² in place of K.
+    pub fn eos_wave_speed(&self) -> f64 {
+        ((self.density * self.eos.c0.powi(2) + 4.0 / 3.0 * self.shear_modulus()) / self.density)
+            .sqrt()
+    }
     /// Bar wave speed √(E/ρ0), m/s.
     pub fn bar_wave_speed(&self) -> f64 {
         (self.youngs_modulus / self.density).sqrt()
