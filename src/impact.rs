@@ -201,8 +201,10 @@ impl Impact {
     /// Builds the bodies of `scene` (validated first).
     pub fn new(scene: &Scene) -> Result<Impact, Error> {
         scene.validate()?;
-        scene.check_memory(crate::scene::available_memory())?;
+        // claimed until the bodies stand: impacts built beside this one count it
+        let claim = crate::scene::BUILDS.claim(scene, crate::scene::available_memory())?;
         let solver = Solver::new(scene)?;
+        drop(claim);
         let hold_time =
             scene.numerics.stuck_hold * scene.particle.diameter / solver.bodies[0].wave_speed;
         Ok(Impact {

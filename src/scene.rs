@@ -486,6 +486,71 @@ pub const MAX_PARTICLES: usize = 20_000_000;
 /// Memory assumed per SPH particle for the size estimate, bytes.
 pub const BYTES_PER_PARTICLE: usize = 2000;
 
+/// Memory promised to impacts of this process whose bodies are being built, bytes. Their
+/// allocation is not in `MemAvailable` until it is made, so two impacts checked at once (a
+/// parallel sweep or deposition) would each see the whole free memory; each claims its estimate
+/// here for the time it builds and is checked against the free memory less the claims of the
+/// others. Measured: building allocates nearly all of an impact's memory (resolution 16, 18 560
+/// particles: 40.4 MB peak after building, 41.8 MB after the whole impact), so a claim ends
+/// once the bodies stand. No lock is held while building, which runs parallel loops.
+#[derive(Debug, Default)]
+pub struct MemoryLedger {
+    pending: std::sync::Mutex<u64>,
+}
+
+/// The process's ledger, used by [`crate::impact::Impact::new`].
+pub static BUILDS: MemoryLedger = MemoryLedger::new();
+
+impl MemoryLedger {
+    /// An empty ledger.
+    pub const fn new() -> Self {
+        MemoryLedger {
+            pending: std::sync::Mutex::new(0),
+        }
+    }
+
+    /// Bytes claimed now.
+    pub fn pending(&self) -> u64 {
+        *self.pending.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// Checks `scene` against `available` bytes less the claims standing, and claims its
+    /// estimate until the returned claim is dropped. `None` (not known) checks nothing and
+    /// claims nothing.
+    pub fn claim(&self, scene: &Scene, available: Option<u64>) -> Result<MemoryClaim<'_>, Error> {
+        let mut pending = self.pending.lock().unwrap_or_else(|e| e.into_inner());
+        scene.check_memory_beside(available, *pending)?;
+        let bytes = if available.is_some() {
+            scene.memory_estimate().min(u64::MAX as f64) as u64
+        } else {
+            0
+        };
+        *pending = pending.saturating_add(bytes);
+        Ok(MemoryClaim {
+            ledger: self,
+            bytes,
+        })
+    }
+}
+
+/// A claim on a [`MemoryLedger`], released when dropped.
+#[derive(Debug)]
+pub struct MemoryClaim<'a> {
+    ledger: &'a MemoryLedger,
+    bytes: u64,
+}
+
+impl Drop for MemoryClaim<'_> {
+    fn drop(&mut self) {
+        let mut pending = self
+            .ledger
+            .pending
+            .lock()
+            .unwrap_or_else(|e| e.into_inner());
+        *pending = pending.saturating_sub(self.bytes);
+    }
+}
+
 /// Error for a value outside its range: names the field, the value with its unit, the range.
 fn out_of_range(field: &str, value: impl std::fmt::Display, unit: &str, allowed: &str) -> Error {
     let unit = if unit.is_empty() {
@@ -797,24 +862,45 @@ impl Scene {
     /// [`Error::TooLarge`] if the scene's memory estimate (~2 kB per particle, measured: 1.9 kB
     /// at 148 000 particles) exceeds `available` bytes, the memory this machine has free: an
     /// allocation that fails aborts the process (a Python master included), an error does not.
-    /// `None` (not known) checks nothing.
+    /// `None` (not known) checks nothing. An impact counts the claims of others being built
+    /// at the same time too ([`MemoryLedger`]).
     pub fn check_memory(&self, available: Option<u64>) -> Result<(), Error> {
+        self.check_memory_beside(available, 0)
+    }
+
+    /// [`Self::check_memory`] with `pending` bytes already promised to other impacts whose
+    /// bodies are being built (not yet in `available`).
+    fn check_memory_beside(&self, available: Option<u64>, pending: u64) -> Result<(), Error> {
         let Some(avail) = available else {
             return Ok(());
         };
-        let n = self.estimate_particles();
-        let need = n as f64 * BYTES_PER_PARTICLE as f64;
-        if need <= avail as f64 {
+        let need = self.memory_estimate();
+        if need + pending as f64 <= avail as f64 {
             return Ok(());
         }
+        let beside = if pending > 0 {
+            format!(
+                " and ~{:.1} GB of them are promised to impacts being built at the same time \
+                 (fewer threads: RAYON_NUM_THREADS)",
+                pending as f64 / 1e9
+            )
+        } else {
+            String::new()
+        };
         Err(Error::TooLarge(format!(
-            "about {n} SPH particles need ~{:.1} GB of memory (~2 kB per particle), but {:.1} GB \
-             are available; lower numerics.resolution (now {}) or the substrate size \
+            "about {} SPH particles need ~{:.1} GB of memory (~2 kB per particle), but {:.1} GB \
+             are available{beside}; lower numerics.resolution (now {}) or the substrate size \
              (substrate.width/depth)",
+            self.estimate_particles(),
             need / 1e9,
             avail as f64 / 1e9,
             self.numerics.resolution
         )))
+    }
+
+    /// Memory estimate of the scene's bodies, bytes ([`BYTES_PER_PARTICLE`] per particle).
+    pub fn memory_estimate(&self) -> f64 {
+        self.estimate_particles() as f64 * BYTES_PER_PARTICLE as f64
     }
 
     /// Settings that parse and validate but have no effect in this configuration, each as a
@@ -1490,6 +1576,30 @@ mod tests {
             other => panic!("{other:?}"),
         }
         assert!(s.check_memory(None).is_ok());
+        // two impacts built at once: the second counts the first's claim (7817 particles,
+        // 15.6 MB each, 25 MB free: either fits alone, both do not)
+        let ledger = MemoryLedger::new();
+        let free = Some(25_000_000);
+        let first = ledger.claim(&s, free).unwrap();
+        assert_eq!(ledger.pending(), 7817 * BYTES_PER_PARTICLE as u64);
+        match ledger.claim(&s, free) {
+            Err(Error::TooLarge(m)) => {
+                assert!(
+                    m.contains("being built") && m.contains("RAYON_NUM_THREADS"),
+                    "{m}"
+                )
+            }
+            other => panic!("{other:?}"),
+        }
+        assert_eq!(ledger.pending(), 7817 * BYTES_PER_PARTICLE as u64);
+        drop(first);
+        assert_eq!(ledger.pending(), 0);
+        let again = ledger.claim(&s, free).unwrap();
+        // unknown free memory claims nothing
+        let unknown = ledger.claim(&s, None).unwrap();
+        assert_eq!(ledger.pending(), 7817 * BYTES_PER_PARTICLE as u64);
+        drop((again, unknown));
+        assert_eq!(ledger.pending(), 0);
         assert!(s.check_size(7817).is_ok());
         match s.check_size(1000) {
             Err(Error::TooLarge(m)) => assert!(m.contains("7817") && m.contains("MB"), "{m}"),
