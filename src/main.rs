@@ -35,7 +35,9 @@ enum Command {
         /// Print one JSON object with all outputs on stdout.
         #[arg(long)]
         json: bool,
-        /// Write ParaView particle snapshots (legacy VTK) into this directory.
+        /// Write ParaView particle snapshots (legacy VTK, SI units) into this directory, with
+        /// `particles.vtk.series` (each snapshot's simulated time, s); snapshots of an earlier,
+        /// longer run there are removed.
         #[arg(long, value_name = "DIR")]
         vtk: Option<PathBuf>,
         /// Number of VTK snapshots over the run (with --vtk), 1 to 10000.
@@ -473,26 +475,47 @@ fn run_impact(scene: &Scene, json: bool, vtk: Option<PathBuf>, frames: usize) ->
     if let Some(dir) = &vtk {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
-    let mut frame = 0usize;
-    let write_frame = |impact: &Impact, frame: &mut usize| -> Result<()> {
+    // (file name, simulated time in s) of each snapshot written
+    let mut written: Vec<(String, f64)> = Vec::new();
+    let write_frame = |impact: &Impact, written: &mut Vec<(String, f64)>| -> Result<()> {
         if let Some(dir) = &vtk {
-            let path = dir.join(format!("particles_{:04}.vtk", *frame));
+            let name = coldspray::vtk::frame_name(written.len());
+            let path = dir.join(&name);
             coldspray::vtk::write_atomic(&path, &coldspray::vtk::snapshot(impact.solver()))
                 .with_context(|| format!("writing {}", path.display()))?;
-            *frame += 1;
+            written.push((name, impact.solver().time));
         }
         Ok(())
     };
-    write_frame(&impact, &mut frame)?;
+    write_frame(&impact, &mut written)?;
     let chunk = end / frames as f64;
     while !impact.is_decided() && impact.time() < end * (1.0 - 1e-12) {
         let chunk = chunk.min(end - impact.time());
         impact.step(chunk)?;
-        write_frame(&impact, &mut frame)?;
+        write_frame(&impact, &mut written)?;
         pb.set_position((impact.solver().time / end * 1000.0) as u64);
         pb.set_message(format!("{:.1} ns", impact.solver().time * 1e9));
     }
     pb.finish_and_clear();
+    if let Some(dir) = &vtk {
+        let series = dir.join(coldspray::vtk::SERIES_NAME);
+        coldspray::vtk::write_atomic(&series, coldspray::vtk::series_json(&written).as_bytes())
+            .with_context(|| format!("writing {}", series.display()))?;
+        let stale = coldspray::vtk::remove_stale_frames(dir, written.len())
+            .with_context(|| format!("removing earlier frames from {}", dir.display()))?;
+        if stale > 0 {
+            eprintln!(
+                "removed {stale} snapshot(s) of an earlier, longer run from {}",
+                dir.display()
+            );
+        }
+        eprintln!(
+            "{} snapshots → {} (open {} in ParaView)",
+            written.len(),
+            dir.display(),
+            series.display()
+        );
+    }
     let out = impact.outputs();
     if json {
         println!("{}", serde_json::to_string_pretty(&out)?);

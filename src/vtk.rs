@@ -112,6 +112,52 @@ pub fn check_distinct(outputs: &[(&str, &Path)]) -> Result<(), crate::Error> {
     Ok(())
 }
 
+/// Name of snapshot `k` of an `impact --vtk` run: `particles_NNNN.vtk`.
+pub fn frame_name(k: usize) -> String {
+    format!("particles_{k:04}.vtk")
+}
+
+/// Name of the series file that lists one run's snapshots with their times.
+pub const SERIES_NAME: &str = "particles.vtk.series";
+
+/// ParaView's file-series JSON (`{"file-series-version": "1.0", "files": [{"name", "time"}]}`)
+/// for snapshots `(file name, simulated time in s)`: opening it gives exactly one run's frames
+/// on the simulation's time axis.
+pub fn series_json(frames: &[(String, f64)]) -> String {
+    let files: Vec<serde_json::Value> = frames
+        .iter()
+        .map(|(name, t)| serde_json::json!({ "name": name, "time": t }))
+        .collect();
+    let doc = serde_json::json!({ "file-series-version": "1.0", "files": files });
+    serde_json::to_string_pretty(&doc).unwrap_or_default() + "\n"
+}
+
+/// Removes the snapshots `particles_NNNN.vtk` with NNNN ≥ `written` from `dir`: frames of an
+/// earlier, longer run, which ParaView would otherwise show as the end of this one. Only names
+/// of exactly that form ([`frame_name`], four or more digits) are touched. Returns how many
+/// were removed.
+pub fn remove_stale_frames(dir: &Path, written: usize) -> std::io::Result<usize> {
+    let mut removed = 0;
+    for entry in std::fs::read_dir(dir)? {
+        let entry = entry?;
+        let name = entry.file_name();
+        let Some(index) = name
+            .to_str()
+            .and_then(|n| n.strip_prefix("particles_"))
+            .and_then(|n| n.strip_suffix(".vtk"))
+            .filter(|d| d.len() >= 4 && d.bytes().all(|b| b.is_ascii_digit()))
+            .and_then(|d| d.parse::<usize>().ok())
+        else {
+            continue;
+        };
+        if index >= written && entry.file_type()?.is_file() {
+            std::fs::remove_file(entry.path())?;
+            removed += 1;
+        }
+    }
+    Ok(removed)
+}
+
 /// One snapshot of all particles: position (m), velocity (m/s), plastic strain, temperature (K),
 /// damage, pressure (Pa), body index.
 pub fn snapshot(solver: &Solver) -> Vec<u8> {

@@ -786,3 +786,61 @@ fn critical_bracket_sliding_out_of_range_names_the_flag() {
         "{e}"
     );
 }
+
+#[test]
+fn vtk_snapshots_come_with_a_series_and_replace_a_longer_run() {
+    // A directory holding a longer run's snapshots and a file of the user's: the run writes its
+    // own frames and the series file, removes the old run's extra frames, keeps the rest.
+    let dir = std::env::temp_dir().join(format!("coldspray-vtk-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    for name in [
+        "particles_0007.vtk",
+        "particles_12345.vtk",
+        "particles_7.vtk",
+        "notes.txt",
+    ] {
+        std::fs::write(dir.join(name), "old").unwrap();
+    }
+    let out = coldspray()
+        .args([
+            "impact",
+            "examples/rigid_wall.toml",
+            "--set",
+            "numerics.resolution=6",
+            "--set",
+            "numerics.end_time=2e-9",
+            "--vtk-frames",
+            "3",
+            "--vtk",
+        ])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    let series: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("particles.vtk.series")).unwrap()).unwrap();
+    assert_eq!(series["file-series-version"], "1.0");
+    let files = series["files"].as_array().unwrap();
+    // the initial state and one snapshot per third of the 2 ns
+    assert_eq!(files.len(), 4, "{series}");
+    let mut last = -1.0;
+    for (k, f) in files.iter().enumerate() {
+        let name = f["name"].as_str().unwrap();
+        assert_eq!(name, format!("particles_{k:04}.vtk"));
+        let text = std::fs::read_to_string(dir.join(name)).unwrap();
+        assert!(text.starts_with("# vtk DataFile"), "{name}");
+        let t = f["time"].as_f64().unwrap();
+        assert!(t > last, "times increase: {series}");
+        last = t;
+    }
+    // the snapshot's own time, the solver's: within a step of the 2 ns asked for
+    assert!(last > 1.5e-9 && last <= 2e-9, "{last}");
+    assert!(!dir.join("particles_0007.vtk").exists());
+    assert!(!dir.join("particles_12345.vtk").exists());
+    assert!(dir.join("particles_7.vtk").exists(), "not the pattern");
+    assert!(dir.join("notes.txt").exists());
+    assert!(err.contains("removed 2 snapshot(s)"), "{err}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
