@@ -6,19 +6,22 @@ fn coldspray() -> Command {
     Command::new(env!("CARGO_BIN_EXE_coldspray"))
 }
 
+/// `coldspray impact` on the rigid-wall example at resolution 6 (a fraction of a second).
+fn tiny_impact() -> Command {
+    let mut c = coldspray();
+    c.args([
+        "impact",
+        "examples/rigid_wall.toml",
+        "--set",
+        "numerics.resolution=6",
+    ]);
+    c
+}
+
 /// `impact --json` prints one object with every field the issue names (the user contract).
 #[test]
 fn impact_json_has_the_contract_fields() {
-    let out = coldspray()
-        .args([
-            "impact",
-            "examples/rigid_wall.toml",
-            "--set",
-            "numerics.resolution=6",
-            "--json",
-        ])
-        .output()
-        .unwrap();
+    let out = tiny_impact().arg("--json").output().unwrap();
     assert!(
         out.status.success(),
         "{}",
@@ -802,12 +805,8 @@ fn vtk_snapshots_come_with_a_series_and_replace_a_longer_run() {
     ] {
         std::fs::write(dir.join(name), "old").unwrap();
     }
-    let out = coldspray()
+    let out = tiny_impact()
         .args([
-            "impact",
-            "examples/rigid_wall.toml",
-            "--set",
-            "numerics.resolution=6",
             "--set",
             "numerics.end_time=2e-9",
             "--vtk-frames",
