@@ -196,12 +196,15 @@ fmi2Status fmi2DoStep(fmi2Component p, double t, double h, fmi2Boolean noSet) {
     if (strcmp(c->label, "async") == 0) {
         c->polls = 3; c->pending_result = fmi2OK; return fmi2Pending;
     }
+    /* label "lost": the second step is asynchronous and its status query fails */
+    if (strcmp(c->label, "lost") == 0 && c->n == 2) { c->polls = -1; return fmi2Pending; }
     return fmi2OK;
 }
 fmi2Status fmi2GetStatus(fmi2Component p, int kind, fmi2Status *v) {
     Comp *c = p;
     if (kind != 0) return fmi2Discard;
     if (c->polls == 0) return bad(c, "fmi2GetStatus without a pending step");
+    if (c->polls < 0) return bad(c, "step status lost");
     c->polls--;
     *v = c->polls > 0 ? fmi2Pending : c->pending_result;
     return fmi2OK;
@@ -377,6 +380,37 @@ fn master_waits_for_pending_steps() {
         report.outputs
     );
     assert_eq!(report.output("n"), Some(6.0));
+}
+
+/// A pending step whose status query fails leaves the instance abandoned: the run fails naming
+/// the failed query, and since the FMU may still be computing, its unpacked files (and its
+/// library) are kept for the rest of the process rather than removed under it.
+#[test]
+fn master_keeps_an_fmu_whose_step_was_left_pending() {
+    let dir = work_dir("master-c-fmu-lost");
+    let fmu = build_test_fmu(&dir, TEST_FMU_GUID);
+    let msg = cosim_error(
+        &fmu,
+        None,
+        CosimOptions {
+            step: Some(0.1),
+            stop_time: Some(0.5),
+            start_values: vec![],
+            start_strings: vec![("label".into(), "lost".into())],
+        },
+    );
+    assert!(
+        msg.contains("fmi2GetStatus") && msg.contains("left pending"),
+        "{msg}"
+    );
+    let kept = msg
+        .split("unpacked files stay in ")
+        .nth(1)
+        .and_then(|r| r.split(" until").next())
+        .unwrap_or_else(|| panic!("{msg}"));
+    let kept = Path::new(kept);
+    assert!(kept.join("binaries").is_dir(), "{msg}");
+    assert!(kept.join("modelDescription.xml").is_file(), "{msg}");
 }
 
 /// fmi2Discard + fmi2Terminated ends the run early and is reported; a wrong GUID makes

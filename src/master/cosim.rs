@@ -424,14 +424,29 @@ pub fn run_cosim(
     })();
     let log = inst.log();
     let fatal = inst.is_fatal();
+    let abandoned = inst.is_abandoned();
     drop(inst);
-    if fatal {
+    if abandoned {
+        // a step may still be running in the FMU: its code and its unpacked resources stay
+        // (the directory's lock goes with the process, so a later run clears it as stale)
+        let kept = dir.path().display().to_string();
+        std::mem::forget(lib);
+        std::mem::forget(dir);
+        return Err(result
+            .err()
+            .unwrap_or_else(|| anyhow!("a step was left pending"))
+            .context(format!(
+                "an asynchronous step was left pending: the FMU stays loaded and its unpacked \
+                 files stay in {kept} until this process ends"
+            )));
+    } else if fatal {
         // after fmi2Fatal no call into the FMU: keep its code loaded under the leaked instance
         std::mem::forget(lib);
+        drop(dir);
     } else {
         drop(lib);
+        drop(dir);
     }
-    drop(dir);
     let (rows, steps, time, terminated_early) = result?;
 
     if let Some(path) = output_csv {

@@ -386,6 +386,13 @@ impl Instance<'_> {
         self.fatal.get()
     }
 
+    /// Whether an asynchronous step was left pending (it could neither be seen to its end nor
+    /// cancelled): the FMU may still be computing, so the instance is leaked on drop, and its
+    /// library and unpacked files must outlive the process's use of them.
+    pub fn is_abandoned(&self) -> bool {
+        self.abandoned.get()
+    }
+
     /// Refuses any further call into the FMU after fmi2Fatal (FMI 2.0 §2.1.3).
     fn live(&self) -> Result<()> {
         if self.fatal.get() {
