@@ -402,14 +402,20 @@ impl Links {
     /// that has opened (h > 0) only pulls (`pull_only`): closing below its envelope the pair
     /// feels nothing from it, as the seed's law has no force while the gap closes, and its
     /// contact at gap 0 needs a plain row of its own beside it (`RowBound::pull_only`).
-    /// At h = 0 one row is both (it pushes at gap 0 and pulls). A broken link, or `li` =
-    /// [`NO_LINK`], gives a plain contact row (0, 0).
+    /// At h = 0 one row is both (it pushes at gap 0 and pulls). A broken link, one with
+    /// nothing left of G_adh·S to dissipate (G_adh = 0, or radii shrunk below what it has
+    /// spent: it breaks in [`Self::book_implicit`] as soon as its pair opens), or `li` =
+    /// [`NO_LINK`], gives a plain contact row (0, 0): a spent link holds nothing.
     pub fn bound(&self, law: &DugdaleLaw, li: usize, radii: &[f64], dt: f64) -> RowBound {
         match self.links.get(li) {
             Some(l) if !l.broken => {
+                let surface = self.surface_of(l, radii);
+                if law.energy * surface - l.dissipated <= 0.0 {
+                    return RowBound::default();
+                }
                 let level = l.peak_gap.max(0.0);
                 RowBound {
-                    lower: -law.stress * self.surface_of(l, radii) * dt,
+                    lower: -law.stress * surface * dt,
                     level,
                     pull_only: level > 0.0,
                 }
@@ -1137,6 +1143,21 @@ mod tests {
             .solve_bounded(&rows, &[b], &[1.0 / m1, 1.0 / m2], dt, &mut p)
             .unwrap();
         assert_eq!(p[0], 0.0);
+        // a link with nothing to dissipate (G_adh = 0: u_c = 0, seed eq. 2) holds nothing: a
+        // plain row, and the pair's opening breaks it with nothing booked (it held the pair
+        // for ever, a tensile strength σ_adh at no energy)
+        let spent = DugdaleLaw::new(0.0, SIGMA).unwrap();
+        let b = links.bound(&spent, 0, &[R, R], dt);
+        assert_eq!(b, RowBound::default());
+        solver
+            .solve_bounded(&rows, &[b], &[1.0 / m1, 1.0 / m2], dt, &mut p)
+            .unwrap();
+        assert_eq!(p[0], 0.0);
+        assert_eq!(
+            links.book_implicit(&spent, &row_link, &[b], solver.last_gaps(), dt),
+            0.0
+        );
+        assert_eq!(links.alive(), 0, "broken once its pair opened");
     }
 
     /// A link that has opened to its envelope h > 0 only pulls: a pair closing from h back

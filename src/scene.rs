@@ -919,6 +919,13 @@ impl Scene {
                     .to_string(),
             );
         }
+        if !rigid && self.effects.adhesion && self.adhesion.energy == 0.0 {
+            out.push(
+                "effects.adhesion = true has no effect with adhesion.energy = 0 J/m²: a link \
+                 with no energy to dissipate holds nothing, so none is made"
+                    .to_string(),
+            );
+        }
         if rigid && (self.substrate.width.is_some() || self.substrate.depth.is_some()) {
             out.push(
                 "substrate.width / substrate.depth have no effect on a rigid substrate".into(),
@@ -1638,6 +1645,8 @@ mod tests {
         ] {
             assert!(notes.contains(key), "{key} missing from:\n{notes}");
         }
+        let no_energy = with("adhesion.energy", "0").inactive_settings().join("\n");
+        assert!(no_energy.contains("adhesion.energy = 0"), "{no_energy}");
         let mut long = with("particle.shape", "cylinder");
         long.set("particle.length", "1e301").unwrap();
         assert!(matches!(long.validate(), Err(Error::TooLarge(_))));

@@ -628,16 +628,18 @@ impl Solver {
             f_other_prev: vec![V3::zeros(); n],
             speed_scale: 2.0 * scene.particle.velocity,
             dashpots,
-            links: (fx.adhesion && sub_kind == SubstrateKind::Sph).then(|| {
-                let mut l = Links::default();
-                l.envelope = scene.adhesion.opening == crate::scene::AdhesionOpening::Envelope;
-                l.shared = scene.adhesion.glued_surface == crate::scene::GluedSurface::Shared;
-                l.implicit = scene.adhesion.integration
-                    == crate::scene::AdhesionIntegration::Implicit
-                    && scene.contact.method == ContactMethod::Lagrange
-                    && l.envelope;
-                l
-            }),
+            // no links where none could act: a rigid wall, or G_adh = 0 (nothing to dissipate)
+            links: (fx.adhesion && sub_kind == SubstrateKind::Sph && scene.adhesion.energy > 0.0)
+                .then(|| {
+                    let mut l = Links::default();
+                    l.envelope = scene.adhesion.opening == crate::scene::AdhesionOpening::Envelope;
+                    l.shared = scene.adhesion.glued_surface == crate::scene::GluedSurface::Shared;
+                    l.implicit = scene.adhesion.integration
+                        == crate::scene::AdhesionIntegration::Implicit
+                        && scene.contact.method == ContactMethod::Lagrange
+                        && l.envelope;
+                    l
+                }),
             law: DugdaleLaw {
                 energy: scene.adhesion.energy,
                 stress: scene.adhesion.stress,
