@@ -279,7 +279,14 @@ def table_classes(rows, bins):
             raise SystemExit(f"error: --psd: row {i + 1}: diameter must be finite and > 0 m, got {d}")
         if not (math.isfinite(w) and w >= 0):
             raise SystemExit(f"error: --psd: row {i + 1}: mass fraction must be finite and >= 0, got {w}")
-    rows = sorted(rows, key=lambda r: r[0])
+    # rows with mass only, equal diameters summed into one
+    merged = []
+    for d, w in sorted((r for r in rows if r[1] > 0), key=lambda r: r[0]):
+        if merged and merged[-1][0] == d:
+            merged[-1] = (d, merged[-1][1] + w)
+        else:
+            merged.append((d, w))
+    rows = merged
     total = 0.0
     for r in rows:
         total += r[1]

@@ -129,10 +129,11 @@ pub fn lognormal_classes(d50: f64, sigma_g: f64, bins: usize) -> Result<Vec<Size
 }
 
 /// Size classes from a table of (diameter m, mass fraction) rows, normalised to a total of 1.
-/// With at most `bins` rows each row is a class (edges at the geometric midpoints between
-/// neighbours); with more, the rows are merged into `bins` classes of equal width in ln d
-/// between the smallest and the largest diameter (class diameter: the mass-weighted geometric
-/// mean of its rows; empty classes are dropped).
+/// Rows of zero mass are left out and rows of equal diameter summed. With at most `bins` such
+/// rows each is a class (edges at the geometric midpoints between neighbours); with more, they
+/// are merged into `bins` classes of equal width in ln d between the smallest and the largest
+/// diameter with mass (class diameter: the mass-weighted geometric mean of its rows; empty
+/// classes are dropped).
 pub fn table_classes(rows: &[(f64, f64)], bins: usize) -> Result<Vec<SizeClass>, Error> {
     check_bins(bins)?;
     if rows.is_empty() {
@@ -155,8 +156,17 @@ pub fn table_classes(rows: &[(f64, f64)], bins: usize) -> Result<Vec<SizeClass>,
             ));
         }
     }
-    let mut rows = rows.to_vec();
+    // rows with mass only, equal diameters as one (an instrument's export lists its empty
+    // channels over the whole range: they would widen the bins, or each cost an impact)
+    let mut rows: Vec<(f64, f64)> = rows.iter().copied().filter(|r| r.1 > 0.0).collect();
     rows.sort_by(|a, b| a.0.total_cmp(&b.0));
+    rows.dedup_by(|later, kept| {
+        let same = later.0 == kept.0;
+        if same {
+            kept.1 += later.1;
+        }
+        same
+    });
     let total: f64 = rows.iter().map(|r| r.1).sum();
     if total <= 0.0 {
         return Err(arg_err("psd", "the mass fractions sum to 0"));
@@ -450,11 +460,12 @@ pub fn run(
             )
         })?;
     }
-    let results: Vec<ClassResult> = classes
+    let run_class = |c: &SizeClass| class_scene(c).and_then(|s| Impact::new(&s)?.run());
+    let mut results: Vec<ClassResult> = classes
         .par_iter()
         .map(|c| {
             let (velocity, temperature, _) = conditions.at(c.diameter);
-            let result = class_scene(c).and_then(|s| Impact::new(&s)?.run());
+            let result = run_class(c);
             progress();
             ClassResult {
                 class: *c,
@@ -464,6 +475,14 @@ pub fn run(
             }
         })
         .collect();
+    // a class refused for memory while others were being built runs again alone: the
+    // efficiency must not depend on the threads or on which impacts met
+    for r in results
+        .iter_mut()
+        .filter(|r| matches!(r.result, Err(Error::TooLarge(_))))
+    {
+        r.result = run_class(&r.class);
+    }
     let efficiency = efficiency(&results);
     Ok(Deposition {
         classes: results,
@@ -917,6 +936,37 @@ mod tests {
         for c in &m {
             assert!(c.lower <= c.diameter && c.diameter <= c.upper * (1.0 + 1e-12));
         }
+        // zero-mass rows are no classes and equal diameters are one: the three rows above
+        // padded with empty channels (one far outside the scene's range) and a repeat
+        let padded = [
+            (5e-8, 0.0),
+            (10e-6, 1.0),
+            (20e-6, 1.5),
+            (20e-6, 0.5),
+            (40e-6, 1.0),
+            (1e-3, 0.0),
+        ];
+        assert_eq!(table_classes(&padded, 5).unwrap(), c);
+        // an instrument's 100 channels over 0.1–1000 µm, mass only over 10–45 µm: the 15 bins
+        // span the channels with mass (they spanned all 100: 3 classes of 15)
+        let channels: Vec<(f64, f64)> = (0..100)
+            .map(|i| {
+                let d = 1e-7 * 10f64.powf(4.0 * i as f64 / 99.0);
+                (
+                    d,
+                    if (10e-6..=45e-6).contains(&d) {
+                        1.0
+                    } else {
+                        0.0
+                    },
+                )
+            })
+            .collect();
+        let with_mass = channels.iter().filter(|r| r.1 > 0.0).count();
+        assert!(with_mass > 15, "{with_mass}");
+        let k = table_classes(&channels, 15).unwrap();
+        assert!(k.len() >= 12, "{} classes", k.len());
+        assert!(k[0].lower >= 10e-6 && k[k.len() - 1].upper <= 45e-6 * (1.0 + 1e-12));
     }
 
     /// The power law gives v_ref at d_ref and scales as d^(−α); the table interpolates linearly
