@@ -126,7 +126,9 @@ pub struct Effects {
     pub plasticity: bool,
     /// Strain-rate hardening term of Johnson-Cook.
     pub strain_rate: bool,
-    /// Adiabatic heating and thermal softening (temperature state).
+    /// Adiabatic heating and thermal softening (temperature state). Off, the temperature stays
+    /// at the bodies' initial ones: the flow stress has no softening term, the damage laws' D5
+    /// term uses the initial temperature.
     pub thermal: bool,
     /// Damage (model in `[damage]`).
     pub damage: bool,

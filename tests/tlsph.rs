@@ -560,12 +560,13 @@ fn stretch_isochorically(solver: &mut Solver, ln_stretch: f64, dt: f64) {
 /// stretch F = diag(λ, λ^-½, λ^-½), prescribed on every particle as in the patch test, with
 /// damage `model` and the particle at `temperature` (K); `None` if none fails by ε_p = `limit`.
 /// J = 1 keeps the pressure zero, so the stress triaxiality is 0; heating and rate hardening are
-/// off, so the flow stress is A + B ε_p^n; the stretch rate, 0.3 /s, keeps ε̇* below 1. Every
-/// particle sees the same F, so all fail in the same step (asserted).
+/// off, so the flow stress is A + B ε_p^n; each step stretches by 0.003 in `dt` s (0.01 s: 0.3
+/// /s, ε̇* below 1). Every particle sees the same F, so all fail in the same step (asserted).
 fn failure_strain_under_isochoric_stretch(
     model: coldspray::scene::DamageModel,
     temperature: f64,
     limit: f64,
+    dt: f64,
 ) -> Option<f64> {
     let mut s = free_sphere(6);
     s.effects.plasticity = true;
@@ -575,7 +576,7 @@ fn failure_strain_under_isochoric_stretch(
     s.particle.temperature = temperature;
     let mut solver = Solver::new(&s).unwrap();
     let n = solver.len();
-    let (d_ln, dt) = (0.003, 0.01);
+    let d_ln = 0.003;
     for k in 1..=((limit / d_ln) as usize) {
         stretch_isochorically(&mut solver, k as f64 * d_ln, dt);
         let fx = &solver.particles.effects;
@@ -605,7 +606,7 @@ fn johnson_cook_damage_fails_at_the_published_failure_strain() {
     for (temperature, t_star) in [(293.0, 0.0), (600.0, (600.0 - 298.0) / (1356.0 - 298.0))] {
         let eps_f = (0.54 + 4.89) * (1.0 + 1.12 * t_star);
         let model = coldspray::scene::DamageModel::JohnsonCook;
-        let ep = failure_strain_under_isochoric_stretch(model, temperature, 1.2 * eps_f)
+        let ep = failure_strain_under_isochoric_stretch(model, temperature, 1.2 * eps_f, 0.01)
             .unwrap_or_else(|| panic!("{temperature} K: no failure by 1.2 ε_f"));
         let rel = (ep - eps_f).abs() / eps_f;
         assert!(
@@ -614,6 +615,19 @@ fn johnson_cook_damage_fails_at_the_published_failure_strain() {
             100.0 * rel
         );
     }
+    // With the strain-rate term off (as here) the damage has no D4 term either: stretched
+    // 10⁶ times faster (3e5 /s, ε̇* = 3e5: (1 + D4 ln ε̇*) = 1.18 with D4 = 0.014) it still fails
+    // at D1 + D2 = 5.43 (it failed 18 % later while the flow stress ignored the rate)
+    let eps_f = 0.54 + 4.89;
+    let model = coldspray::scene::DamageModel::JohnsonCook;
+    let ep = failure_strain_under_isochoric_stretch(model, 293.0, 1.3 * eps_f, 1e-8)
+        .unwrap_or_else(|| panic!("fast stretch: no failure by 1.3 ε_f"));
+    let rel = (ep - eps_f).abs() / eps_f;
+    assert!(
+        rel < 5e-3,
+        "fast stretch: fails at ε_p = {ep:.4}, ε_f = {eps_f:.4} ({:.2} %)",
+        100.0 * rel
+    );
 }
 
 /// Lemaitre damage in the solver: at triaxiality 0 ([`failure_strain_under_isochoric_stretch`])
@@ -646,7 +660,7 @@ fn lemaitre_damage_fails_where_its_law_integrates_to_d_c() {
     }
     assert!((lo - 2.3178).abs() < 1e-4, "closed form {lo}");
     let model = coldspray::scene::DamageModel::Lemaitre;
-    let ep = failure_strain_under_isochoric_stretch(model, 293.0, 1.2 * lo)
+    let ep = failure_strain_under_isochoric_stretch(model, 293.0, 1.2 * lo, 0.01)
         .unwrap_or_else(|| panic!("no failure by 1.2 × {lo}"));
     let rel = (ep - lo).abs() / lo;
     assert!(

@@ -637,6 +637,8 @@ unsafe fn stress_chunk<
             // SAFETY: the damage state exists when DMG is compiled in.
             let d = unsafe { d_s.at(i) };
             let q = (1.5 * ddot(&s, &s)).sqrt();
+            // without the temperature state T is the initial temperature: the D5 term sees it
+            // (the flow stress has no temperature term then: docs on `effects.thermal`)
             let t_star = mat.jc.homologous_temperature(temp);
             *d = update_damage(
                 *d,
@@ -647,7 +649,11 @@ unsafe fn stress_chunk<
                     pressure: pres,
                     eps_p: ep_now,
                     delta_eps_p: dep,
-                    rate_star: if dt > 0.0 {
+                    // without the strain-rate term in the flow stress none in the damage
+                    // either (ε̇* = 1: ln 1 = 0, the D4 factor is 1)
+                    rate_star: if !RATE {
+                        1.0
+                    } else if dt > 0.0 {
                         dep / dt / mat.jc.eps_dot0
                     } else {
                         0.0
