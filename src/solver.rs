@@ -930,9 +930,10 @@ impl Solver {
                 for &a in &self.projectile_surface {
                     let ai = a as usize;
                     let z = p.x[ai].z + dt * p.v[ai].z;
+                    // the radius predicted as the pair rows' (R + Δt·Ṙ with area radii)
                     let gap = z - match &ellipsoids {
                         Some(e) => e.extent(ai, &V3::z()),
-                        None => self.radii[ai],
+                        None => self.radius_at(ai, dt),
                     };
                     if gap < 0.25 * p.spacing {
                         self.rows.push(ContactRow {
