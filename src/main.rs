@@ -418,7 +418,8 @@ fn main() -> ExitCode {
                 | Error::TooLarge(_),
             ) = e.downcast_ref::<Error>()
             {
-                return usage(Usage(e.to_string()));
+                // with its context: `cosim` wraps its errors in the FMU's name
+                return usage(Usage(format!("{e:#}")));
             }
             eprintln!("error: {e:#}");
             ExitCode::from(1)

@@ -689,6 +689,14 @@ fn refusals_come_before_any_work_and_keep_earlier_outputs() {
         // or the deposition classes far longer)
         assert!(t0.elapsed().as_secs_f64() < 20.0, "{sub} {args:?}");
     }
+    // cosim's argument errors too, with their reason (the FMU's name wrapped it away)
+    let out = coldspray()
+        .args(["cosim", "/no/such.fmu", "--step", "-1"])
+        .output()
+        .unwrap();
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{e}");
+    assert!(e.contains("`--step`") && e.contains("> 0 s, got -1"), "{e}");
     assert_eq!(
         std::fs::read_to_string(&keep).unwrap(),
         "an earlier sweep\n"

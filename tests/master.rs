@@ -550,6 +550,32 @@ fn master_refuses_what_it_cannot_run_and_keeps_earlier_results() {
     };
     let msg = run(opts(1.0, 3e-7), &output);
     assert!(msg.contains("longer than the run"), "{msg}");
+    // argument errors name their flag and are the library's InvalidArgument (exit code 2),
+    // checked before the FMU is loaded: a value of the wrong type, an input column twice
+    let arg_flag = |e: anyhow::Error| match e.downcast_ref::<coldspray::Error>() {
+        Some(coldspray::Error::InvalidArgument { name, reason }) => (name.clone(), reason.clone()),
+        _ => panic!("not an argument error: {e:#}"),
+    };
+    let fractional = CosimOptions {
+        start_values: vec![("stop_after".into(), 1.5)],
+        ..opts(0.1, 1.0)
+    };
+    let (flag, reason) = arg_flag(run_cosim(&fmu, None, None, fractional).unwrap_err());
+    assert_eq!(flag, "--start");
+    assert!(reason.contains("is an Integer"), "{reason}");
+    let twice = dir.join("twice.csv");
+    std::fs::write(
+        &twice,
+        "time,u,u
+0,1,2
+",
+    )
+    .unwrap();
+    let (flag, reason) = arg_flag(run_cosim(&fmu, Some(&twice), None, opts(0.1, 1.0)).unwrap_err());
+    assert_eq!(flag, "--input");
+    assert!(reason.contains("appears twice"), "{reason}");
+    let (flag, _) = arg_flag(run_cosim(&fmu, None, None, opts(-1.0, 1.0)).unwrap_err());
+    assert_eq!(flag, "--step");
     let msg = run(opts(1e-300, 1e10), &output);
     assert!(msg.contains("at most 1e6"), "{msg}");
     let msg = run(opts(0.1, 1.0), &dir.join("missing/out.csv"));

@@ -123,27 +123,51 @@ impl OutputReader {
     }
 }
 
-/// Sets one variable from an f64, converting to its base type.
+/// An argument error naming the flag (the CLI's exit code 2).
+fn arg_err(flag: &str, reason: impl Into<String>) -> anyhow::Error {
+    crate::Error::InvalidArgument {
+        name: flag.into(),
+        reason: reason.into(),
+    }
+    .into()
+}
+
+/// Whether `value` fits `v`'s base type: an Integer a whole 32-bit number, a Boolean 0 or 1, a
+/// String not from a number. Checked for every start value and input cell before the FMU is
+/// loaded, so a bad cell late in a table does not fail the run there.
+fn check_value(v: &ScalarVariable, value: f64) -> std::result::Result<(), String> {
+    match v.var_type {
+        VarType::Real => Ok(()),
+        VarType::Integer | VarType::Enumeration
+            if value.fract() != 0.0 || value.abs() > f64::from(i32::MAX) =>
+        {
+            Err(format!(
+                "`{}` is an Integer: {value} is not a whole 32-bit number",
+                v.name
+            ))
+        }
+        VarType::Integer | VarType::Enumeration => Ok(()),
+        VarType::Boolean if value != 0.0 && value != 1.0 => Err(format!(
+            "`{}` is a Boolean: give 0 or 1, not {value}",
+            v.name
+        )),
+        VarType::Boolean => Ok(()),
+        VarType::String => Err(format!(
+            "`{}` is a String: not settable from a number",
+            v.name
+        )),
+    }
+}
+
+/// Sets one variable from an f64, converting to its base type ([`check_value`] first).
 fn set_value(inst: &Instance<'_>, v: &ScalarVariable, value: f64) -> Result<()> {
     let vr = [v.value_reference];
+    check_value(v, value).map_err(|e| anyhow!(e))?;
     match v.var_type {
         VarType::Real => inst.set_real(&vr, &[value]),
-        VarType::Integer | VarType::Enumeration => {
-            if value.fract() != 0.0 || value.abs() > f64::from(i32::MAX) {
-                bail!(
-                    "`{}` is an Integer: {value} is not a whole 32-bit number",
-                    v.name
-                );
-            }
-            inst.set_integer(&vr, &[value as i32])
-        }
-        VarType::Boolean => {
-            if value != 0.0 && value != 1.0 {
-                bail!("`{}` is a Boolean: give 0 or 1, not {value}", v.name);
-            }
-            inst.set_boolean(&vr, &[value == 1.0])
-        }
-        VarType::String => bail!("`{}` is a String: not settable from a number", v.name),
+        VarType::Integer | VarType::Enumeration => inst.set_integer(&vr, &[value as i32]),
+        VarType::Boolean => inst.set_boolean(&vr, &[value == 1.0]),
+        VarType::String => unreachable!("refused by check_value"),
     }
     .with_context(|| format!("setting `{}` = {value}", v.name))
 }
@@ -195,17 +219,26 @@ pub fn run_cosim(
 ) -> Result<CosimReport> {
     if let Some(step) = opts.step {
         if !(step.is_finite() && step > 0.0) {
-            bail!("communication step must be finite and > 0 s, got {step}");
+            return Err(arg_err(
+                "--step",
+                format!("communication step must be finite and > 0 s, got {step}"),
+            ));
         }
     }
     if let Some(stop) = opts.stop_time {
         if !stop.is_finite() {
-            bail!("stop time must be finite, got {stop} s");
+            return Err(arg_err(
+                "--stop-time",
+                format!("stop time must be finite, got {stop} s"),
+            ));
         }
     }
     for (name, value) in &opts.start_values {
         if !value.is_finite() {
-            bail!("start value for `{name}`: {value} is not a finite number");
+            return Err(arg_err(
+                "--start",
+                format!("start value for `{name}`: {value} is not a finite number"),
+            ));
         }
     }
     if let Some(path) = output_csv {
@@ -236,22 +269,31 @@ pub fn run_cosim(
         bail!("DefaultExperiment: start {t0} s, stop {stop_time} s, step {step} s are not usable");
     }
     if stop_time <= t0 {
-        bail!("stop time {stop_time} s is not after the start time {t0} s");
+        return Err(arg_err(
+            "--stop-time",
+            format!("stop time {stop_time} s is not after the start time {t0} s"),
+        ));
     }
     let n_steps = (stop_time - t0) / step;
     if n_steps < 1.0 - 1e-9 {
-        bail!(
-            "the communication step, {step} s, is longer than the run, {} s (start {t0} s, \
-             stop {stop_time} s)",
-            stop_time - t0
-        );
+        return Err(arg_err(
+            "--step",
+            format!(
+                "the communication step, {step} s, is longer than the run, {} s (start {t0} \
+                 s, stop {stop_time} s)",
+                stop_time - t0
+            ),
+        ));
     }
     if n_steps.ceil() > MAX_STEPS {
-        bail!(
-            "{:.3e} communication steps of {step} s to {stop_time} s: at most {MAX_STEPS:e} \
-             per run",
-            n_steps.ceil()
-        );
+        return Err(arg_err(
+            "--step",
+            format!(
+                "{:.3e} communication steps of {step} s to {stop_time} s: at most \
+                 {MAX_STEPS:e} per run",
+                n_steps.ceil()
+            ),
+        ));
     }
 
     // Resolve names before loading anything, so that a typo fails fast.
@@ -260,13 +302,17 @@ pub fn run_cosim(
         .iter()
         .map(|(name, value)| {
             let v = md.variable(name).ok_or_else(|| {
-                anyhow!(
-                    "start value for `{name}`: no such variable; parameters: {}; inputs: {}",
-                    names_of(md.with_causality(Causality::Parameter)),
-                    names_of(md.with_causality(Causality::Input))
+                arg_err(
+                    "--start",
+                    format!(
+                        "start value for `{name}`: no such variable; parameters: {}; inputs: {}",
+                        names_of(md.with_causality(Causality::Parameter)),
+                        names_of(md.with_causality(Causality::Input))
+                    ),
                 )
             })?;
-            settable(v)?;
+            settable(v).map_err(|e| arg_err("--start", format!("{e:#}")))?;
+            check_value(v, *value).map_err(|e| arg_err("--start", e))?;
             Ok((v, *value))
         })
         .collect::<Result<_>>()?;
@@ -278,17 +324,20 @@ pub fn run_cosim(
                 .variable(name)
                 .filter(|v| v.var_type == VarType::String)
                 .ok_or_else(|| {
-                    anyhow!(
-                        "string start value for `{name}`: no such String variable; String \
-                         variables: {}",
-                        names_of(
-                            md.variables
-                                .iter()
-                                .filter(|v| v.var_type == VarType::String)
-                        )
+                    arg_err(
+                        "--start-string",
+                        format!(
+                            "string start value for `{name}`: no such String variable; \
+                             String variables: {}",
+                            names_of(
+                                md.variables
+                                    .iter()
+                                    .filter(|v| v.var_type == VarType::String)
+                            )
+                        ),
                     )
                 })?;
-            settable(v)?;
+            settable(v).map_err(|e| arg_err("--start-string", format!("{e:#}")))?;
             Ok((v, value.as_str()))
         })
         .collect::<Result<_>>()?;
@@ -301,15 +350,35 @@ pub fn run_cosim(
                 md.variable(c)
                     .filter(|v| v.causality == Causality::Input)
                     .ok_or_else(|| {
-                        anyhow!(
-                            "input CSV column `{c}` is not an input of {}; inputs: {}",
-                            md.model_name,
-                            names_of(md.with_causality(Causality::Input))
+                        arg_err(
+                            "--input",
+                            format!(
+                                "input CSV column `{c}` is not an input of {}; inputs: {}",
+                                md.model_name,
+                                names_of(md.with_causality(Causality::Input))
+                            ),
                         )
                     })
             })
             .collect::<Result<_>>()?,
     };
+    // every cell against its variable's type, and one column per input, before loading
+    if let Some(table) = &inputs {
+        for (k, c) in table.columns.iter().enumerate() {
+            if table.columns[..k].contains(c) {
+                return Err(arg_err(
+                    "--input",
+                    format!("input CSV column `{c}` appears twice (one column per input)"),
+                ));
+            }
+        }
+        for (t, row) in &table.rows {
+            for (v, &value) in input_vars.iter().zip(row) {
+                check_value(v, value)
+                    .map_err(|e| arg_err("--input", format!("row at t = {t:e} s: {e}")))?;
+            }
+        }
+    }
     let apply_inputs = |inst: &Instance<'_>, t: f64| -> Result<()> {
         if let Some(row) = inputs.as_ref().and_then(|tab| tab.row_at(t, 1e-6 * step)) {
             for (v, &value) in input_vars.iter().zip(row) {
@@ -322,10 +391,13 @@ pub fn run_cosim(
     // A fixed-step FMU needs the run to be a whole number of steps: say so before loading
     // it, not after running every step but the last.
     if !md.can_handle_variable_step && (n_steps - n_steps.round()).abs() > 1e-6 {
-        bail!(
-            "the run from {t0} s to {stop_time} s is not a whole number of {step} s steps and \
-             the FMU cannot handle a variable communication step size"
-        );
+        return Err(arg_err(
+            "--step",
+            format!(
+                "the run from {t0} s to {stop_time} s is not a whole number of {step} s steps \
+                 and the FMU cannot handle a variable communication step size"
+            ),
+        ));
     }
     let lib_path = dir
         .path()
