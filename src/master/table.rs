@@ -89,10 +89,12 @@ impl InputTable {
 /// Writes `header` and `rows` as CSV to `path` atomically ([`crate::vtk::write_atomic_with`]:
 /// a temporary file of its own beside `path`, flushed, then renamed over it; a reader sees the
 /// old file or the whole new one). Numbers are written with Rust's shortest round-trip
-/// formatting.
+/// formatting; a header name holding a comma, a quote or a line break (FMI structured names
+/// such as `x[1,2]`) is quoted as RFC 4180 has it, so the columns stay aligned.
 pub fn write_csv_atomic(path: &Path, header: &[String], rows: &[Vec<f64>]) -> Result<()> {
+    let quoted: Vec<String> = header.iter().map(|h| csv_field(h)).collect();
     crate::vtk::write_atomic_with(path, |w| {
-        writeln!(w, "{}", header.join(","))?;
+        writeln!(w, "{}", quoted.join(","))?;
         for row in rows {
             let cells: Vec<String> = row.iter().map(|v| format!("{v:e}")).collect();
             writeln!(w, "{}", cells.join(","))?;
@@ -102,11 +104,34 @@ pub fn write_csv_atomic(path: &Path, header: &[String], rows: &[Vec<f64>]) -> Re
     .with_context(|| format!("writing output CSV {}", path.display()))
 }
 
+/// One CSV field: as it is, or in double quotes with its quotes doubled (RFC 4180 §2.6–2.7)
+/// when it holds a comma, a quote or a line break.
+fn csv_field(text: &str) -> String {
+    if text.contains([',', '"', '\n', '\r']) {
+        format!("\"{}\"", text.replace('"', "\"\""))
+    } else {
+        text.to_string()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     /// Zero-order hold: the latest row at or before t applies; nothing before the first row.
+    /// Structured names keep their columns: `x[1,2]` is one quoted field.
+    #[test]
+    fn output_header_quotes_names_with_commas() {
+        assert_eq!(csv_field("y"), "y");
+        assert_eq!(csv_field("x[1,2]"), "\"x[1,2]\"");
+        assert_eq!(csv_field("a\"b"), "\"a\"\"b\"");
+        let path = std::env::temp_dir().join(format!("cs-header-{}.csv", std::process::id()));
+        write_csv_atomic(&path, &["time".into(), "x[1,2]".into()], &[vec![0.0, 1.0]]).unwrap();
+        let text = std::fs::read_to_string(&path).unwrap();
+        std::fs::remove_file(&path).unwrap();
+        assert_eq!(text, "time,\"x[1,2]\"\n0e0,1e0\n");
+    }
+
     #[test]
     fn input_table_holds_the_latest_row() {
         let t = InputTable::parse(
