@@ -282,11 +282,14 @@ impl Links {
         dt: f64,
         out: &mut Vec<(u32, u32, Vector3<f64>)>,
     ) -> f64 {
-        self.forces_with(law, positions, velocities, radii, None, dt, out)
+        self.forces_with(law, positions, velocities, radii, &[], None, dt, out)
     }
 
     /// [`Links::forces`] with the gaps of ellipsoidal pinballs when `ellipsoids` is given
-    /// (g = |x_a − x_b| minus the two extents along the pair; S still from `radii`).
+    /// (g = |x_a − x_b| minus the two extents along the pair; S still from `radii`), and with
+    /// evolving radii when `radius_rate` (m/s, per node) is given: the gap opens at
+    /// ġ = n·(v_a − v_b) − (Ṙ_a + Ṙ_b), so a pair whose pinballs grow as fast as its centres
+    /// part is not opening (empty: the radii are fixed; with ellipsoids the centres' rate).
     #[allow(clippy::too_many_arguments)]
     pub fn forces_with(
         &mut self,
@@ -294,10 +297,16 @@ impl Links {
         positions: &[Vector3<f64>],
         velocities: &[Vector3<f64>],
         radii: &[f64],
+        radius_rate: &[f64],
         ellipsoids: Option<&crate::contact::Ellipsoids>,
         dt: f64,
         out: &mut Vec<(u32, u32, Vector3<f64>)>,
     ) -> f64 {
+        let radius_rate = if ellipsoids.is_none() && radius_rate.len() == radii.len() {
+            radius_rate
+        } else {
+            &[]
+        };
         out.clear();
         if law.validate().is_err() || !(dt > 0.0 && dt.is_finite()) {
             return 0.0;
@@ -321,7 +330,10 @@ impl Links {
                 Some(e) => dist - e.extent(a, &n) - e.extent(b, &n),
                 None => dist - (ra + rb),
             };
-            let rate = n.dot(&(velocities[a] - velocities[b]));
+            let mut rate = n.dot(&(velocities[a] - velocities[b]));
+            if !radius_rate.is_empty() {
+                rate -= radius_rate[a] + radius_rate[b];
+            }
             if !(rate > 0.0 && gap > -self.onset_tolerance * (ra + rb)) {
                 continue; // closing, or still in compression
             }
@@ -592,6 +604,38 @@ mod tests {
             forces.push(out.first().map_or(Vector3::zeros(), |f| f.2));
         }
         (links, energies, forces)
+    }
+
+    /// Explicit links with evolving radii: a pair whose centres part at v while each pinball
+    /// grows at v/2 keeps its gap, so it is not opening and dissipates nothing (the gap rate is
+    /// n·(v_a − v_b) − Ṙ_a − Ṙ_b); with the radii taken as fixed the same motion spends the
+    /// link at σ·S·v per unit time, and the link remembers nothing it did not open.
+    #[test]
+    fn explicit_link_opens_with_the_gap_not_the_centres() {
+        let dt = 1e-12;
+        let speed = 10.0;
+        let v = [Vector3::new(speed, 0.0, 0.0), Vector3::zeros()];
+        let rates = [0.5 * speed, 0.5 * speed];
+        let (mut growing, mut fixed) = (Links::new(), Links::new());
+        growing.touch(0, 1);
+        fixed.touch(0, 1);
+        let mut out = Vec::new();
+        let (mut spent_growing, mut spent_fixed) = (0.0, 0.0);
+        for k in 0..100 {
+            let r = R + 0.5 * speed * dt * k as f64;
+            let x = [Vector3::new(2.0 * r, 0.0, 0.0), Vector3::zeros()];
+            let radii = [r, r];
+            spent_growing +=
+                growing.forces_with(&law(), &x, &v, &radii, &rates, None, dt, &mut out);
+            assert!(
+                out.is_empty(),
+                "step {k}: a pull on a pair that is not opening"
+            );
+            spent_fixed += fixed.forces_with(&law(), &x, &v, &radii, &[], None, dt, &mut out);
+        }
+        assert_eq!(spent_growing, 0.0);
+        assert_eq!(growing.get(0, 1).unwrap().opening, 0.0);
+        assert!(spent_fixed > 0.0);
     }
 
     /// Physics §4 oracle: a single pair pulled apart at constant opening speed dissipates exactly

@@ -907,6 +907,7 @@ impl Solver {
                 &self.particles.x,
                 &self.particles.v,
                 &self.radii,
+                &self.radius_rate,
                 ellipsoids.as_ref(),
                 dt,
                 &mut self.ext_scratch,
