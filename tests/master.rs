@@ -180,7 +180,11 @@ fmi2Status fmi2DoStep(fmi2Component p, double t, double h, fmi2Boolean noSet) {
             t, h, c->time, c->stop);
         return fmi2Error;
     }
-    if (c->stop_after > 0 && c->n >= c->stop_after) { c->discarded = 1; return fmi2Discard; }
+    if (c->stop_after > 0 && c->n >= c->stop_after) {
+        /* label "partial": the ending step gets half way first */
+        if (strcmp(c->label, "partial") == 0) { c->y += c->k * c->u * 0.5 * h; c->time = t + 0.5 * h; }
+        c->discarded = 1; return fmi2Discard;
+    }
     if (c->stop_after < 0 && c->n >= -c->stop_after) {
         c->fatal = 1; LOG(c, fmi2Fatal, "step %d: corrupted beyond repair", c->n); return fmi2Fatal;
     }
@@ -216,6 +220,9 @@ fmi2Status fmi2CancelStep(fmi2Component p) {
 }
 fmi2Status fmi2GetBooleanStatus(fmi2Component p, int kind, fmi2Boolean *v) {
     Comp *c = p; if (kind != 3) return fmi2Discard; *v = c->discarded; return fmi2OK;
+}
+fmi2Status fmi2GetRealStatus(fmi2Component p, int kind, double *v) {
+    Comp *c = p; if (kind != 2) return fmi2Discard; *v = c->time; return fmi2OK;
 }
 "#;
 
@@ -437,6 +444,32 @@ fn master_handles_early_end_and_errors() {
     // the time reached is the last completed communication point, not the discarded step's end
     assert!((report.time - 0.4).abs() < 1e-12, "{}", report.time);
     assert_eq!(report.output("n"), Some(4.0));
+    // an FMU that ends the run part way through a step: the outputs and the time are those of
+    // fmi2LastSuccessfulTime (y = k u t = 0.45 at 0.45 s), one more row in the CSV
+    let csv = dir.join("partial.csv");
+    let report = run_cosim(
+        &fmu,
+        None,
+        Some(&csv),
+        CosimOptions {
+            step: Some(0.1),
+            stop_time: Some(1.0),
+            start_values: vec![("stop_after".into(), 4.0), ("u".into(), 1.0)],
+            start_strings: vec![("label".into(), "partial".into())],
+        },
+    )
+    .unwrap();
+    assert!(report.terminated_early);
+    assert_eq!(report.steps, 4);
+    assert!((report.time - 0.45).abs() < 1e-12, "{}", report.time);
+    assert!(
+        rel_diff(report.output("y").unwrap(), 0.45) < 1e-12,
+        "{:?}",
+        report.outputs
+    );
+    let (_, rows) = read_csv(&csv);
+    assert_eq!(rows.len(), 6, "{rows:?}");
+    assert!((rows[5][0] - 0.45).abs() < 1e-12, "{rows:?}");
 
     let msg = cosim_error(
         &fmu,

@@ -477,8 +477,17 @@ pub fn run_cosim(
             apply_inputs(&inst, t)?;
             let done = inst.do_step(t, h)?;
             if !done {
-                // the FMU ended the run within this step: t stays the last completed point
+                // the FMU ended the run within this step: t is the last completed point, or
+                // the time it reached inside the step if it says (fmi2LastSuccessfulTime),
+                // with the outputs there as the last row
                 terminated_early = true;
+                if let Some(reached) = inst
+                    .last_successful_time()
+                    .filter(|&r| r > t + eps && r <= t + h + eps)
+                {
+                    t = reached;
+                    record(&mut rows, t)?;
+                }
                 break;
             }
             steps += 1;

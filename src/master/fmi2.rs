@@ -16,8 +16,8 @@ pub use super::fmi2_types::{
     FMI2_FATAL, FMI2_OK, FMI2_PENDING, FMI2_WARNING,
 };
 use super::fmi2_types::{
-    FMI2_CO_SIMULATION as FMI2_COSIMULATION, FMI2_DO_STEP_STATUS, FMI2_FALSE, FMI2_TERMINATED,
-    FMI2_TRUE,
+    FMI2_CO_SIMULATION as FMI2_COSIMULATION, FMI2_DO_STEP_STATUS, FMI2_FALSE,
+    FMI2_LAST_SUCCESSFUL_TIME, FMI2_TERMINATED, FMI2_TRUE,
 };
 
 /// Name of an `fmi2Status` value.
@@ -197,6 +197,7 @@ type DoStepFn = unsafe extern "C" fn(Fmi2Component, c_double, c_double, Fmi2Bool
 type GetBooleanStatusFn =
     unsafe extern "C" fn(Fmi2Component, c_int, *mut Fmi2Boolean) -> Fmi2Status;
 type GetStatusFn = unsafe extern "C" fn(Fmi2Component, c_int, *mut Fmi2Status) -> Fmi2Status;
+type GetRealStatusFn = unsafe extern "C" fn(Fmi2Component, c_int, *mut c_double) -> Fmi2Status;
 type CancelStepFn = unsafe extern "C" fn(Fmi2Component) -> Fmi2Status;
 
 /// The FMI 2.0 functions the master calls, resolved from the FMU's shared library.
@@ -220,6 +221,9 @@ struct Api {
     /// from fmi2DoStep (the master passes no `stepFinished` callback, so it polls).
     get_status: Option<GetStatusFn>,
     cancel_step: Option<CancelStepFn>,
+    /// `fmi2GetRealStatus`: asked for fmi2LastSuccessfulTime when the FMU ends the run
+    /// within a step.
+    get_real_status: Option<GetRealStatusFn>,
 }
 
 /// A loaded FMU library. Instances borrow it, so it is unloaded only after they are freed.
@@ -261,6 +265,7 @@ impl Fmi2Library {
             get_boolean_status: sym(&lib, "fmi2GetBooleanStatus")?,
             get_status: sym(&lib, "fmi2GetStatus").ok(),
             cancel_step: sym(&lib, "fmi2CancelStep").ok(),
+            get_real_status: sym(&lib, "fmi2GetRealStatus").ok(),
         };
         // SAFETY: fmi2GetVersion takes nothing and returns a static string.
         let version = lossy(unsafe { get_version() });
@@ -575,6 +580,19 @@ impl Instance<'_> {
         }
         self.check(&format!("fmi2DoStep(t = {t:e} s, h = {h:e} s)"), s)?;
         Ok(true)
+    }
+
+    /// `fmi2GetRealStatus(fmi2LastSuccessfulTime)`, s: after fmi2DoStep ended the run
+    /// (fmi2Discard, terminated), the time up to which the FMU computed. `None` if the FMU
+    /// does not export the function, does not answer with fmi2OK or gives a time that is not
+    /// finite.
+    pub fn last_successful_time(&self) -> Option<f64> {
+        self.live().ok()?;
+        let get = self.lib.api.get_real_status?;
+        let mut t: c_double = f64::NAN;
+        // SAFETY: live component, one output value.
+        let s = unsafe { get(self.c, FMI2_LAST_SUCCESSFUL_TIME, &mut t) };
+        (s == FMI2_OK && t.is_finite()).then_some(t)
     }
 
     /// After fmi2DoStep returned fmi2Pending (an asynchronous step): polls
