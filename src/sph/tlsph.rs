@@ -28,6 +28,10 @@ pub const J_MAX: f64 = 5.0;
 
 /// Wave speed of the stable-step limit, m/s: c0 (the body's longitudinal wave speed, m/s)
 /// × max(1, 1/J), J clamped at [`J_MIN`] (compression stiffens); the step adds |v| to it.
+/// The Hugoniot's tangent longitudinal speed, c² = J (J K0 f(η) + 4G/3)/ρ0 with
+/// f = (1 + (s − Γ0)η)/(1 − sη)³, stays below it up to η ≈ 0.33 (copper: ≈ 120 GPa; at
+/// η = 0.06, a 500 m/s impact's peak, it is 0.97 × c0/J); beyond, in a crushed outlier, the
+/// step is too long for that particle by up to 3.6× at the compression cap.
 #[inline]
 pub fn signal_speed(c0: f64, det_f: f64) -> f64 {
     c0 * (1.0f64).max(1.0 / det_f.max(J_MIN))
