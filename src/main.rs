@@ -475,16 +475,28 @@ fn run_impact(scene: &Scene, json: bool, vtk: Option<PathBuf>, frames: usize) ->
     let pb = progress_bar(1000);
     if let Some(dir) = &vtk {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        // an earlier run's series would list this run's first frames with its own later ones
+        // if this run stops early: it goes now, this run's is written at its end
+        let series = dir.join(coldspray::vtk::SERIES_NAME);
+        match std::fs::remove_file(&series) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                return Err(e).with_context(|| format!("removing {}", series.display()));
+            }
+            _ => {}
+        }
     }
     // (file name, simulated time in s) of each snapshot written
     let mut written: Vec<(String, f64)> = Vec::new();
     let write_frame = |impact: &Impact, written: &mut Vec<(String, f64)>| -> Result<()> {
-        if let Some(dir) = &vtk {
+        let time = impact.solver().time;
+        // a chunk shorter than a step moves nothing: no second snapshot of the same state
+        let same = written.last().is_some_and(|(_, t)| *t == time);
+        if let (Some(dir), false) = (&vtk, same) {
             let name = coldspray::vtk::frame_name(written.len());
             let path = dir.join(&name);
             coldspray::vtk::write_atomic(&path, &coldspray::vtk::snapshot(impact.solver()))
                 .with_context(|| format!("writing {}", path.display()))?;
-            written.push((name, impact.solver().time));
+            written.push((name, time));
         }
         Ok(())
     };

@@ -124,7 +124,8 @@ impl Default for SubstrateSpec {
 pub struct Effects {
     /// Johnson-Cook plasticity (off: elastic).
     pub plasticity: bool,
-    /// Strain-rate hardening term of Johnson-Cook.
+    /// Strain-rate hardening term of Johnson-Cook (off: also no D4 rate term in the
+    /// Johnson-Cook damage).
     pub strain_rate: bool,
     /// Adiabatic heating and thermal softening (temperature state). Off, the temperature stays
     /// at the bodies' initial ones: the flow stress has no softening term, the damage laws' D5

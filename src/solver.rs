@@ -1228,7 +1228,8 @@ impl Solver {
         Ok(())
     }
 
-    /// The adhesion links of the run (None without adhesion or on a rigid substrate).
+    /// The adhesion links of the run (None without adhesion, on a rigid substrate or with
+    /// `adhesion.energy` = 0).
     pub fn adhesion_links(&self) -> Option<&crate::adhesion::Links> {
         self.links.as_ref()
     }

@@ -809,6 +809,7 @@ fn vtk_snapshots_come_with_a_series_and_replace_a_longer_run() {
         "particles_0007.vtk",
         "particles_12345.vtk",
         "particles_7.vtk",
+        "particles_00009.vtk",
         "notes.txt",
     ] {
         std::fs::write(dir.join(name), "old").unwrap();
@@ -847,6 +848,10 @@ fn vtk_snapshots_come_with_a_series_and_replace_a_longer_run() {
     assert!(!dir.join("particles_0007.vtk").exists());
     assert!(!dir.join("particles_12345.vtk").exists());
     assert!(dir.join("particles_7.vtk").exists(), "not the pattern");
+    assert!(
+        dir.join("particles_00009.vtk").exists(),
+        "not a name it writes"
+    );
     assert!(dir.join("notes.txt").exists());
     assert!(err.contains("removed 2 snapshot(s)"), "{err}");
     std::fs::remove_dir_all(&dir).unwrap();

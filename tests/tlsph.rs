@@ -603,31 +603,23 @@ fn failure_strain_under_isochoric_stretch(
 /// (measured 0.03 %).
 #[test]
 fn johnson_cook_damage_fails_at_the_published_failure_strain() {
-    for (temperature, t_star) in [(293.0, 0.0), (600.0, (600.0 - 298.0) / (1356.0 - 298.0))] {
+    // With the strain-rate term off (as here) the damage has no D4 term either: the last case,
+    // stretched 10⁶ times faster (3e5 /s, ε̇* = 3e5: (1 + D4 ln ε̇*) = 1.18 with D4 = 0.014),
+    // still fails at D1 + D2 = 5.43 (it failed 18 % later while the flow stress ignored the rate)
+    let warm = (600.0 - 298.0) / (1356.0 - 298.0);
+    for (temperature, t_star, dt) in [(293.0, 0.0, 0.01), (600.0, warm, 0.01), (293.0, 0.0, 1e-8)] {
         let eps_f = (0.54 + 4.89) * (1.0 + 1.12 * t_star);
         let model = coldspray::scene::DamageModel::JohnsonCook;
-        let ep = failure_strain_under_isochoric_stretch(model, temperature, 1.2 * eps_f, 0.01)
-            .unwrap_or_else(|| panic!("{temperature} K: no failure by 1.2 ε_f"));
+        let ep = failure_strain_under_isochoric_stretch(model, temperature, 1.3 * eps_f, dt)
+            .unwrap_or_else(|| panic!("{temperature} K, step {dt} s: no failure by 1.3 ε_f"));
         let rel = (ep - eps_f).abs() / eps_f;
         assert!(
             rel < 5e-3,
-            "{temperature} K: fails at ε_p = {ep:.4}, Johnson-Cook ε_f = {eps_f:.4} ({:.2} %)",
+            "{temperature} K, step {dt} s: fails at ε_p = {ep:.4}, Johnson-Cook ε_f = {eps_f:.4} \
+             ({:.2} %)",
             100.0 * rel
         );
     }
-    // With the strain-rate term off (as here) the damage has no D4 term either: stretched
-    // 10⁶ times faster (3e5 /s, ε̇* = 3e5: (1 + D4 ln ε̇*) = 1.18 with D4 = 0.014) it still fails
-    // at D1 + D2 = 5.43 (it failed 18 % later while the flow stress ignored the rate)
-    let eps_f = 0.54 + 4.89;
-    let model = coldspray::scene::DamageModel::JohnsonCook;
-    let ep = failure_strain_under_isochoric_stretch(model, 293.0, 1.3 * eps_f, 1e-8)
-        .unwrap_or_else(|| panic!("fast stretch: no failure by 1.3 ε_f"));
-    let rel = (ep - eps_f).abs() / eps_f;
-    assert!(
-        rel < 5e-3,
-        "fast stretch: fails at ε_p = {ep:.4}, ε_f = {eps_f:.4} ({:.2} %)",
-        100.0 * rel
-    );
 }
 
 /// Lemaitre damage in the solver: at triaxiality 0 ([`failure_strain_under_isochoric_stretch`])

@@ -268,16 +268,30 @@ pub fn run_cosim(
     if !(step.is_finite() && step > 0.0 && t0.is_finite() && stop_time.is_finite()) {
         bail!("DefaultExperiment: start {t0} s, stop {stop_time} s, step {step} s are not usable");
     }
+    // a value the user gave is an argument error naming its flag; one from the FMU's
+    // DefaultExperiment is the FMU's, and the flag is how to override it
+    let blame = |given: bool, flag: &str, what: &str, reason: String| {
+        if given {
+            arg_err(flag, reason)
+        } else {
+            anyhow!("the FMU's DefaultExperiment {what}: {reason} (override it with {flag})")
+        }
+    };
+    let (step_given, stop_given) = (opts.step.is_some(), opts.stop_time.is_some());
     if stop_time <= t0 {
-        return Err(arg_err(
+        return Err(blame(
+            stop_given,
             "--stop-time",
+            "stopTime",
             format!("stop time {stop_time} s is not after the start time {t0} s"),
         ));
     }
     let n_steps = (stop_time - t0) / step;
     if n_steps < 1.0 - 1e-9 {
-        return Err(arg_err(
+        return Err(blame(
+            step_given,
             "--step",
+            "stepSize",
             format!(
                 "the communication step, {step} s, is longer than the run, {} s (start {t0} \
                  s, stop {stop_time} s)",
@@ -286,8 +300,10 @@ pub fn run_cosim(
         ));
     }
     if n_steps.ceil() > MAX_STEPS {
-        return Err(arg_err(
+        return Err(blame(
+            step_given,
             "--step",
+            "stepSize",
             format!(
                 "{:.3e} communication steps of {step} s to {stop_time} s: at most \
                  {MAX_STEPS:e} per run",
@@ -391,8 +407,10 @@ pub fn run_cosim(
     // A fixed-step FMU needs the run to be a whole number of steps: say so before loading
     // it, not after running every step but the last.
     if !md.can_handle_variable_step && (n_steps - n_steps.round()).abs() > 1e-6 {
-        return Err(arg_err(
+        return Err(blame(
+            step_given,
             "--step",
+            "stepSize",
             format!(
                 "the run from {t0} s to {stop_time} s is not a whole number of {step} s steps \
                  and the FMU cannot handle a variable communication step size"
@@ -481,12 +499,20 @@ pub fn run_cosim(
                 // the time it reached inside the step if it says (fmi2LastSuccessfulTime),
                 // with the outputs there as the last row
                 terminated_early = true;
+                // (best effort: outputs the FMU refuses there, or that are not finite, leave
+                // the run at its last full point rather than failing it)
                 if let Some(reached) = inst
                     .last_successful_time()
                     .filter(|&r| r > t + eps && r <= t + h + eps)
                 {
-                    t = reached;
-                    record(&mut rows, t)?;
+                    let mut last = Vec::new();
+                    if record(&mut last, reached).is_ok() {
+                        if !keep_all {
+                            rows.clear();
+                        }
+                        rows.append(&mut last);
+                        t = reached;
+                    }
                 }
                 break;
             }

@@ -25,7 +25,7 @@ impl InputTable {
         let Some((_, header)) = lines.next() else {
             bail!("{what}: empty CSV (expected a header `time,...`)");
         };
-        let names: Vec<String> = header.split(',').map(|s| s.trim().to_string()).collect();
+        let names = split_header(header).map_err(|e| anyhow::anyhow!("{what}: header: {e}"))?;
         if names.first().map(String::as_str) != Some("time") {
             bail!(
                 "{what}: the first column must be `time` (s), found `{}`",
@@ -104,6 +104,44 @@ pub fn write_csv_atomic(path: &Path, header: &[String], rows: &[Vec<f64>]) -> Re
     .with_context(|| format!("writing output CSV {}", path.display()))
 }
 
+/// The fields of a CSV header line, trimmed, with RFC 4180 quoted fields (`"x[1,2]"`, a quote
+/// doubled inside) unquoted, as [`write_csv_atomic`] writes them.
+fn split_header(line: &str) -> std::result::Result<Vec<String>, String> {
+    let mut fields = Vec::new();
+    let mut rest = line;
+    loop {
+        let trimmed = rest.trim_start();
+        let (field, after) = if let Some(quoted) = trimmed.strip_prefix('"') {
+            let mut field = String::new();
+            let mut chars = quoted.char_indices();
+            let end = loop {
+                match chars.next() {
+                    None => return Err(format!("a quoted name is not closed: {line}")),
+                    Some((i, '"')) if quoted[i + 1..].starts_with('"') => {
+                        field.push('"');
+                        chars.next();
+                    }
+                    Some((i, '"')) => break i + 1,
+                    Some((_, c)) => field.push(c),
+                }
+            };
+            let after = quoted[end..].trim_start();
+            if !(after.is_empty() || after.starts_with(',')) {
+                return Err(format!("text after a quoted name: {line}"));
+            }
+            (field, after)
+        } else {
+            let end = trimmed.find(',').unwrap_or(trimmed.len());
+            (trimmed[..end].trim().to_string(), &trimmed[end..])
+        };
+        fields.push(field);
+        match after.strip_prefix(',') {
+            Some(next) => rest = next,
+            None => return Ok(fields),
+        }
+    }
+}
+
 /// One CSV field: as it is, or in double quotes with its quotes doubled (RFC 4180 §2.6–2.7)
 /// when it holds a comma, a quote or a line break.
 fn csv_field(text: &str) -> String {
@@ -118,7 +156,6 @@ fn csv_field(text: &str) -> String {
 mod tests {
     use super::*;
 
-    /// Zero-order hold: the latest row at or before t applies; nothing before the first row.
     /// Structured names keep their columns: `x[1,2]` is one quoted field.
     #[test]
     fn output_header_quotes_names_with_commas() {
@@ -130,8 +167,19 @@ mod tests {
         let text = std::fs::read_to_string(&path).unwrap();
         std::fs::remove_file(&path).unwrap();
         assert_eq!(text, "time,\"x[1,2]\"\n0e0,1e0\n");
+        // and an input table reads such a header back
+        let t = InputTable::parse(&text, "out.csv").unwrap();
+        assert_eq!(t.columns, vec!["x[1,2]".to_string()]);
+        assert_eq!(t.rows, vec![(0.0, vec![1.0])]);
+        assert_eq!(
+            split_header(" time , \"a\"\"b\" ,c").unwrap(),
+            vec!["time", "a\"b", "c"]
+        );
+        assert!(split_header("time,\"open").is_err());
+        assert!(split_header("time,\"a\"b").is_err());
     }
 
+    /// Zero-order hold: the latest row at or before t applies; nothing before the first row.
     #[test]
     fn input_table_holds_the_latest_row() {
         let t = InputTable::parse(
