@@ -17,7 +17,6 @@
 
 use crate::scene::Scene;
 use crate::{Error, Impact, Outcome, Outputs};
-use rayon::prelude::*;
 use std::path::{Path, PathBuf};
 
 /// Half-width of the discretised log-normal range in standard deviations of ln d: the classes
@@ -460,13 +459,16 @@ pub fn run(
             )
         })?;
     }
-    let run_class = |c: &SizeClass| class_scene(c).and_then(|s| Impact::new(&s)?.run());
-    let mut results: Vec<ClassResult> = classes
-        .par_iter()
-        .map(|c| {
+    let runs = crate::impact::run_parallel(
+        classes,
+        |c| class_scene(c).and_then(|s| Impact::new(&s)?.run()),
+        progress,
+    );
+    let results: Vec<ClassResult> = classes
+        .iter()
+        .zip(runs)
+        .map(|(c, result)| {
             let (velocity, temperature, _) = conditions.at(c.diameter);
-            let result = run_class(c);
-            progress();
             ClassResult {
                 class: *c,
                 velocity,
@@ -475,14 +477,6 @@ pub fn run(
             }
         })
         .collect();
-    // a class refused for memory while others were being built runs again alone: the
-    // efficiency must not depend on the threads or on which impacts met
-    for r in results
-        .iter_mut()
-        .filter(|r| matches!(r.result, Err(Error::TooLarge(_))))
-    {
-        r.result = run_class(&r.class);
-    }
     let efficiency = efficiency(&results);
     Ok(Deposition {
         classes: results,

@@ -197,6 +197,33 @@ pub struct Impact {
     hold_time: f64,
 }
 
+/// Runs one impact per item in parallel (rayon), `run` giving each item's outputs, and
+/// `progress` once per finished item; results in item order. An item refused for memory
+/// ([`Error::TooLarge`]: impacts built at the same time count each other's claims,
+/// [`crate::scene::MemoryLedger`]) runs again alone afterwards, so that what an item gives
+/// does not depend on the threads or on which impacts met.
+pub fn run_parallel<T: Sync>(
+    items: &[T],
+    run: impl Fn(&T) -> Result<Outputs, Error> + Sync,
+    progress: &(dyn Fn() + Sync),
+) -> Vec<Result<Outputs, Error>> {
+    use rayon::prelude::*;
+    let mut results: Vec<Result<Outputs, Error>> = items
+        .par_iter()
+        .map(|item| {
+            let r = run(item);
+            progress();
+            r
+        })
+        .collect();
+    for (item, r) in items.iter().zip(results.iter_mut()) {
+        if matches!(r, Err(Error::TooLarge(_))) {
+            *r = run(item);
+        }
+    }
+    results
+}
+
 impl Impact {
     /// Builds the bodies of `scene` (validated first).
     pub fn new(scene: &Scene) -> Result<Impact, Error> {

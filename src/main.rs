@@ -473,12 +473,14 @@ fn run_impact(scene: &Scene, json: bool, vtk: Option<PathBuf>, frames: usize) ->
     let mut impact = Impact::new(scene)?;
     let end = scene.numerics.end_time;
     let pb = progress_bar(1000);
-    if let Some(dir) = &vtk {
+    let series = vtk
+        .as_ref()
+        .map(|dir| dir.join(coldspray::vtk::SERIES_NAME));
+    if let (Some(dir), Some(series)) = (&vtk, &series) {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         // an earlier run's series would list this run's first frames with its own later ones
         // if this run stops early: it goes now, this run's is written at its end
-        let series = dir.join(coldspray::vtk::SERIES_NAME);
-        match std::fs::remove_file(&series) {
+        match std::fs::remove_file(series) {
             Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
                 return Err(e).with_context(|| format!("removing {}", series.display()));
             }
@@ -510,9 +512,8 @@ fn run_impact(scene: &Scene, json: bool, vtk: Option<PathBuf>, frames: usize) ->
         pb.set_message(format!("{:.1} ns", impact.solver().time * 1e9));
     }
     pb.finish_and_clear();
-    if let Some(dir) = &vtk {
-        let series = dir.join(coldspray::vtk::SERIES_NAME);
-        coldspray::vtk::write_atomic(&series, coldspray::vtk::series_json(&written).as_bytes())
+    if let (Some(dir), Some(series)) = (&vtk, &series) {
+        coldspray::vtk::write_atomic(series, coldspray::vtk::series_json(&written).as_bytes())
             .with_context(|| format!("writing {}", series.display()))?;
         let stale = coldspray::vtk::remove_stale_frames(dir, written.len())
             .with_context(|| format!("removing earlier frames from {}", dir.display()))?;

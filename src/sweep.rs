@@ -197,25 +197,17 @@ pub struct Point {
 /// [`check`]. `progress` is called once per finished point.
 pub fn run(base: &Scene, axes: &[Axis], progress: &(dyn Fn() + Sync)) -> Result<Vec<Point>, Error> {
     check(base, axes)?;
-    let run_point =
-        |values: &[f64]| point_scene(base, axes, values).and_then(|s| Impact::new(&s)?.run());
-    let mut points: Vec<Point> = grid(axes)
-        .into_par_iter()
-        .map(|values| {
-            let result = run_point(&values);
-            progress();
-            Point { values, result }
-        })
-        .collect();
-    // a point refused for memory while others were being built runs again alone, so that
-    // what a point gives does not depend on the threads or on which impacts met
-    for p in points
-        .iter_mut()
-        .filter(|p| matches!(p.result, Err(Error::TooLarge(_))))
-    {
-        p.result = run_point(&p.values);
-    }
-    Ok(points)
+    let grid = grid(axes);
+    let results = crate::impact::run_parallel(
+        &grid,
+        |values| point_scene(base, axes, values).and_then(|s| Impact::new(&s)?.run()),
+        progress,
+    );
+    Ok(grid
+        .into_iter()
+        .zip(results)
+        .map(|(values, result)| Point { values, result })
+        .collect())
 }
 
 /// Bracket of the critical diameter found by [`critical_diameter`].

@@ -134,8 +134,7 @@ pub fn series_json(frames: &[(String, f64)]) -> String {
 
 /// Removes the snapshots `particles_NNNN.vtk` with NNNN ≥ `written` from `dir`: frames of an
 /// earlier, longer run, which ParaView would otherwise show as the end of this one. Only names
-/// that [`frame_name`] gives are touched. Returns how many
-/// were removed.
+/// that [`frame_name`] gives are touched. Returns how many were removed.
 pub fn remove_stale_frames(dir: &Path, written: usize) -> std::io::Result<usize> {
     let mut removed = 0;
     for entry in std::fs::read_dir(dir)? {
@@ -145,7 +144,6 @@ pub fn remove_stale_frames(dir: &Path, written: usize) -> std::io::Result<usize>
             .to_str()
             .and_then(|n| n.strip_prefix("particles_"))
             .and_then(|n| n.strip_suffix(".vtk"))
-            .filter(|d| d.bytes().all(|b| b.is_ascii_digit()))
             .and_then(|d| d.parse::<usize>().ok())
             .filter(|&k| name.to_str() == Some(frame_name(k).as_str()))
         else {

@@ -546,14 +546,14 @@ pub fn run_cosim(
                 "an asynchronous step was left pending: the FMU stays loaded and its unpacked \
                  files stay in {kept} until this process ends"
             )));
-    } else if fatal {
+    }
+    if fatal {
         // after fmi2Fatal no call into the FMU: keep its code loaded under the leaked instance
         std::mem::forget(lib);
-        drop(dir);
     } else {
         drop(lib);
-        drop(dir);
     }
+    drop(dir);
     let (rows, steps, time, terminated_early) = result?;
 
     if let Some(path) = output_csv {
