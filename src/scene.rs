@@ -383,6 +383,21 @@ pub enum HourglassForm {
     Viscous,
 }
 
+/// Which J the equation of state reads (`numerics.volumetric`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Volumetric {
+    /// Each particle's own det F (default).
+    #[default]
+    Node,
+    /// det F averaged over the particle's reference kernel (Shepard, this step's values;
+    /// `tlsph::kernel_average`), the deviatoric stress from the particle's own F: a volumetric
+    /// average in the spirit of F-bar, against the odd–even pressure pattern next to a
+    /// plastic contact (README "Hard cases"). Opt-in, for experiments: one more pair loop per
+    /// step, and the pressure is no longer the derivative of a stored energy of the lattice.
+    Averaged,
+}
+
 /// `[numerics]`: discretisation.
 ///
 /// `accuracy` is a shorthand for `resolution` and `cfl` ([`Accuracy::numerics`]): in a scene
@@ -406,6 +421,9 @@ pub struct Numerics {
     pub hourglass: f64,
     /// Hourglass form on plastic pairs: "stiffness" (default) or "viscous".
     pub hourglass_plastic: HourglassForm,
+    /// The J of the equation of state: "node" (default, each particle's own det F) or
+    /// "averaged" (over the reference kernel, [`Volumetric::Averaged`]).
+    pub volumetric: Volumetric,
     /// Linear artificial-viscosity coefficient Q1 (dimensionless, in [0, 1]: the stable step
     /// does not hold the viscosity's dampers beyond that, [`MAX_VISCOSITY_LINEAR`]).
     pub viscosity_linear: f64,
@@ -450,6 +468,7 @@ impl Default for Numerics {
             end_time: 300e-9,
             hourglass: 3.0,
             hourglass_plastic: HourglassForm::Stiffness,
+            volumetric: Volumetric::Node,
             viscosity_linear: 0.2,
             viscosity_quadratic: 0.5,
             mass_scaling: 0.0,

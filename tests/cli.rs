@@ -238,7 +238,8 @@ fn critical_bisects_and_reports_every_impact() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("--tol"));
     // A fragmenting particle is neither stuck nor rebounded: an error naming the diameter,
-    // not a "rebounded" end of the bracket (copper at 1000 m/s with damage comes apart).
+    // not a "rebounded" end of the bracket (copper at 1500 m/s with damage comes apart by
+    // spall at resolution 6; at 1000 m/s it loses 32 nodes and rebounds).
     let out = critical(
         "5e-6",
         "45e-6",
@@ -246,7 +247,7 @@ fn critical_bisects_and_reports_every_impact() {
             "--set",
             "effects.damage=true",
             "--set",
-            "particle.velocity=1000",
+            "particle.velocity=1500",
         ],
     );
     assert_eq!(out.status.code(), Some(2));

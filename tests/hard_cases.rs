@@ -375,9 +375,11 @@ fn pair_viscosity_within_its_range_is_stable_at_courant_number_1() {
 /// (Johnson-Cook / Lemaitre at 1000 m/s) and 2.2e-3 (Johnson-Cook without the spall rule).
 /// With the erosion's booking correction (`Solver::erode`, exact to rounding: unit test
 /// `erosion_corrects_the_stress_work_to_what_the_kick_does`): 4.2e-4, 1.1e-4 / 1.1e-4 and
-/// 1.0e-4. What remains is the integration's Δt² error (< 2e-4 in scenes without erosion at
-/// resolution 8), larger with the brittle particle's fast fragments (not traced further);
-/// the bound leaves a margin of 2.4 over the largest.
+/// 1.0e-4; since the damage criteria read the kernel-averaged pressure (fewer, later
+/// erosions): 1.1e-4 (brittle), 3.8e-4 / 1.8e-4 (Johnson-Cook / Lemaitre) and 1.3e-4
+/// (Johnson-Cook without the spall rule, D2 = 0). What remains is the integration's Δt² error
+/// (< 2e-4 in scenes without erosion at resolution 8); the bound leaves a margin of 2.6 over
+/// the largest.
 const DAMAGE_ENERGY_ERROR: f64 = 1e-3;
 
 /// A damage scene at resolution 8 over 150 ns: everything [`run_hard`] asserts, an energy
@@ -510,10 +512,14 @@ fn brittle_particle_at_600_m_s() {
 }
 
 /// Johnson-Cook damage without the spall rule (σ_t = 1e12 Pa for OFHC copper, both bodies) at
-/// 1000 m/s: the particle fails by damage during the rebound (README "Hard cases": measured
-/// fragmented at 27 ns, 208 damage, 4 crushed and 28 cascade erosions), and the erosion
-/// causes this scene produces (damage, crushed, cascade) book their step's work as the
-/// kick does it ([`DAMAGE_ENERGY_ERROR`]).
+/// 1000 m/s, with the failure strain cut to D1 (D2 = 0; ε_f = D1 (1 + D4 ln ε̇*)(1 + D5 T*),
+/// ≈ 0.5 instead of OFHC's ≈ 5 at zero triaxiality): the particle fails by damage (README
+/// "Hard cases": measured fragmented at 15.4 ns, 272 damage erosions), and the erosions book
+/// their step's work as the kick does it ([`DAMAGE_ENERGY_ERROR`]). (With OFHC's own
+/// constants the 1000 m/s particle does not fail by damage: its largest plastic strain, ≈ 3,
+/// stays below the failure strain at the averaged pressure's triaxiality; before the damage
+/// criteria read the averaged pressure, the odd–even tension next to the contact drove
+/// σ* to ≈ 8 and failed it at 27 ns.)
 #[test]
 fn damage_erosions_without_spall_keep_the_energy_balance() {
     let (o, imp) = damaged_with(
@@ -522,29 +528,50 @@ fn damage_erosions_without_spall_keep_the_energy_balance() {
         &[
             ("materials.cu.base", "Cu-OFHC"),
             ("materials.cu.brittle_tensile_strength", "1e12"),
+            ("materials.cu.damage_d1", "0.54"),
+            ("materials.cu.damage_d2", "0"),
             ("particle.material", "cu"),
             ("substrate.material", "cu"),
         ],
     );
     let sv = imp.solver();
     let by = |e: coldspray::sph::tlsph::Erosion| sv.erosions[e.index()];
-    use coldspray::sph::tlsph::Erosion::{Cascade, Damage, Spall};
+    use coldspray::sph::tlsph::Erosion::{Damage, Spall};
     assert_eq!(by(Spall), 0, "erosions {:?}", sv.erosions);
-    assert!(
-        by(Damage) > 0 && by(Cascade) > 0,
-        "erosions {:?}",
-        sv.erosions
-    );
+    assert!(by(Damage) > 0, "erosions {:?}", sv.erosions);
     assert_eq!(o.outcome, Outcome::Fragmented);
+}
+
+/// Copper at 100, 300 and 500 m/s with Johnson-Cook damage and the default spall strength
+/// σ_t = 2 (A + B) = 0.76 GPa: no particle fails. (Cold-spray copper bonds from its critical
+/// velocity, ≈ 430–550 m/s, on: physics.md §5, Schmidt et al. 2006; a particle that spalled
+/// at 100–500 m/s could never deposit intact. Before the damage criteria read the kernel-averaged pressure, the
+/// odd–even pressure layers next to the plastic contact, ±3–4 GPa at 100 m/s, which exert no
+/// force, spalled 60 particles at 100 m/s and fragmented the particle from 300 m/s on at this
+/// resolution: `examples/tension_probe` shows both pressures.) Damage still accumulates.
+#[test]
+fn copper_below_1000_m_s_does_not_spall() {
+    for v in ["100", "300", "500"] {
+        let (o, imp) = damaged("johnson-cook", v);
+        let sv = imp.solver();
+        assert_eq!(o.eroded_particles, 0, "{v} m/s: erosions {:?}", sv.erosions);
+        assert_ne!(o.outcome, Outcome::Fragmented, "{v} m/s");
+        let d = sv.particles.effects.damage.as_ref().unwrap();
+        assert!(d.iter().any(|&x| x > 0.0), "{v} m/s: no damage at all");
+    }
 }
 
 /// Ductile damage (Johnson-Cook failure strain and Lemaitre) at 1000 m/s: particles fail (D = 1
 /// somewhere; by spall at this speed, below) without hourglass blow-up: the energy
-/// removed by hourglass control stays below 10 % of the impact energy (it is a correction of
-/// the zero-energy modes, which the plastic work — tens of % of E0 — must dominate; a blow-up
-/// shows as hourglass work of the order of E0 or more). Particle speeds stay below 2 × the
+/// removed by hourglass control stays below 30 % of the impact energy (a blow-up shows as
+/// hourglass work of the order of E0 or more; the undamaged 1000 m/s impact's hourglass
+/// control holds 24.5 % of E0 at its peak, `coldspray impact --set particle.velocity=1000
+/// --set numerics.resolution=8`, and the damaged runs measured 24.5 % (Johnson-Cook) and
+/// 11.9 % (Lemaitre): the bound was 10 % while the odd–even tension next to the contact
+/// spalled the particle within ≈ 8 ns, before the hourglass work had grown). Particle speeds stay below 2 × the
 /// impact speed. The outcome is decided (at resolution 8 with the default spall strength
-/// σ_t = 2 (A + B) the particle fragments within ≈ 8 ns: see README, hard cases).
+/// σ_t = 2 (A + B): Johnson-Cook fragmented at 21.2 ns, 172 spall and 4 cascade erosions;
+/// Lemaitre rebounded at 70.1 ns with 72 spall and 8 cascade erosions: README, hard cases).
 #[test]
 fn ductile_damage_at_1000_m_s() {
     for model in ["johnson-cook", "lemaitre"] {
@@ -552,11 +579,11 @@ fn ductile_damage_at_1000_m_s() {
         let sv = imp.solver();
         let d = sv.particles.effects.damage.as_ref().unwrap();
         assert!(d.iter().any(|&x| x >= 1.0), "{model}: no particle failed");
-        // Here every failure is spall (hydrostatic tension beyond σ_t, README "Hard cases"),
-        // which sets D = 1 whatever the model; the damage law itself is what accumulates in
-        // the particles that have not failed (Johnson-Cook: measured 1956 such particles; the
-        // Lemaitre law has a damage threshold that 6 ns of impact does not reach). Its failure
-        // strain is checked against Johnson & Cook's formula in tests/tlsph.rs.
+        // Here the failures are spall (hydrostatic tension beyond σ_t, README "Hard cases")
+        // and the cascades it causes; spall sets D = 1 whatever the model. The damage law
+        // itself is what accumulates in the particles that have not failed (the Lemaitre law
+        // has a damage threshold). Its failure strain is checked against Johnson & Cook's
+        // formula in tests/tlsph.rs.
         let spall = sv.erosions[coldspray::sph::tlsph::Erosion::Spall.index()];
         assert!(spall > 0, "{model}: erosions {:?}", sv.erosions);
         if model == "johnson-cook" {
@@ -564,7 +591,7 @@ fn ductile_damage_at_1000_m_s() {
             assert!(growing > 0, "{model}: no particle accumulates damage");
         }
         let hg = sv.ledger.hourglass_dissipated / sv.ledger.initial;
-        assert!(hg.abs() <= 0.10, "{model}: hourglass share {hg}");
+        assert!(hg.abs() <= 0.30, "{model}: hourglass share {hg}");
         let vmax = sv.particles.v.iter().map(|v| v.norm()).fold(0.0, f64::max);
         assert!(vmax < 2.0 * 1000.0, "{model}: speed {vmax} m/s");
         assert!(o.plastic_work > 0.0);

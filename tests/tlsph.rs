@@ -42,6 +42,80 @@ fn affine_field_gives_exact_deformation_gradient() {
     }
 }
 
+/// `numerics.volumetric = "averaged"` under the affine field of the patch test: J is the same
+/// at every particle (F = A exactly, above), so its kernel average is J and the pressure is
+/// the node option's at every particle, interior and surface (tolerance: 1e-9 of the
+/// pressure, round-off of the average's sums; the two options' F is computed alike).
+#[test]
+fn averaged_volume_keeps_an_affine_state() {
+    let a = Matrix3::new(0.97, 0.01, -0.003, 0.004, 0.985, 0.02, -0.01, 0.006, 0.99);
+    let pressures = |volumetric: &str| {
+        let mut s = free_sphere(10);
+        s.set("numerics.volumetric", volumetric).unwrap();
+        let mut solver = Solver::new(&s).unwrap();
+        for i in 0..solver.len() {
+            solver.particles.x[i] = a * solver.particles.x0[i];
+        }
+        solver.compute_forces(1e-12).unwrap();
+        solver.particles.pressure.clone()
+    };
+    let (node, averaged) = (pressures("node"), pressures("averaged"));
+    let p_ref = node.iter().cloned().fold(0.0, f64::max);
+    assert!(
+        p_ref > 1e9,
+        "compressed by det A = {}: p = {p_ref:e} Pa",
+        a.determinant()
+    );
+    for (i, (pn, pa)) in node.iter().zip(&averaged).enumerate() {
+        assert!(
+            (pn - pa).abs() <= 1e-9 * p_ref,
+            "particle {i}: {pn:e} vs {pa:e} Pa"
+        );
+    }
+}
+
+/// The odd–even pressure next to a plastic contact (README "Hard cases"): a 20 µm copper
+/// particle at 100 m/s onto a rigid wall at resolution 8, where the largest tension a
+/// particle node ever carries is 3.7 GPa with each node's own J (five times copper's spall
+/// strength, under a contact in compression) and 1.2 GPa with the averaged J (measured with
+/// `cargo run --release --example tension_probe -- substrate.kind=rigid particle.velocity=100
+/// effects.adhesion=false numerics.volumetric=node|averaged`). Asserted: the averaged option
+/// at most half the node option's largest tension, the node option above 2 GPa (the pattern
+/// is there to remove), and both runs rebound with an energy error below 1e-3.
+#[test]
+fn averaged_volume_damps_the_tension_next_to_the_contact() {
+    let largest_tension = |volumetric: &str| {
+        let mut s = Scene::default_scene();
+        for (k, v) in [
+            ("substrate.kind", "rigid"),
+            ("particle.velocity", "100"),
+            ("effects.adhesion", "false"),
+            ("numerics.resolution", "8"),
+            ("numerics.volumetric", volumetric),
+        ] {
+            s.set(k, v).unwrap();
+        }
+        let mut imp = coldspray::Impact::new(&s).unwrap();
+        let np = imp.solver().n_projectile;
+        let mut top = 0.0f64;
+        while !imp.is_finished() {
+            imp.step(1e-10).unwrap();
+            let p = &imp.solver().particles.pressure[..np];
+            top = p.iter().fold(top, |t, &x| t.max(-x));
+        }
+        let o = imp.outputs();
+        assert_eq!(o.outcome.as_str(), "rebounded", "{volumetric}");
+        assert!(o.energy_error < 1e-3, "{volumetric}: {}", o.energy_error);
+        top
+    };
+    let (node, averaged) = (largest_tension("node"), largest_tension("averaged"));
+    assert!(node > 2e9, "node: {node:e} Pa");
+    assert!(
+        averaged < 0.5 * node,
+        "averaged {averaged:e} Pa against node {node:e} Pa"
+    );
+}
+
 /// A rigid rotation (applied in 200 increments about a fixed axis, 60° in all) leaves the body
 /// stress free: the Hughes-Winget update sees D = sym((R₁ − R₀)(½(R₁ + R₀))⁻¹) = 0 (a Cayley
 /// transform is skew) and J = 1. Tolerance: 1e-6 of the shear modulus (round-off).
@@ -749,7 +823,10 @@ fn flow_stress_and_heating(damage: bool) {
 /// ramp): D = 0 below, D > 0 above, at every ramp point outside ±0.1 % of σ_t around the onset
 /// (the ramp's steps are 2.6 % of σ_t, so the onset is placed within one step). Beyond it the stress the particle carries along x, (1 − D) σ̄1, is the
 /// crack band's σ_t exp(−(ε̃ − ε0)/ε_f) with ε̃ = σ̄1/E, to 1e-9 relative (round-off), and never
-/// exceeds σ_t.
+/// exceeds σ_t. (The damage criteria read the kernel-averaged pressure of the previous pass,
+/// [`coldspray::sph::particles::EffectState::damage_pressure`]: each ramp point is passed
+/// twice, the second pass reading this state's pressure, which the average of a uniform
+/// field keeps.)
 ///
 /// And plastic flow under isochoric compression F = diag(1/λ, √λ, √λ) to λ = 2: the lateral
 /// Green strain reaches 0.5, eighty times σ_t/E, but the largest principal stress is σ_y/3
@@ -776,6 +853,9 @@ fn brittle_damage_opens_at_the_tensile_strength() {
         for i in 0..n {
             solver.particles.x[i] = f * solver.particles.x0[i];
         }
+        solver.compute_forces(1e-9).unwrap();
+        // the second pass at the same state: F unchanged (no stress increment), the
+        // damage criteria now reading this state's averaged pressure
         solver.compute_forces(1e-9).unwrap();
         let sigma_1 = 4.0 / 3.0 * g * (1.0 + e).ln() - mat.eos.pressure(mat.density, 1.0 + e, 0.0);
         let p = &solver.particles;

@@ -28,6 +28,17 @@ pub struct EffectState {
     pub temperature: Option<Vec<f64>>,
     /// Damage D ∈ [0, 1]; present with `effects.damage`.
     pub damage: Option<Vec<f64>>,
+    /// The pressure the damage criteria read (spall, the Johnson-Cook triaxiality, the
+    /// Lemaitre energy release), Pa, compression positive: [`Self::local_pressure`] of the
+    /// previous stress pass averaged twice over each particle's reference kernel
+    /// (`tlsph::kernel_average`); present with `effects.damage`. The particle's own
+    /// pressure carries a lattice-scale odd–even pattern next to a plastic contact (layers of
+    /// ±3–4 GPa in a 100 m/s copper impact) that exerts no force and is no stress of the
+    /// material; the average removes it (README "Hard cases", damage).
+    pub damage_pressure: Option<Vec<f64>>,
+    /// Each particle's own (undamaged) equation-of-state pressure of the last stress pass, Pa:
+    /// the input of [`Self::damage_pressure`]; present with `effects.damage`.
+    pub local_pressure: Option<Vec<f64>>,
 }
 
 impl EffectState {
@@ -42,6 +53,8 @@ impl EffectState {
             && ok(&self.plastic_rate, plasticity)
             && ok(&self.temperature, thermal)
             && ok(&self.damage, damage)
+            && ok(&self.damage_pressure, damage)
+            && ok(&self.local_pressure, damage)
     }
 }
 

@@ -94,6 +94,10 @@ pub struct PassParams {
     /// Pinball radii from the surface's area stretch (true) or the node's volume (false).
     #[serde(default)]
     pub pinball_area: bool,
+    /// The equation of state reads det F averaged over the reference kernel
+    /// (`numerics.volumetric = "averaged"`; the stress pass's `j_avg`).
+    #[serde(default)]
+    pub volumetric_average: bool,
 }
 
 /// Sums of a stress pass.
@@ -326,6 +330,60 @@ fn chunks(n: usize) -> impl IndexedParallelIterator<Item = std::ops::Range<usize
         .map(move |c| c * CHUNK..((c + 1) * CHUNK).min(n))
 }
 
+/// The Shepard average of `a` over each particle's reference kernel, into `out`:
+/// out_i = (W(0) V0_i a_i + Σ_j W_ij V0_j a_j) / (W(0) V0_i + Σ_j W_ij V0_j), over the
+/// attached pairs (`nb.w`, zero for a detached pair) of particles not eroded; an eroded
+/// particle keeps its own value. `w_self` is W(0), 1/m³, of the kernel the lists were built
+/// with. Applied once, it damps a lattice-scale odd–even pattern along a lattice axis to
+/// ≈ 0.4 of its amplitude (the Wendland weights at 2.2 dx: 1 for the particle, 0.25 for each
+/// face neighbour, 0.058 for each edge neighbour); twice, to ≈ 0.16, and a smooth field
+/// is kept to second order in the spacing over the kernel's width. Gathers only: the result
+/// does not depend on the thread count.
+///
+/// # Panics
+/// If `a`, `out`, `vol0` or `eroded` is not of the particle count of `nb`.
+pub fn kernel_average(
+    nb: &Neighbors,
+    vol0: &[f64],
+    eroded: &[bool],
+    w_self: f64,
+    a: &[f64],
+    out: &mut [f64],
+) {
+    let n = nb.start.len().saturating_sub(1);
+    assert!(
+        a.len() == n && out.len() == n && vol0.len() == n && eroded.len() == n,
+        "kernel_average: arrays of {} / {} / {} / {} entries for {n} particles",
+        a.len(),
+        out.len(),
+        vol0.len(),
+        eroded.len()
+    );
+    out.par_chunks_mut(CHUNK)
+        .enumerate()
+        .for_each(|(c, slots)| {
+            for (k, o) in slots.iter_mut().enumerate() {
+                let i = c * CHUNK + k;
+                if eroded[i] {
+                    *o = a[i];
+                    continue;
+                }
+                let mut num = w_self * vol0[i] * a[i];
+                let mut den = w_self * vol0[i];
+                for q in nb.range(i) {
+                    let j = nb.index[q] as usize;
+                    if eroded[j] {
+                        continue;
+                    }
+                    let w = nb.w[q] * vol0[j];
+                    num += w * a[j];
+                    den += w;
+                }
+                *o = num / den;
+            }
+        });
+}
+
 /// Effects compiled into a pass.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct Kernel {
@@ -335,11 +393,14 @@ pub struct Kernel {
     pub damage: bool,
 }
 
-/// Runs the stress pass with the kernel variant compiled for `k`'s effects.
+/// Runs the stress pass with the kernel variant compiled for `k`'s effects. `j_avg`, when not
+/// empty, is per particle the J the equation of state reads (`numerics.volumetric =
+/// "averaged"`); empty, each particle's own.
 ///
 /// # Safety
 /// `nb.check_table(p.len())` holds: the pair loop indexes without bounds checks. (The
 /// per-particle array lengths are checked here.)
+#[allow(clippy::too_many_arguments)]
 pub unsafe fn stress_pass(
     k: Kernel,
     p: &mut Particles,
@@ -347,6 +408,7 @@ pub unsafe fn stress_pass(
     bodies: &[BodyParams],
     pp: &PassParams,
     radii: &mut [f64],
+    j_avg: &[f64],
     dt: f64,
 ) -> StressSums {
     let n = p.len();
@@ -365,6 +427,7 @@ pub unsafe fn stress_pass(
         ]
         .iter()
         .any(|&l| l != n)
+        || !(j_avg.is_empty() || j_avg.len() == n)
     {
         return StressSums {
             failure: Some((
@@ -376,7 +439,7 @@ pub unsafe fn stress_pass(
     }
     macro_rules! go {
         ($a:literal, $b:literal, $c:literal, $d:literal) => {
-            stress_pass_impl::<$a, $b, $c, $d>(p, nb, bodies, pp, radii, dt)
+            stress_pass_impl::<$a, $b, $c, $d>(p, nb, bodies, pp, radii, j_avg, dt)
         };
     }
     match (
@@ -425,10 +488,17 @@ struct StressCtx<'a> {
     er_s: Slots<f64>,
     t_s: Slots<f64>,
     d_s: Slots<f64>,
+    /// The damage criteria's averaged pressure (read) and each particle's own pressure
+    /// (written), with damage ([`super::particles::EffectState::damage_pressure`]).
+    dp_s: Slots<f64>,
+    pl_s: Slots<f64>,
     /// det F_ref and the reference's surface area stretch, once the reference is moved
     /// ([`super::particles::Reference`]).
     ref_j: Option<&'a [f64]>,
     ref_area: Option<&'a [f64]>,
+    /// The total J averaged over the reference kernel, per particle, for the equation of
+    /// state (`numerics.volumetric = "averaged"`); empty: each particle's own J.
+    j_avg: &'a [f64],
     nb: &'a Neighbors,
     bodies: &'a [BodyParams],
     pp: &'a PassParams,
@@ -489,8 +559,11 @@ unsafe fn stress_chunk<
         er_s,
         t_s,
         d_s,
+        dp_s,
+        pl_s,
         ref_j,
         ref_area,
+        j_avg,
         nb,
         bodies,
         pp,
@@ -635,11 +708,25 @@ unsafe fn stress_chunk<
         } else {
             0.0
         };
-        let mut pres = mat.eos.pressure(mat.density, j_det, e_th);
+        let j_eos = if j_avg.is_empty() {
+            j_det
+        } else {
+            // SAFETY: i is a particle; `stress_pass` checked the length.
+            unsafe { get(j_avg, i) }
+        };
+        let mut pres = mat.eos.pressure(mat.density, j_eos, e_th);
         let mut s_eff = s;
         if DMG {
             // SAFETY: the damage state exists when DMG is compiled in.
             let d = unsafe { d_s.at(i) };
+            // the criteria read the averaged pressure of the previous pass (one step behind:
+            // Δt is a few ps against the nanoseconds of a damage process); this pass's own
+            // pressure is the next average's input
+            // SAFETY: as above (both arrays exist with damage; slot i is this chunk's).
+            let p_damage = unsafe {
+                *pl_s.at(i) = pres;
+                *dp_s.at(i)
+            };
             let q = (1.5 * ddot(&s, &s)).sqrt();
             // without the temperature state T is the initial temperature: the D5 term sees it
             // (the flow stress has no temperature term then: docs on `effects.thermal`)
@@ -650,7 +737,7 @@ unsafe fn stress_chunk<
                 mat,
                 DamageInput {
                     q,
-                    pressure: pres,
+                    pressure: p_damage,
                     eps_p: ep_now,
                     delta_eps_p: dep,
                     // without the strain-rate term in the flow stress none in the damage
@@ -674,7 +761,7 @@ unsafe fn stress_chunk<
                 *d = 1.0;
                 cause = Erosion::Crushed;
             }
-            if -pres > mat.brittle.tensile_strength {
+            if -p_damage > mat.brittle.tensile_strength {
                 // spall: hydrostatic tension beyond the tensile strength fails the
                 // particle whatever the damage model (plastic-strain driven models
                 // would never fail a purely dilated particle)
@@ -732,10 +819,12 @@ fn stress_pass_impl<const PLAST: bool, const RATE: bool, const THERM: bool, cons
     bodies: &[BodyParams],
     pp: &PassParams,
     radii: &mut [f64],
+    j_avg: &'_ [f64],
     dt: f64,
 ) -> StressSums {
     let n = p.len();
     let ctx = StressCtx {
+        j_avg,
         dx: p.spacing,
         x: &p.x,
         vol0: &p.vol0,
@@ -752,6 +841,8 @@ fn stress_pass_impl<const PLAST: bool, const RATE: bool, const THERM: bool, cons
         er_s: Slots::opt(&mut p.effects.plastic_rate),
         t_s: Slots::opt(&mut p.effects.temperature),
         d_s: Slots::opt(&mut p.effects.damage),
+        dp_s: Slots::opt(&mut p.effects.damage_pressure),
+        pl_s: Slots::opt(&mut p.effects.local_pressure),
         ref_j: p.reference.as_ref().map(|r| &r.det_f[..]),
         ref_area: p.reference.as_ref().map(|r| &r.area[..]),
         nb,
@@ -1540,4 +1631,80 @@ fn force_pass_impl<const PLAST: bool, const DMG: bool>(
         f64::INFINITY
     };
     total
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sph::kernel::Wendland;
+
+    /// [`kernel_average`] on a block of the cubic lattice: a constant field stays the same to
+    /// rounding everywhere (the Shepard normalisation), a linear one in the interior (the
+    /// kernel is symmetric there), and an odd–even pattern along z, (−1)^k, the shape of the
+    /// pressure layers next to a plastic contact (README "Hard cases"), is damped in the
+    /// interior to the factor the weights give: (2.23 − 0.96) / 3.19 ≈ 0.40 per average
+    /// (the particle 1, its four neighbours in the layer 0.25 each and four edge
+    /// neighbours 0.058 each of the same sign; two face and eight edge neighbours of the
+    /// other; the doc of `kernel_average`), so twice ≈ 0.16; the bounds are those with a
+    /// margin of 0.05.
+    #[test]
+    fn kernel_average_keeps_smooth_fields_and_damps_the_odd_even_pattern() {
+        let dx = 1e-6;
+        let x0 = super::super::lattice::block(14e-6, 14e-6, dx);
+        let n = x0.len();
+        let vol0 = vec![dx * dx * dx; n];
+        let body = vec![1u8; n];
+        let eroded = vec![false; n];
+        let kernel = Wendland::new(crate::solver::SUPPORT_FACTOR * dx);
+        let nb = Neighbors::build(&x0, &vol0, &body, dx, &kernel);
+        let w_self = kernel.value(0.0);
+        let lo = x0.iter().fold(V3::repeat(f64::INFINITY), |a, x| a.inf(x));
+        let hi = x0
+            .iter()
+            .fold(V3::repeat(f64::NEG_INFINITY), |a, x| a.sup(x));
+        let reach = crate::solver::SUPPORT_FACTOR * dx;
+        // beyond one (two) kernel reaches of every face the average reads interior values
+        // only (the second reads the first's)
+        let interior =
+            |x: &V3, k: f64| (0..3).all(|c| x[c] - lo[c] > k * reach && hi[c] - x[c] > k * reach);
+        let average = |a: &[f64]| {
+            let mut out = vec![0.0; n];
+            kernel_average(&nb, &vol0, &eroded, w_self, a, &mut out);
+            out
+        };
+        let constant = average(&vec![3.5e9; n]);
+        assert!(constant.iter().all(|&v| (v / 3.5e9 - 1.0).abs() < 1e-12));
+        let linear: Vec<f64> = x0
+            .iter()
+            .map(|x| 1e9 + 1e14 * (x[0] + 2.0 * x[2]))
+            .collect();
+        let out = average(&linear);
+        let inner: Vec<usize> = (0..n).filter(|&i| interior(&x0[i], 1.0)).collect();
+        assert!(inner.len() > 20, "{} interior particles", inner.len());
+        for &i in &inner {
+            assert!(
+                (out[i] - linear[i]).abs() < 1e-9 * linear[i].abs(),
+                "linear field at {i}: {} vs {}",
+                out[i],
+                linear[i]
+            );
+        }
+        let layer = |x: &V3| ((x[2] - lo[2]) / dx).round() as i64;
+        let odd_even: Vec<f64> = x0
+            .iter()
+            .map(|x| if layer(x) % 2 == 0 { 1.0 } else { -1.0 })
+            .collect();
+        let once = average(&odd_even);
+        let twice = average(&once);
+        for &i in &inner {
+            let a1 = (once[i] / odd_even[i]).abs();
+            assert!(a1 < 0.45, "once: {a1} at {i}");
+        }
+        let inner2: Vec<usize> = (0..n).filter(|&i| interior(&x0[i], 2.0)).collect();
+        assert!(!inner2.is_empty());
+        for &i in &inner2 {
+            let a2 = (twice[i] / odd_even[i]).abs();
+            assert!(a2 < 0.21, "twice: {a2} at {i}");
+        }
+    }
 }
