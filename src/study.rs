@@ -471,38 +471,37 @@ pub fn run_one(
 
 impl CaseStudy {
     /// Runs every point of `plan` with both contact methods (sequentially, so that each wall
-    /// time is measured on an otherwise idle pool), calling `progress(run, index, total)` after
-    /// each, then evaluates the errors.
+    /// time is measured on an otherwise idle pool), calling `progress(case, index, total)`
+    /// after each with the case so far (its runs up to and including run `index` of `total`,
+    /// the last one just made, evaluated against them), and returns the evaluated case.
     pub fn run(
         case: Case,
         scene: &Scene,
         plan: Plan,
-        progress: &mut dyn FnMut(&Run, usize, usize),
+        progress: &mut dyn FnMut(&CaseStudy, usize, usize),
     ) -> CaseStudy {
         let points = plan.points();
         let total = points.len() * METHODS.len();
-        let mut runs = Vec::with_capacity(total);
+        let mut cs = CaseStudy {
+            case,
+            scene: scene.clone(),
+            plan,
+            runs: Vec::with_capacity(total),
+            reference: None,
+        };
         for method in METHODS {
             for &(resolution, cfl) in &points {
-                let run = Run {
+                cs.runs.push(Run {
                     method,
                     resolution,
                     cfl,
                     result: run_one(scene, method, resolution, cfl),
                     errors: Errors::default(),
-                };
-                progress(&run, runs.len() + 1, total);
-                runs.push(run);
+                });
+                cs.evaluate();
+                progress(&cs, cs.runs.len(), total);
             }
         }
-        let mut cs = CaseStudy {
-            case,
-            scene: scene.clone(),
-            plan,
-            runs,
-            reference: None,
-        };
-        cs.evaluate();
         cs
     }
 
@@ -668,22 +667,63 @@ impl Study {
     /// One row per run (columns [`CSV_COLUMNS`]); a failed run has empty outputs and the
     /// reason in `failure`.
     pub fn to_csv(&self) -> String {
-        let mut s = CSV_COLUMNS.join(",");
+        csv_of(&self.cases.iter().collect::<Vec<_>>())
+    }
+
+    /// Markdown: per case, the reference and a table of the runs.
+    pub fn to_markdown(&self) -> String {
+        markdown_of(&self.cases.iter().collect::<Vec<_>>())
+    }
+}
+
+/// Markdown of the given cases ([`Study::to_markdown`]).
+fn markdown_of(cases: &[&CaseStudy]) -> String {
+    let mut s = String::new();
+    for cs in cases {
+        s.push_str(&cs.to_markdown());
         s.push('\n');
-        for cs in &self.cases {
-            for r in &cs.runs {
-                s.push_str(&format!(
-                    "{},{},{},{},",
-                    cs.case.name(),
-                    method_name(r.method),
-                    r.resolution,
-                    r.cfl
-                ));
-                match &r.result {
-                    Ok(ro) => {
-                        let o = &ro.outputs;
-                        let e = &r.errors;
-                        s.push_str(&format!(
+    }
+    s
+}
+
+/// Writes `study.csv` and `study.md` of the given cases, each atomically (a reader, or an
+/// interrupted study, leaves either the previous complete file or the new one); `note`, when
+/// given, is a line put above the markdown (e.g. that the study is still running).
+pub fn write_tables(
+    csv: &Path,
+    md: &Path,
+    cases: &[&CaseStudy],
+    note: Option<&str>,
+) -> Result<String, Error> {
+    crate::vtk::write_atomic(csv, csv_of(cases).as_bytes())
+        .map_err(|e| Error::Io(format!("{}: {e}", csv.display())))?;
+    let mut text = markdown_of(cases);
+    if let Some(n) = note {
+        text = format!("{n}\n\n{text}");
+    }
+    crate::vtk::write_atomic(md, text.as_bytes())
+        .map_err(|e| Error::Io(format!("{}: {e}", md.display())))?;
+    Ok(text)
+}
+
+/// CSV of the given cases ([`Study::to_csv`]).
+fn csv_of(cases: &[&CaseStudy]) -> String {
+    let mut s = CSV_COLUMNS.join(",");
+    s.push('\n');
+    for cs in cases {
+        for r in &cs.runs {
+            s.push_str(&format!(
+                "{},{},{},{},",
+                cs.case.name(),
+                method_name(r.method),
+                r.resolution,
+                r.cfl
+            ));
+            match &r.result {
+                Ok(ro) => {
+                    let o = &ro.outputs;
+                    let e = &r.errors;
+                    s.push_str(&format!(
                             "{},{},{:e},{},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{},{},{},{},{},{},\n",
                             o.particles,
                             o.steps,
@@ -707,26 +747,15 @@ impl Study {
                             csv_opt(e.face_diameter),
                             csv_opt(e.primary()),
                         ));
-                    }
-                    Err(err) => {
-                        s.push_str(&",".repeat(CSV_COLUMNS.len() - 5));
-                        s.push_str(&format!("\"{}\"\n", err.to_string().replace('"', "'")));
-                    }
+                }
+                Err(err) => {
+                    s.push_str(&",".repeat(CSV_COLUMNS.len() - 5));
+                    s.push_str(&format!("\"{}\"\n", err.to_string().replace('"', "'")));
                 }
             }
         }
-        s
     }
-
-    /// Markdown: per case, the reference and a table of the runs.
-    pub fn to_markdown(&self) -> String {
-        let mut s = String::new();
-        for cs in &self.cases {
-            s.push_str(&cs.to_markdown());
-            s.push('\n');
-        }
-        s
-    }
+    s
 }
 
 fn pct(x: Option<f64>) -> String {
@@ -1116,7 +1145,9 @@ pub fn case_scene(case: Case, opts: &StudyOptions) -> Result<Scene, Error> {
 
 /// `coldspray study`: runs the cases, writes `study.csv`, `study.md` and one
 /// `study_<case>.png` per case into the output directory (each atomically), prints the markdown
-/// on stdout and one progress line per run on stderr.
+/// on stdout and one progress line per run on stderr. The CSV and the markdown are rewritten
+/// after every run (the markdown headed by a line saying the study is in progress), so an
+/// interrupted study keeps the runs it finished; the last write drops that line.
 pub fn command(opts: &StudyOptions) -> Result<Study, Error> {
     if let Some(r) = &opts.resolutions {
         if r.is_empty() || r.iter().any(|&x| !(4..=200).contains(&x)) {
@@ -1146,12 +1177,31 @@ pub fn command(opts: &StudyOptions) -> Result<Study, Error> {
     }
     let t0 = std::time::Instant::now();
     let mut study = Study { cases: vec![] };
+    let n_cases = scenes.len();
+    // a failed rewrite of the tables mid-study is said once; the final write is an error
+    let mut warned = false;
     for ((case, scene), png) in scenes.into_iter().zip(&pngs) {
         let plan = match &opts.resolutions {
             Some(r) => Plan::with_resolutions(r.clone(), opts.quick, scene.numerics.cfl),
             None => Plan::for_case(case, opts.quick, scene.numerics.cfl),
         };
-        let mut progress = |r: &Run, i: usize, n: usize| {
+        let done = &study.cases;
+        let mut progress = |cs: &CaseStudy, i: usize, n: usize| {
+            // the tables so far, before the progress line: an interrupted study keeps them
+            let cases: Vec<&CaseStudy> = done.iter().chain([cs]).collect();
+            let note = format!(
+                "_Study in progress: case {} of {n_cases} (`{}`), run {i} of {n}; errors are \
+                 against the runs so far._",
+                done.len() + 1,
+                case.name()
+            );
+            if let Err(e) = write_tables(&csv, &mdp, &cases, Some(&note)) {
+                if !warned {
+                    eprintln!("warning: the study's tables were not updated: {e}");
+                    warned = true;
+                }
+            }
+            let Some(r) = cs.runs.last() else { return };
             let what = match &r.result {
                 Ok(o) => format!(
                     "{}, v_reb {:.3} m/s, {} particles, {} steps, {:.2} s",
@@ -1179,11 +1229,7 @@ pub fn command(opts: &StudyOptions) -> Result<Study, Error> {
         }
         study.cases.push(cs);
     }
-    crate::vtk::write_atomic(&csv, study.to_csv().as_bytes())
-        .map_err(|e| Error::Io(format!("{}: {e}", csv.display())))?;
-    let md = study.to_markdown();
-    crate::vtk::write_atomic(&mdp, md.as_bytes())
-        .map_err(|e| Error::Io(format!("{}: {e}", mdp.display())))?;
+    let md = write_tables(&csv, &mdp, &study.cases.iter().collect::<Vec<_>>(), None)?;
     println!("{md}");
     eprintln!(
         "study: {} runs in {:.1} s → {}, {}, study_<case>.png",

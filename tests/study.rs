@@ -326,3 +326,55 @@ fn bad_flags_are_named() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("--threads"));
 }
+
+/// An interrupted study keeps what it finished: `study --case hertz --resolutions 4,24` (8
+/// runs: res 4 takes ms, res 24 seconds) killed right after its first progress line has
+/// already written study.csv with the header and that one run, and study.md saying the study
+/// is in progress (the old code wrote both only after the last case).
+#[test]
+fn interrupted_study_keeps_finished_runs() {
+    use std::io::BufRead;
+    let dir = tmpdir("study-interrupted");
+    let _ = std::fs::remove_file(dir.join("study.csv"));
+    let mut child = coldspray()
+        .args([
+            "study",
+            "--case",
+            "hertz",
+            "--resolutions",
+            "4,24",
+            "--output-dir",
+        ])
+        .arg(&dir)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let stderr = std::io::BufReader::new(child.stderr.take().unwrap());
+    let mut seen = vec![];
+    for line in stderr.lines() {
+        let line = line.unwrap();
+        let first = line.starts_with("study hertz [1/8]");
+        seen.push(line);
+        if first {
+            break;
+        }
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert!(
+        seen.last()
+            .is_some_and(|l| l.starts_with("study hertz [1/8]")),
+        "{seen:?}"
+    );
+    let csv = std::fs::read_to_string(dir.join("study.csv")).unwrap();
+    let lines: Vec<&str> = csv.lines().collect();
+    assert_eq!(lines.len(), 2, "{csv}");
+    assert_eq!(lines[0], coldspray::study::CSV_COLUMNS.join(","));
+    assert!(lines[1].starts_with("hertz,lagrange,4,"), "{csv}");
+    let md = std::fs::read_to_string(dir.join("study.md")).unwrap();
+    assert!(
+        md.contains("Study in progress") && md.contains("run 1 of 8"),
+        "{md}"
+    );
+}
