@@ -174,11 +174,19 @@ fn check_counts(steps: u64, repeats: u32) -> Result<(), Error> {
 
 /// The solver of `scene` after its warm-up (see [`time_steps_with`]), stage times zeroed. The
 /// state does not depend on the thread count (every reduction adds fixed chunks in order).
+/// The scene is validated and its memory checked and claimed while it builds, as
+/// [`crate::Impact::new`] does: a scene too large for the free memory is an
+/// [`Error::TooLarge`], not an allocation failure that aborts the process.
 fn warmed_up(scene: &Scene, from_contact: bool) -> Result<Solver, Error> {
+    scene.validate()?;
     let end = scene.numerics.end_time;
     let mut scene = scene.clone();
     scene.numerics.end_time = f64::MAX / 4.0;
-    let mut solver = Solver::new(&scene)?;
+    // claimed until the bodies stand, as for an impact
+    let claim = crate::scene::BUILDS.claim(&scene, crate::scene::available_memory())?;
+    let solver = Solver::new(&scene);
+    drop(claim);
+    let mut solver = solver?;
     if from_contact {
         while solver.contact.first.is_none() && solver.time < end {
             solver.advance()?;
@@ -771,19 +779,23 @@ pub fn bench_command(opts: &BenchOptions) -> Result<BenchReport, Error> {
     Ok(r)
 }
 
-/// One row of the effects table.
+/// One row of the effects table. A variant that [`Scene::validate`] refuses (e.g. damage
+/// switched on beside `numerics.reference_update`) is not timed: its numbers are `None` and
+/// `refused` says why.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct EffectRow {
     /// What differs from the baseline, e.g. "thermal off".
     pub label: String,
     /// SPH particles.
-    pub particles: usize,
+    pub particles: Option<usize>,
     /// µs per particle-step.
-    pub us_per_particle_step: f64,
+    pub us_per_particle_step: Option<f64>,
     /// Wall time per step, µs.
-    pub us_per_step: f64,
+    pub us_per_step: Option<f64>,
     /// Saving of wall time per step against the baseline, % (negative: a cost).
-    pub saving_percent: f64,
+    pub saving_percent: Option<f64>,
+    /// Why the variant was not timed (the validation error); `None` when it was.
+    pub refused: Option<String>,
 }
 
 /// The variants of the effects table: (label, scene). The baseline is the scene as given; each
@@ -831,14 +843,26 @@ pub const EFFECT_REPEATS: usize = 5;
 /// Times every variant of [`effect_variants`] for `steps` steps from 10 steps after first
 /// contact, the variants taking each block of [`BENCH_BLOCK`] steps in turn, [`EFFECT_REPEATS`]
 /// times, the fastest per variant and block counting ([`time_scenes`]); `progress(message)`
-/// after each block.
+/// after each block. A variant that [`Scene::validate`] refuses gets a row with the reason and
+/// no numbers; the baseline must validate.
 pub fn effects(
     base: &Scene,
     steps: u64,
     progress: &mut dyn FnMut(&str),
 ) -> Result<Vec<EffectRow>, Error> {
-    let variants = effect_variants(base);
-    let scenes: Vec<Scene> = variants.iter().map(|(_, s)| s.clone()).collect();
+    base.validate()?;
+    let variants: Vec<(String, Scene, Option<String>)> = effect_variants(base)
+        .into_iter()
+        .map(|(label, s)| {
+            let refused = s.validate().err().map(|e| e.to_string());
+            (label, s, refused)
+        })
+        .collect();
+    let scenes: Vec<Scene> = variants
+        .iter()
+        .filter(|(_, _, refused)| refused.is_none())
+        .map(|(_, s, _)| s.clone())
+        .collect();
     let runs = time_scenes(
         &scenes,
         steps,
@@ -846,27 +870,43 @@ pub fn effects(
         EFFECT_REPEATS as u32,
         &mut |done, all| {
             progress(&format!(
-                "{done} of {all} steps of all {} variants",
+                "{done} of {all} steps of all {} variants timed",
                 scenes.len()
             ))
         },
     )?;
+    let mut runs = runs.into_iter();
     let mut rows: Vec<EffectRow> = Vec::new();
-    for ((label, _), b) in variants.into_iter().zip(runs) {
+    // the baseline validated: it is timed, and first
+    let mut base_step = None;
+    for (label, _, refused) in variants {
+        if refused.is_some() {
+            rows.push(EffectRow {
+                label,
+                particles: None,
+                us_per_particle_step: None,
+                us_per_step: None,
+                saving_percent: None,
+                refused,
+            });
+            continue;
+        }
+        let b = runs.next().expect("one timing per valid variant");
         let us_per_step = b.wall_time * 1e6 / b.steps as f64;
-        let base_step = rows.first().map_or(us_per_step, |r| r.us_per_step);
+        let base_step = *base_step.get_or_insert(us_per_step);
         rows.push(EffectRow {
             label,
-            particles: b.particles,
-            us_per_particle_step: b.us_per_particle_step,
-            us_per_step,
-            saving_percent: 100.0 * (1.0 - us_per_step / base_step),
+            particles: Some(b.particles),
+            us_per_particle_step: Some(b.us_per_particle_step),
+            us_per_step: Some(us_per_step),
+            saving_percent: Some(100.0 * (1.0 - us_per_step / base_step)),
+            refused: None,
         });
     }
     Ok(rows)
 }
 
-/// Markdown table of the effects rows.
+/// Markdown table of the effects rows (a refused variant: `n/a` and the reason).
 pub fn effects_markdown(rows: &[EffectRow], steps: u64, threads: usize) -> String {
     let mut s = format!(
         "What switching an effect saves ({steps} timed steps from 10 steps after first contact, in blocks of {BENCH_BLOCK} steps that the variants take in turn, {EFFECT_REPEATS} times, the fastest per block counting; {threads} threads; saving = 1 − wall time per step / the baseline's):\n\n"
@@ -876,10 +916,26 @@ pub fn effects_markdown(rows: &[EffectRow], steps: u64, threads: usize) -> Strin
     );
     s.push_str("|---|---|---|---|---|\n");
     for r in rows {
-        s.push_str(&format!(
-            "| {} | {} | {:.4} | {:.0} | {:+.1} % |\n",
-            r.label, r.particles, r.us_per_particle_step, r.us_per_step, r.saving_percent
-        ));
+        match (
+            r.particles,
+            r.us_per_particle_step,
+            r.us_per_step,
+            r.saving_percent,
+        ) {
+            (Some(n), Some(pps), Some(ps), Some(save)) => s.push_str(&format!(
+                "| {} | {n} | {pps:.4} | {ps:.0} | {save:+.1} % |\n",
+                r.label
+            )),
+            _ => s.push_str(&format!(
+                "| {} | n/a | n/a | n/a | n/a (not timed: {}) |\n",
+                r.label,
+                r.refused
+                    .as_deref()
+                    .unwrap_or("no timing")
+                    .replace('|', "/")
+                    .replace('\n', " ")
+            )),
+        }
     }
     s
 }

@@ -378,3 +378,72 @@ fn interrupted_study_keeps_finished_runs() {
         "{md}"
     );
 }
+
+/// `bench` checks a scene against the free memory before building it, as `impact` does:
+/// resolution 160 (~18.5 million particles, ~37 GB) is a clear "scene too large" error with
+/// exit code 2, not an allocation failure that aborts. Skipped where that much is free.
+#[test]
+fn bench_refuses_a_scene_too_large_for_memory() {
+    let mut s = coldspray::Scene::default_scene();
+    s.set("numerics.resolution", "160").unwrap();
+    match coldspray::scene::available_memory() {
+        Some(free) if (free as f64) < s.memory_estimate() => {}
+        other => {
+            eprintln!(
+                "skipped: {other:?} bytes free, the scene needs {:e}",
+                s.memory_estimate()
+            );
+            return;
+        }
+    }
+    let out = coldspray()
+        .args(["bench", "--set", "numerics.resolution=160", "--steps", "1"])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("scene too large") && stderr.contains("numerics.resolution"),
+        "{stderr}"
+    );
+}
+
+/// A variant of the effects table that the scene's validation refuses (damage switched on
+/// beside numerics.reference_update) is not timed: its row says n/a and why, the others are
+/// timed as usual.
+#[test]
+fn effects_refused_variant_is_not_timed() {
+    let out = coldspray()
+        .args([
+            "effects",
+            "--set",
+            "numerics.resolution=5",
+            "--set",
+            "numerics.reference_update=0.1",
+            "--steps",
+            "3",
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let row = stdout
+        .lines()
+        .find(|l| l.starts_with("| damage on |"))
+        .unwrap_or_else(|| panic!("no damage row\n{stdout}"));
+    assert!(
+        row.starts_with("| damage on | n/a | n/a | n/a | n/a (not timed: ")
+            && row.contains("numerics.reference_update")
+            && row.contains("effects.damage = false"),
+        "{row}"
+    );
+    let thermal = stdout
+        .lines()
+        .find(|l| l.starts_with("| thermal off |"))
+        .unwrap();
+    assert!(!thermal.contains("n/a"), "{thermal}");
+}
