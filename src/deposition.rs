@@ -728,6 +728,28 @@ pub struct DepositionArgs {
 }
 
 impl DepositionArgs {
+    /// Refuses a `--set` of a key that the command sets per size class: the diameter and the
+    /// velocity always, the temperature when `--table` or `--temperature` gives it (otherwise
+    /// the scene's temperature, `--set` included, is the power law's).
+    pub fn check_overrides(&self) -> Result<(), Error> {
+        use crate::scene::refuse_override;
+        refuse_override(
+            &self.set,
+            "particle.diameter",
+            "the size classes (--d50/--sigma-g or --psd)",
+        )?;
+        refuse_override(
+            &self.set,
+            "particle.velocity",
+            "the impact conditions (--v-ref or --table)",
+        )?;
+        match (&self.table, self.temperature) {
+            (Some(_), _) => refuse_override(&self.set, "particle.temperature", "--table"),
+            (None, Some(_)) => refuse_override(&self.set, "particle.temperature", "--temperature"),
+            (None, None) => Ok(()),
+        }
+    }
+
     /// The size classes these arguments describe.
     pub fn classes(&self) -> Result<Vec<SizeClass>, Error> {
         match (self.d50, self.sigma_g, &self.psd) {

@@ -246,6 +246,9 @@ fn main() -> ExitCode {
         },
         Command::Cosim(args) => coldspray::master::cli::run(&args),
         Command::Deposition(args) => {
+            if let Err(e) = args.check_overrides() {
+                return usage(Usage(e.to_string()));
+            }
             let scene = SceneArgs {
                 scene: args.scene.clone(),
                 set: args.set.clone(),
@@ -284,19 +287,40 @@ fn main() -> ExitCode {
             output,
             png,
             json,
-        } => match (resolutions, load_scene(&scene)) {
-            (None, _) if output.is_some() || png.is_some() => {
+        } => match (
+            // a --set of a key the command sets itself would be replaced without a word
+            coldspray::scene::refuse_override(
+                &scene.set,
+                "particle.diameter",
+                "its bisection (--lo/--hi)",
+            )
+            .and_then(|()| {
+                if resolutions.is_some() {
+                    coldspray::scene::refuse_override(
+                        &scene.set,
+                        "numerics.resolution",
+                        "--resolutions",
+                    )
+                } else {
+                    Ok(())
+                }
+            })
+            .map_err(|e| Usage(e.to_string()))
+            .and_then(|()| load_scene(&scene)),
+            resolutions,
+        ) {
+            (_, None) if output.is_some() || png.is_some() => {
                 return usage(Usage(
                     "--output and --png go with --resolutions (a ladder); one bisection prints \
                      its bracket"
                         .into(),
                 ));
             }
-            (_, Err(u)) => return usage(u),
-            (Some(_), Ok(_)) if !writable(&[("--output", &output), ("--png", &png)]) => {
+            (Err(u), _) => return usage(u),
+            (Ok(_), Some(_)) if !writable(&[("--output", &output), ("--png", &png)]) => {
                 return ExitCode::from(2);
             }
-            (Some(ladder), Ok(s)) => match coldspray::study::parse_resolutions(&ladder) {
+            (Ok(s), Some(ladder)) => match coldspray::study::parse_resolutions(&ladder) {
                 Err(e) => return usage(Usage(e.to_string())),
                 Ok(res) => {
                     let r = coldspray::ladder::critical_ladder(
@@ -320,7 +344,7 @@ fn main() -> ExitCode {
                         .and_then(|rungs| print_ladder(&rungs, &s, json))
                 }
             },
-            (None, Ok(s)) => {
+            (Ok(s), None) => {
                 let r = coldspray::sweep::critical_diameter(&s, lo, hi, tol, expand, &mut |run| {
                     eprintln!("  {run}");
                 });

@@ -554,6 +554,54 @@ impl Drop for MemoryClaim<'_> {
     }
 }
 
+/// A dotted key as [`Scene::set`] reads it: the segments trimmed (`particle. velocity` is
+/// `particle.velocity`), so that two spellings of one key compare equal.
+pub fn normalize_key(dotted_key: &str) -> String {
+    dotted_key
+        .split('.')
+        .map(str::trim)
+        .collect::<Vec<_>>()
+        .join(".")
+}
+
+/// Whether the override `KEY=VALUE` sets the dotted key `target` (normalised, e.g.
+/// `particle.velocity`): by that key, or by a section on its path with an inline table that
+/// holds it (`particle={velocity=700}`, which [`Scene::set`] merges into the section).
+pub fn override_sets(kv: &str, target: &str) -> bool {
+    let Some((k, v)) = kv.split_once('=') else {
+        return false;
+    };
+    let key = normalize_key(k);
+    if key == target {
+        return true;
+    }
+    let Some(rest) = target.strip_prefix(&key).and_then(|r| r.strip_prefix('.')) else {
+        return false;
+    };
+    // the value as `Scene::set` reads it: a TOML value, here only an inline table matters
+    let Ok(doc) = format!("v = {}", v.trim()).parse::<toml::Table>() else {
+        return false;
+    };
+    let mut at = doc.get("v");
+    for seg in rest.split('.') {
+        at = at.and_then(|t| t.as_table()).and_then(|t| t.get(seg));
+    }
+    at.is_some()
+}
+
+/// Refuses a `--set` override of a key that the command sets itself (it would be replaced
+/// without a word): [`Error::InvalidArgument`] naming `--set KEY` and `by`, the flag(s) that
+/// set it.
+pub fn refuse_override(sets: &[String], key: &str, by: &str) -> Result<(), Error> {
+    match sets.iter().find(|kv| override_sets(kv, key)) {
+        Some(kv) => Err(Error::InvalidArgument {
+            name: format!("--set {key}"),
+            reason: format!("`{kv}` would be replaced: this command sets {key} from {by}"),
+        }),
+        None => Ok(()),
+    }
+}
+
 /// Error for a value outside its range: names the field, the value with its unit, the range.
 fn out_of_range(field: &str, value: impl std::fmt::Display, unit: &str, allowed: &str) -> Error {
     let unit = if unit.is_empty() {
@@ -1210,6 +1258,45 @@ fn check_temperature(field: &str, t: f64, mat: &Material) -> Result<(), Error> {
 
 #[cfg(test)]
 mod tests {
+    /// An override sets a key by its name in any spacing, or by a section with an inline
+    /// table holding it (as `Scene::set` merges it); other keys, a section's other keys and a
+    /// text without `=` do not; the refusal names `--set KEY` and the flag.
+    #[test]
+    fn override_sets_matches_what_set_would_change() {
+        assert_eq!(normalize_key(" particle . velocity "), "particle.velocity");
+        assert!(override_sets("particle.velocity=300", "particle.velocity"));
+        assert!(override_sets(
+            "particle. velocity = 300",
+            "particle.velocity"
+        ));
+        assert!(override_sets(
+            "particle={velocity=300}",
+            "particle.velocity"
+        ));
+        assert!(!override_sets(
+            "particle={material=\"Ni\"}",
+            "particle.velocity"
+        ));
+        assert!(!override_sets("particle.velocity_x=1", "particle.velocity"));
+        assert!(!override_sets(
+            "particle.diameter=1e-5",
+            "particle.velocity"
+        ));
+        assert!(!override_sets("particle.velocity", "particle.velocity"));
+        let sets = vec![
+            "numerics.resolution=6".to_string(),
+            "particle.velocity=1".into(),
+        ];
+        assert!(refuse_override(&sets, "particle.diameter", "--lo/--hi").is_ok());
+        match refuse_override(&sets, "particle.velocity", "--v-ref") {
+            Err(Error::InvalidArgument { name, reason }) => {
+                assert_eq!(name, "--set particle.velocity");
+                assert!(reason.contains("--v-ref"), "{reason}");
+            }
+            other => panic!("{other:?}"),
+        }
+    }
+
     /// A preset sets resolution and cfl; keys written beside it win; a later --set wins; an
     /// unknown preset is refused naming the key and the allowed names; a scene round-trips.
     #[test]

@@ -97,3 +97,46 @@ fn json_de_is_the_stuck_mass() {
     assert!(std::fs::metadata(&png).unwrap().len() > 1000);
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// A `--set` of a key that the command sets per class is refused (exit code 2) naming the key
+/// and the flags that set it, instead of being replaced without a word: the diameter and the
+/// velocity always (also spelt with spaces or as an inline table), the temperature when
+/// `--temperature` or `--table` gives it.
+#[test]
+fn overrides_of_what_the_command_sets_are_refused() {
+    let run = |extra: &[&str]| {
+        let mut args = vec![
+            "deposition",
+            "--d50",
+            "5e-6",
+            "--sigma-g",
+            "1",
+            "--v-ref",
+            "500",
+        ];
+        args.extend_from_slice(extra);
+        let out = coldspray().args(&args).output().unwrap();
+        (
+            out.status.code(),
+            String::from_utf8_lossy(&out.stderr).into_owned(),
+        )
+    };
+    for (set, key, by) in [
+        ("particle.velocity=300", "particle.velocity", "--v-ref"),
+        (" particle . diameter =3e-6", "particle.diameter", "--d50"),
+        ("particle={velocity=300}", "particle.velocity", "--table"),
+    ] {
+        let (code, e) = run(&["--set", set]);
+        assert_eq!(code, Some(2), "{set}: {e}");
+        assert!(
+            e.contains(&format!("--set {key}")) && e.contains(by),
+            "{set}: {e}"
+        );
+    }
+    let (code, e) = run(&["--temperature", "300", "--set", "particle.temperature=400"]);
+    assert_eq!(code, Some(2), "{e}");
+    assert!(
+        e.contains("--set particle.temperature") && e.contains("--temperature"),
+        "{e}"
+    );
+}
