@@ -859,6 +859,16 @@ pub fn run_cli(scene: &Scene, args: &DepositionArgs) -> anyhow::Result<()> {
         Ok(()) => eprintln!("plot → {}", args.png.display()),
         Err(e) => eprintln!("warning: no PNG plot: {e}"),
     }
+    let failed = dep.classes.iter().filter(|c| c.result.is_err()).count();
+    if let Some(first) = dep.classes.iter().find_map(|c| c.result.as_ref().err()) {
+        // every class failed: the efficiency of 0 measures nothing; an error, not a summary
+        if failed == dep.classes.len() {
+            anyhow::bail!(
+                "all {failed} classes failed (see the error column of {}); the first: {first}",
+                args.output.display()
+            );
+        }
+    }
     let undecided = dep
         .classes
         .iter()

@@ -759,7 +759,14 @@ fn run_sweep(
         );
     }
     let failed = points.iter().filter(|p| p.result.is_err()).count();
-    if failed > 0 {
+    if let Some(first) = points.iter().find_map(|p| p.result.as_ref().err()) {
+        // every point failed: no map, no critical diameter; an error, not a summary
+        if failed == points.len() {
+            anyhow::bail!(
+                "all {failed} points failed (see the error column of {}); the first: {first}",
+                csv.display()
+            );
+        }
         eprintln!("warning: {failed} points failed (see the error column)");
     }
     Ok(())

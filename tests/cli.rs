@@ -886,3 +886,39 @@ fn critical_refuses_overrides_of_what_it_sets() {
         assert!(out.stdout.is_empty() && !e.contains("rebounded"), "{e}");
     }
 }
+
+/// A sweep in which every point fails is an error (exit code 1) naming how many failed and
+/// the first reason, the CSV still written; one with some points failed stays a success with
+/// a warning. Copper at 1000 m/s onto a rigid wall at resolution 8 loses the energy balance
+/// (the README's known limit, `thin_bodies_are_refused_and_a_blow_up_is_numerical`); 500 m/s
+/// does not.
+#[test]
+fn sweep_with_every_point_failed_is_an_error() {
+    let dir = std::env::temp_dir().join(format!("coldspray-sweep-fail-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let csv = dir.join("s.csv");
+    let sweep = |velocities: &str| {
+        coldspray()
+            .args(["sweep", "--set", "numerics.resolution=8"])
+            .args(["--set", "substrate.kind=rigid"])
+            .args(["--set", "effects.adhesion=false"])
+            .args(["--velocity", velocities, "--output"])
+            .arg(&csv)
+            .output()
+            .unwrap()
+    };
+    let out = sweep("1000,1001");
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{e}");
+    assert!(
+        e.contains("all 2 points failed") && e.contains("energy balance lost"),
+        "{e}"
+    );
+    let text = std::fs::read_to_string(&csv).unwrap();
+    assert_eq!(text.lines().count(), 3, "{text}");
+    let out = sweep("500,1000");
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(0), "{e}");
+    assert!(e.contains("warning: 1 points failed"), "{e}");
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -140,3 +140,41 @@ fn overrides_of_what_the_command_sets_are_refused() {
         "{e}"
     );
 }
+
+/// A deposition in which every class fails is an error (exit code 1) naming how many failed
+/// and the first reason, not a summary with DE 0: one 20 µm copper class at 1000 m/s onto a
+/// rigid wall at resolution 8 loses the energy balance (the README's known limit).
+#[test]
+fn deposition_with_every_class_failed_is_an_error() {
+    let dir =
+        std::env::temp_dir().join(format!("coldspray-deposition-fail-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (csv, png) = (dir.join("d.csv"), dir.join("d.png"));
+    let out = coldspray()
+        .args([
+            "deposition",
+            "--d50",
+            "20e-6",
+            "--sigma-g",
+            "1",
+            "--v-ref",
+            "1000",
+        ])
+        .args(["--set", "numerics.resolution=8"])
+        .args(["--set", "substrate.kind=rigid"])
+        .args(["--set", "effects.adhesion=false"])
+        .arg("--output")
+        .arg(&csv)
+        .arg("--png")
+        .arg(&png)
+        .output()
+        .unwrap();
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{e}");
+    assert!(
+        e.contains("all 1 classes failed") && e.contains("energy balance lost"),
+        "{e}"
+    );
+    assert_eq!(std::fs::read_to_string(&csv).unwrap().lines().count(), 2);
+    std::fs::remove_dir_all(&dir).ok();
+}
