@@ -654,7 +654,9 @@ fn sweep_axes(
         let (k, v) = kv
             .split_once('=')
             .ok_or_else(|| Usage(format!("--param {kv}: expected KEY=VALUES")))?;
-        raw.push((k.trim().to_string(), v.trim().to_string(), "--param"));
+        // the key as `Scene::set` reads it, so that the CSV and the map name it so
+        let key = coldspray::scene::normalize_key(k);
+        raw.push((key, v.trim().to_string(), "--param"));
     }
     if raw.is_empty() {
         return Err(Usage(

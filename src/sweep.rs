@@ -99,16 +99,22 @@ fn point_scene(base: &Scene, axes: &[Axis], values: &[f64]) -> Result<Scene, Err
 /// trip per key, ≈ 50 µs).
 pub const MAX_POINTS_CHECKED: usize = 100_000;
 
-/// Checks a sweep before any impact runs: no key twice, at most [`MAX_POINTS`] points, and
+/// Checks a sweep before any impact runs: no key twice (in any spelling [`Scene::set`]
+/// reads as the same key), at most [`MAX_POINTS`] points, and
 /// every point's scene valid (the first invalid one is the error, naming its values); past
 /// [`MAX_POINTS_CHECKED`] points, every value of every axis with the others at their first
 /// (rules that tie two keys, like the substrate's width against the diameter, then show in
 /// the error column of the points they fail).
 pub fn check(base: &Scene, axes: &[Axis]) -> Result<(), Error> {
-    for (i, ax) in axes.iter().enumerate() {
-        if axes[..i].iter().any(|a| a.key == ax.key) {
+    // keys as `Scene::set` reads them: `particle. velocity` is `particle.velocity`
+    let keys: Vec<String> = axes
+        .iter()
+        .map(|a| crate::scene::normalize_key(&a.key))
+        .collect();
+    for (i, key) in keys.iter().enumerate() {
+        if keys[..i].contains(key) {
             return Err(Error::InvalidArgument {
-                name: ax.key.clone(),
+                name: key.clone(),
                 reason: "swept twice (one axis per key)".into(),
             });
         }
@@ -653,6 +659,30 @@ pub(crate) fn register_font() -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A key swept twice is refused also when spelt differently (`Scene::set` trims the
+    /// segments: `particle. velocity` is `particle.velocity`), naming the normalised key.
+    #[test]
+    fn a_key_swept_twice_in_another_spelling_is_refused() {
+        let s = Scene::default_scene();
+        let axes = [
+            Axis {
+                key: "particle.velocity".into(),
+                values: vec![300.0, 600.0],
+            },
+            Axis {
+                key: "particle. velocity ".into(),
+                values: vec![400.0, 500.0],
+            },
+        ];
+        match check(&s, &axes) {
+            Err(Error::InvalidArgument { name, reason }) => {
+                assert_eq!(name, "particle.velocity");
+                assert!(reason.contains("swept twice"), "{reason}");
+            }
+            other => panic!("{other:?}"),
+        }
+    }
 
     /// A point that only a pair of values makes invalid (a 50 µm particle on a 20 µm wide
     /// block; each value is valid with the other axis's first) is refused before any impact.

@@ -922,3 +922,33 @@ fn sweep_with_every_point_failed_is_an_error() {
     assert!(e.contains("warning: 1 points failed"), "{e}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// `sweep --velocity 300,600 --param "particle. velocity=400,500"` sweeps one key twice (the
+/// scene reads the key with its segments trimmed): refused with exit code 2 before any impact,
+/// instead of running a grid whose CSV labels one axis with the other's values.
+#[test]
+fn sweep_refuses_a_key_twice_in_another_spelling() {
+    let dir = std::env::temp_dir().join(format!("coldspray-sweep-twice-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let csv = dir.join("s.csv");
+    let out = coldspray()
+        .args(["sweep", "--set", "numerics.resolution=6"])
+        .args([
+            "--velocity",
+            "300,600",
+            "--param",
+            "particle. velocity=400,500",
+        ])
+        .arg("--output")
+        .arg(&csv)
+        .output()
+        .unwrap();
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{e}");
+    assert!(
+        e.contains("particle.velocity") && e.contains("swept twice"),
+        "{e}"
+    );
+    assert!(!csv.exists(), "no impact ran");
+    std::fs::remove_dir_all(&dir).ok();
+}
