@@ -294,17 +294,6 @@ fn main() -> ExitCode {
                 "particle.diameter",
                 "its bisection (--lo/--hi)",
             )
-            .and_then(|()| {
-                if resolutions.is_some() {
-                    coldspray::scene::refuse_override(
-                        &scene.set,
-                        "numerics.resolution",
-                        "--resolutions",
-                    )
-                } else {
-                    Ok(())
-                }
-            })
             .map_err(|e| Usage(e.to_string()))
             .and_then(|()| load_scene(&scene)),
             resolutions,

@@ -857,32 +857,21 @@ fn vtk_snapshots_come_with_a_series_and_replace_a_longer_run() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
-/// `critical` sets the diameter (and with --resolutions the resolution) itself: a `--set` of
-/// either is refused with exit code 2, naming the key and the flag, before any impact.
+/// `critical` sets the diameter itself: a `--set` of it (in any spelling) is refused with
+/// exit code 2, naming the key and the flags, before any impact.
 #[test]
 fn critical_refuses_overrides_of_what_it_sets() {
-    for (args, key, by) in [
-        (
-            &["critical", "--set", "particle.diameter=1e-5"][..],
-            "--set particle.diameter",
-            "--lo/--hi",
-        ),
-        (
-            &[
-                "critical",
-                "--resolutions",
-                "6,8",
-                "--set",
-                "numerics . resolution=6",
-            ][..],
-            "--set numerics.resolution",
-            "--resolutions",
-        ),
-    ] {
-        let out = coldspray().args(args).output().unwrap();
+    for set in ["particle.diameter=1e-5", "particle . diameter=1e-5"] {
+        let out = coldspray()
+            .args(["critical", "--set", set])
+            .output()
+            .unwrap();
         let e = String::from_utf8_lossy(&out.stderr);
-        assert_eq!(out.status.code(), Some(2), "{args:?}: {e}");
-        assert!(e.contains(key) && e.contains(by), "{args:?}: {e}");
+        assert_eq!(out.status.code(), Some(2), "{set}: {e}");
+        assert!(
+            e.contains("--set particle.diameter") && e.contains("--lo/--hi"),
+            "{set}: {e}"
+        );
         assert!(out.stdout.is_empty() && !e.contains("rebounded"), "{e}");
     }
 }
