@@ -689,14 +689,20 @@ fn refusals_come_before_any_work_and_keep_earlier_outputs() {
         // or the deposition classes far longer)
         assert!(t0.elapsed().as_secs_f64() < 20.0, "{sub} {args:?}");
     }
-    // cosim's argument errors too, with their reason (the FMU's name wrapped it away)
-    let out = coldspray()
-        .args(["cosim", "/no/such.fmu", "--step", "-1"])
-        .output()
-        .unwrap();
-    let e = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(2), "{e}");
-    assert!(e.contains("`--step`") && e.contains("> 0 s, got -1"), "{e}");
+    // cosim's argument errors too, with their reason (the FMU's name wrapped it away); a
+    // negative exponent reaches the range check too (clap took `-1e-9` for flags)
+    for step in ["-1", "-1e-9"] {
+        let out = coldspray()
+            .args(["cosim", "/no/such.fmu", "--step", step])
+            .output()
+            .unwrap();
+        let e = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{step}: {e}");
+        assert!(
+            e.contains("`--step`") && e.contains("> 0 s, got -"),
+            "{step}: {e}"
+        );
+    }
     assert_eq!(
         std::fs::read_to_string(&keep).unwrap(),
         "an earlier sweep\n"

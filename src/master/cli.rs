@@ -20,11 +20,14 @@ pub struct CosimArgs {
     pub output: Option<PathBuf>,
     /// Communication step, s [default: the FMU's DefaultExperiment stepSize; 1e-9 for the
     /// impact FMU].
-    #[arg(long, value_name = "S", allow_negative_numbers = true)]
+    // `allow_hyphen_values`, not `allow_negative_numbers`: clap's number test rejects a
+    // negative exponent (`-1e-9` would be flags `-1`, `-e`, ...), and a negative step must
+    // reach the range check that says it must be > 0
+    #[arg(long, value_name = "S", allow_hyphen_values = true)]
     pub step: Option<f64>,
     /// Stop time, s [default: the FMU's DefaultExperiment stopTime; 3e-7 for the impact FMU].
     /// The run starts at its startTime (0 if none).
-    #[arg(long, value_name = "T", allow_negative_numbers = true)]
+    #[arg(long, value_name = "T", allow_hyphen_values = true)]
     pub stop_time: Option<f64>,
     /// Start value of an FMU parameter or input, NAME=VALUE in the variable's unit
     /// (repeatable).
@@ -149,6 +152,19 @@ mod tests {
             a.start_string,
             vec![("substrate_kind".to_string(), "rigid".to_string())]
         );
+    }
+
+    /// A negative step or stop time with a negative exponent reaches the range check as a
+    /// number (clap's negative-number test took `-1e-9` for short flags); a flag given as
+    /// `--step`'s value is no number and is refused by the value parser, naming `--step`.
+    #[test]
+    fn negative_values_with_exponents_parse() {
+        let parse =
+            |args: &[&str]| Cli::try_parse_from(["coldspray", "cosim", "x.fmu"].iter().chain(args));
+        let Cli::Cosim(a) = parse(&["--step", "-1e-9", "--stop-time", "-3E-7"]).unwrap();
+        assert_eq!((a.step, a.stop_time), (Some(-1e-9), Some(-3e-7)));
+        let e = parse(&["--step", "--stop-time"]).err().unwrap().to_string();
+        assert!(e.contains("--step"), "{e}");
     }
 
     /// `--start NAME=VALUE` parses name and number and rejects malformed pairs.
