@@ -61,9 +61,10 @@ enum Command {
         /// CSV output (written atomically).
         #[arg(long, default_value = "sweep.csv")]
         output: PathBuf,
-        /// PNG map of the first two swept keys.
-        #[arg(long, default_value = "sweep.png")]
-        png: PathBuf,
+        /// PNG map of the first two swept keys [default: sweep.png]; a sweep of one key
+        /// writes none (a warning says so when --png is given).
+        #[arg(long, value_name = "PNG")]
+        png: Option<PathBuf>,
     },
     /// Critical diameter at the scene's velocity and temperature: bisection in log d between
     /// a diameter that sticks and one that rebounds.
@@ -366,7 +367,18 @@ fn main() -> ExitCode {
             output,
             png,
         } => match (load_scene(&scene), sweep_axes(velocity, diameter, &params)) {
-            (Ok(s), Ok(axes)) => run_sweep(&s, &axes, &output, &png),
+            (Ok(s), Ok(axes)) => {
+                if let (Some(p), 1) = (&png, axes.len()) {
+                    eprintln!(
+                        "warning: --png {}: a sticking map needs two swept keys, this sweep has \
+                         one ({}); no PNG is written",
+                        p.display(),
+                        axes[0].key
+                    );
+                }
+                let png = png.unwrap_or_else(|| PathBuf::from("sweep.png"));
+                run_sweep(&s, &axes, &output, &png)
+            }
             (Err(u), _) | (_, Err(u)) => return usage(u),
         },
         Command::Bench {

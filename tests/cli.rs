@@ -947,3 +947,38 @@ fn sweep_refuses_a_key_twice_in_another_spelling() {
     assert!(!csv.exists(), "no impact ran");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// `sweep` of one key with `--png` warns before running that a map needs two swept keys
+/// (it wrote no PNG without a word); without `--png` it stays quiet, and writes no PNG.
+#[test]
+fn sweep_of_one_key_warns_that_png_needs_two() {
+    let dir = std::env::temp_dir().join(format!("coldspray-sweep-png-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (csv, png) = (dir.join("s.csv"), dir.join("x.png"));
+    let sweep = |with_png: bool| {
+        let mut c = coldspray();
+        c.current_dir(&dir)
+            .args(["sweep", "--set", "numerics.resolution=6"])
+            .args(["--set", "substrate.kind=rigid", "--velocity", "300"])
+            .arg("--output")
+            .arg(&csv);
+        if with_png {
+            c.arg("--png").arg(&png);
+        }
+        c.output().unwrap()
+    };
+    let out = sweep(true);
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{e}");
+    assert!(
+        e.contains("warning: --png") && e.contains("two swept keys") && e.contains("x.png"),
+        "{e}"
+    );
+    assert!(!png.exists());
+    let out = sweep(false);
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{e}");
+    assert!(!e.contains("--png"), "{e}");
+    assert!(!dir.join("sweep.png").exists());
+    std::fs::remove_dir_all(&dir).ok();
+}
