@@ -728,6 +728,28 @@ pub struct DepositionArgs {
 }
 
 impl DepositionArgs {
+    /// Refuses a `--set` of a key that the command sets per size class: the diameter and the
+    /// velocity always, the temperature when `--table` or `--temperature` gives it (otherwise
+    /// the scene's temperature, `--set` included, is the power law's).
+    pub fn check_overrides(&self) -> Result<(), Error> {
+        use crate::scene::refuse_override;
+        refuse_override(
+            &self.set,
+            "particle.diameter",
+            "the size classes (--d50/--sigma-g or --psd)",
+        )?;
+        refuse_override(
+            &self.set,
+            "particle.velocity",
+            "the impact conditions (--v-ref or --table)",
+        )?;
+        match (&self.table, self.temperature) {
+            (Some(_), _) => refuse_override(&self.set, "particle.temperature", "--table"),
+            (None, Some(_)) => refuse_override(&self.set, "particle.temperature", "--temperature"),
+            (None, None) => Ok(()),
+        }
+    }
+
     /// The size classes these arguments describe.
     pub fn classes(&self) -> Result<Vec<SizeClass>, Error> {
         match (self.d50, self.sigma_g, &self.psd) {
@@ -836,6 +858,16 @@ pub fn run_cli(scene: &Scene, args: &DepositionArgs) -> anyhow::Result<()> {
     match png {
         Ok(()) => eprintln!("plot → {}", args.png.display()),
         Err(e) => eprintln!("warning: no PNG plot: {e}"),
+    }
+    let failed = dep.classes.iter().filter(|c| c.result.is_err()).count();
+    if let Some(first) = dep.classes.iter().find_map(|c| c.result.as_ref().err()) {
+        // every class failed: the efficiency of 0 measures nothing; an error, not a summary
+        if failed == dep.classes.len() {
+            anyhow::bail!(
+                "all {failed} classes failed (see the error column of {}); the first: {first}",
+                args.output.display()
+            );
+        }
     }
     let undecided = dep
         .classes

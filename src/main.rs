@@ -61,9 +61,10 @@ enum Command {
         /// CSV output (written atomically).
         #[arg(long, default_value = "sweep.csv")]
         output: PathBuf,
-        /// PNG map of the first two swept keys.
-        #[arg(long, default_value = "sweep.png")]
-        png: PathBuf,
+        /// PNG map of the first two swept keys [default: sweep.png]; a sweep of one key
+        /// writes none (a warning says so when --png is given).
+        #[arg(long, value_name = "PNG")]
+        png: Option<PathBuf>,
     },
     /// Critical diameter at the scene's velocity and temperature: bisection in log d between
     /// a diameter that sticks and one that rebounds.
@@ -246,6 +247,9 @@ fn main() -> ExitCode {
         },
         Command::Cosim(args) => coldspray::master::cli::run(&args),
         Command::Deposition(args) => {
+            if let Err(e) = args.check_overrides() {
+                return usage(Usage(e.to_string()));
+            }
             let scene = SceneArgs {
                 scene: args.scene.clone(),
                 set: args.set.clone(),
@@ -284,19 +288,29 @@ fn main() -> ExitCode {
             output,
             png,
             json,
-        } => match (resolutions, load_scene(&scene)) {
-            (None, _) if output.is_some() || png.is_some() => {
+        } => match (
+            // a --set of a key the command sets itself would be replaced without a word
+            coldspray::scene::refuse_override(
+                &scene.set,
+                "particle.diameter",
+                "its bisection (--lo/--hi)",
+            )
+            .map_err(|e| Usage(e.to_string()))
+            .and_then(|()| load_scene(&scene)),
+            resolutions,
+        ) {
+            (_, None) if output.is_some() || png.is_some() => {
                 return usage(Usage(
                     "--output and --png go with --resolutions (a ladder); one bisection prints \
                      its bracket"
                         .into(),
                 ));
             }
-            (_, Err(u)) => return usage(u),
-            (Some(_), Ok(_)) if !writable(&[("--output", &output), ("--png", &png)]) => {
+            (Err(u), _) => return usage(u),
+            (Ok(_), Some(_)) if !writable(&[("--output", &output), ("--png", &png)]) => {
                 return ExitCode::from(2);
             }
-            (Some(ladder), Ok(s)) => match coldspray::study::parse_resolutions(&ladder) {
+            (Ok(s), Some(ladder)) => match coldspray::study::parse_resolutions(&ladder) {
                 Err(e) => return usage(Usage(e.to_string())),
                 Ok(res) => {
                     let r = coldspray::ladder::critical_ladder(
@@ -320,7 +334,7 @@ fn main() -> ExitCode {
                         .and_then(|rungs| print_ladder(&rungs, &s, json))
                 }
             },
-            (None, Ok(s)) => {
+            (Ok(s), None) => {
                 let r = coldspray::sweep::critical_diameter(&s, lo, hi, tol, expand, &mut |run| {
                     eprintln!("  {run}");
                 });
@@ -353,7 +367,18 @@ fn main() -> ExitCode {
             output,
             png,
         } => match (load_scene(&scene), sweep_axes(velocity, diameter, &params)) {
-            (Ok(s), Ok(axes)) => run_sweep(&s, &axes, &output, &png),
+            (Ok(s), Ok(axes)) => {
+                if let (Some(p), 1) = (&png, axes.len()) {
+                    eprintln!(
+                        "warning: --png {}: a sticking map needs two swept keys, this sweep has \
+                         one ({}); no PNG is written",
+                        p.display(),
+                        axes[0].key
+                    );
+                }
+                let png = png.unwrap_or_else(|| PathBuf::from("sweep.png"));
+                run_sweep(&s, &axes, &output, &png)
+            }
             (Err(u), _) | (_, Err(u)) => return usage(u),
         },
         Command::Bench {
@@ -630,7 +655,9 @@ fn sweep_axes(
         let (k, v) = kv
             .split_once('=')
             .ok_or_else(|| Usage(format!("--param {kv}: expected KEY=VALUES")))?;
-        raw.push((k.trim().to_string(), v.trim().to_string(), "--param"));
+        // the key as `Scene::set` reads it, so that the CSV and the map name it so
+        let key = coldspray::scene::normalize_key(k);
+        raw.push((key, v.trim().to_string(), "--param"));
     }
     if raw.is_empty() {
         return Err(Usage(
@@ -735,7 +762,14 @@ fn run_sweep(
         );
     }
     let failed = points.iter().filter(|p| p.result.is_err()).count();
-    if failed > 0 {
+    if let Some(first) = points.iter().find_map(|p| p.result.as_ref().err()) {
+        // every point failed: no map, no critical diameter; an error, not a summary
+        if failed == points.len() {
+            anyhow::bail!(
+                "all {failed} points failed (see the error column of {}); the first: {first}",
+                csv.display()
+            );
+        }
         eprintln!("warning: {failed} points failed (see the error column)");
     }
     Ok(())

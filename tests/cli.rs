@@ -690,14 +690,20 @@ fn refusals_come_before_any_work_and_keep_earlier_outputs() {
         // or the deposition classes far longer)
         assert!(t0.elapsed().as_secs_f64() < 20.0, "{sub} {args:?}");
     }
-    // cosim's argument errors too, with their reason (the FMU's name wrapped it away)
-    let out = coldspray()
-        .args(["cosim", "/no/such.fmu", "--step", "-1"])
-        .output()
-        .unwrap();
-    let e = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(2), "{e}");
-    assert!(e.contains("`--step`") && e.contains("> 0 s, got -1"), "{e}");
+    // cosim's argument errors too, with their reason (the FMU's name wrapped it away); a
+    // negative exponent reaches the range check too (clap took `-1e-9` for flags)
+    for step in ["-1", "-1e-9"] {
+        let out = coldspray()
+            .args(["cosim", "/no/such.fmu", "--step", step])
+            .output()
+            .unwrap();
+        let e = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{step}: {e}");
+        assert!(
+            e.contains("`--step`") && e.contains("> 0 s, got -"),
+            "{step}: {e}"
+        );
+    }
     assert_eq!(
         std::fs::read_to_string(&keep).unwrap(),
         "an earlier sweep\n"
@@ -856,4 +862,124 @@ fn vtk_snapshots_come_with_a_series_and_replace_a_longer_run() {
     assert!(dir.join("notes.txt").exists());
     assert!(err.contains("removed 2 snapshot(s)"), "{err}");
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// `critical` sets the diameter itself: a `--set` of it (in any spelling) is refused with
+/// exit code 2, naming the key and the flags, before any impact.
+#[test]
+fn critical_refuses_overrides_of_what_it_sets() {
+    for set in ["particle.diameter=1e-5", "particle . diameter=1e-5"] {
+        let out = coldspray()
+            .args(["critical", "--set", set])
+            .output()
+            .unwrap();
+        let e = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{set}: {e}");
+        assert!(
+            e.contains("--set particle.diameter") && e.contains("--lo/--hi"),
+            "{set}: {e}"
+        );
+        assert!(out.stdout.is_empty() && !e.contains("rebounded"), "{e}");
+    }
+}
+
+/// A sweep in which every point fails is an error (exit code 1) naming how many failed and
+/// the first reason, the CSV still written; one with some points failed stays a success with
+/// a warning. Copper at 1000 m/s onto a rigid wall at resolution 8 loses the energy balance
+/// (the README's known limit, `thin_bodies_are_refused_and_a_blow_up_is_numerical`); 500 m/s
+/// does not.
+#[test]
+fn sweep_with_every_point_failed_is_an_error() {
+    let dir = std::env::temp_dir().join(format!("coldspray-sweep-fail-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let csv = dir.join("s.csv");
+    let sweep = |velocities: &str| {
+        coldspray()
+            .args(["sweep", "--set", "numerics.resolution=8"])
+            .args(["--set", "substrate.kind=rigid"])
+            .args(["--set", "effects.adhesion=false"])
+            .args(["--velocity", velocities, "--output"])
+            .arg(&csv)
+            .output()
+            .unwrap()
+    };
+    let out = sweep("1000,1001");
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{e}");
+    assert!(
+        e.contains("all 2 points failed") && e.contains("energy balance lost"),
+        "{e}"
+    );
+    let text = std::fs::read_to_string(&csv).unwrap();
+    assert_eq!(text.lines().count(), 3, "{text}");
+    let out = sweep("500,1000");
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(0), "{e}");
+    assert!(e.contains("warning: 1 points failed"), "{e}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// `sweep --velocity 300,600 --param "particle. velocity=400,500"` sweeps one key twice (the
+/// scene reads the key with its segments trimmed): refused with exit code 2 before any impact,
+/// instead of running a grid whose CSV labels one axis with the other's values.
+#[test]
+fn sweep_refuses_a_key_twice_in_another_spelling() {
+    let dir = std::env::temp_dir().join(format!("coldspray-sweep-twice-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let csv = dir.join("s.csv");
+    let out = coldspray()
+        .args(["sweep", "--set", "numerics.resolution=6"])
+        .args([
+            "--velocity",
+            "300,600",
+            "--param",
+            "particle. velocity=400,500",
+        ])
+        .arg("--output")
+        .arg(&csv)
+        .output()
+        .unwrap();
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{e}");
+    assert!(
+        e.contains("particle.velocity") && e.contains("swept twice"),
+        "{e}"
+    );
+    assert!(!csv.exists(), "no impact ran");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// `sweep` of one key with `--png` warns before running that a map needs two swept keys
+/// (it wrote no PNG without a word); without `--png` it stays quiet, and writes no PNG.
+#[test]
+fn sweep_of_one_key_warns_that_png_needs_two() {
+    let dir = std::env::temp_dir().join(format!("coldspray-sweep-png-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (csv, png) = (dir.join("s.csv"), dir.join("x.png"));
+    let sweep = |with_png: bool| {
+        let mut c = coldspray();
+        c.current_dir(&dir)
+            .args(["sweep", "--set", "numerics.resolution=6"])
+            .args(["--set", "substrate.kind=rigid", "--velocity", "300"])
+            .arg("--output")
+            .arg(&csv);
+        if with_png {
+            c.arg("--png").arg(&png);
+        }
+        c.output().unwrap()
+    };
+    let out = sweep(true);
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{e}");
+    assert!(
+        e.contains("warning: --png") && e.contains("two swept keys") && e.contains("x.png"),
+        "{e}"
+    );
+    assert!(!png.exists());
+    let out = sweep(false);
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{e}");
+    assert!(!e.contains("--png"), "{e}");
+    assert!(!dir.join("sweep.png").exists());
+    std::fs::remove_dir_all(&dir).ok();
 }

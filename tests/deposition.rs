@@ -97,3 +97,84 @@ fn json_de_is_the_stuck_mass() {
     assert!(std::fs::metadata(&png).unwrap().len() > 1000);
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// A `--set` of a key that the command sets per class is refused (exit code 2) naming the key
+/// and the flags that set it, instead of being replaced without a word: the diameter and the
+/// velocity always (also spelt with spaces or as an inline table), the temperature when
+/// `--temperature` or `--table` gives it.
+#[test]
+fn overrides_of_what_the_command_sets_are_refused() {
+    let run = |extra: &[&str]| {
+        let mut args = vec![
+            "deposition",
+            "--d50",
+            "5e-6",
+            "--sigma-g",
+            "1",
+            "--v-ref",
+            "500",
+        ];
+        args.extend_from_slice(extra);
+        let out = coldspray().args(&args).output().unwrap();
+        (
+            out.status.code(),
+            String::from_utf8_lossy(&out.stderr).into_owned(),
+        )
+    };
+    for (set, key, by) in [
+        ("particle.velocity=300", "particle.velocity", "--v-ref"),
+        (" particle . diameter =3e-6", "particle.diameter", "--d50"),
+        ("particle={velocity=300}", "particle.velocity", "--table"),
+    ] {
+        let (code, e) = run(&["--set", set]);
+        assert_eq!(code, Some(2), "{set}: {e}");
+        assert!(
+            e.contains(&format!("--set {key}")) && e.contains(by),
+            "{set}: {e}"
+        );
+    }
+    let (code, e) = run(&["--temperature", "300", "--set", "particle.temperature=400"]);
+    assert_eq!(code, Some(2), "{e}");
+    assert!(
+        e.contains("--set particle.temperature") && e.contains("--temperature"),
+        "{e}"
+    );
+}
+
+/// A deposition in which every class fails is an error (exit code 1) naming how many failed
+/// and the first reason, not a summary with DE 0: one 20 µm copper class at 1000 m/s onto a
+/// rigid wall at resolution 8 loses the energy balance (the README's known limit).
+#[test]
+fn deposition_with_every_class_failed_is_an_error() {
+    let dir =
+        std::env::temp_dir().join(format!("coldspray-deposition-fail-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (csv, png) = (dir.join("d.csv"), dir.join("d.png"));
+    let out = coldspray()
+        .args([
+            "deposition",
+            "--d50",
+            "20e-6",
+            "--sigma-g",
+            "1",
+            "--v-ref",
+            "1000",
+        ])
+        .args(["--set", "numerics.resolution=8"])
+        .args(["--set", "substrate.kind=rigid"])
+        .args(["--set", "effects.adhesion=false"])
+        .arg("--output")
+        .arg(&csv)
+        .arg("--png")
+        .arg(&png)
+        .output()
+        .unwrap();
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{e}");
+    assert!(
+        e.contains("all 1 classes failed") && e.contains("energy balance lost"),
+        "{e}"
+    );
+    assert_eq!(std::fs::read_to_string(&csv).unwrap().lines().count(), 2);
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -326,3 +326,124 @@ fn bad_flags_are_named() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("--threads"));
 }
+
+/// An interrupted study keeps what it finished: `study --case hertz --resolutions 4,24` (8
+/// runs: res 4 takes ms, res 24 seconds) killed right after its first progress line has
+/// already written study.csv with the header and that one run, and study.md saying the study
+/// is in progress (the old code wrote both only after the last case).
+#[test]
+fn interrupted_study_keeps_finished_runs() {
+    use std::io::BufRead;
+    let dir = tmpdir("study-interrupted");
+    let _ = std::fs::remove_file(dir.join("study.csv"));
+    let mut child = coldspray()
+        .args([
+            "study",
+            "--case",
+            "hertz",
+            "--resolutions",
+            "4,24",
+            "--output-dir",
+        ])
+        .arg(&dir)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let stderr = std::io::BufReader::new(child.stderr.take().unwrap());
+    let mut seen = vec![];
+    for line in stderr.lines() {
+        let line = line.unwrap();
+        let first = line.starts_with("study hertz [1/8]");
+        seen.push(line);
+        if first {
+            break;
+        }
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert!(
+        seen.last()
+            .is_some_and(|l| l.starts_with("study hertz [1/8]")),
+        "{seen:?}"
+    );
+    let csv = std::fs::read_to_string(dir.join("study.csv")).unwrap();
+    let lines: Vec<&str> = csv.lines().collect();
+    assert_eq!(lines.len(), 2, "{csv}");
+    assert_eq!(lines[0], coldspray::study::CSV_COLUMNS.join(","));
+    assert!(lines[1].starts_with("hertz,lagrange,4,"), "{csv}");
+    let md = std::fs::read_to_string(dir.join("study.md")).unwrap();
+    assert!(
+        md.contains("Study in progress") && md.contains("run 1 of 8"),
+        "{md}"
+    );
+}
+
+/// `bench` checks a scene against the free memory before building it, as `impact` does:
+/// resolution 160 (~18.5 million particles, ~37 GB) is a clear "scene too large" error with
+/// exit code 2, not an allocation failure that aborts. Skipped where that much is free.
+#[test]
+fn bench_refuses_a_scene_too_large_for_memory() {
+    let mut s = coldspray::Scene::default_scene();
+    s.set("numerics.resolution", "160").unwrap();
+    match coldspray::scene::available_memory() {
+        Some(free) if (free as f64) < s.memory_estimate() => {}
+        other => {
+            eprintln!(
+                "skipped: {other:?} bytes free, the scene needs {:e}",
+                s.memory_estimate()
+            );
+            return;
+        }
+    }
+    let out = coldspray()
+        .args(["bench", "--set", "numerics.resolution=160", "--steps", "1"])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("scene too large") && stderr.contains("numerics.resolution"),
+        "{stderr}"
+    );
+}
+
+/// A variant of the effects table that the scene's validation refuses (damage switched on
+/// beside numerics.reference_update) is not timed: its row says n/a and why, the others are
+/// timed as usual.
+#[test]
+fn effects_refused_variant_is_not_timed() {
+    let out = coldspray()
+        .args([
+            "effects",
+            "--set",
+            "numerics.resolution=5",
+            "--set",
+            "numerics.reference_update=0.1",
+            "--steps",
+            "3",
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let row = stdout
+        .lines()
+        .find(|l| l.starts_with("| damage on |"))
+        .unwrap_or_else(|| panic!("no damage row\n{stdout}"));
+    assert!(
+        row.starts_with("| damage on | n/a | n/a | n/a | n/a (not timed: ")
+            && row.contains("numerics.reference_update")
+            && row.contains("effects.damage = false"),
+        "{row}"
+    );
+    let thermal = stdout
+        .lines()
+        .find(|l| l.starts_with("| thermal off |"))
+        .unwrap();
+    assert!(!thermal.contains("n/a"), "{thermal}");
+}
