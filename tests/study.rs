@@ -380,31 +380,35 @@ fn interrupted_study_keeps_finished_runs() {
 }
 
 /// `bench` checks a scene against the free memory before building it, as `impact` does:
-/// resolution 160 (~18.5 million particles, ~37 GB) is a clear "scene too large" error with
-/// exit code 2, not an allocation failure that aborts. Skipped where that much is free.
+/// a scene beyond the free memory (here resolution 160 or so: ~18.5 million particles,
+/// ~37 GB) is a clear "scene too large" error with exit code 2, not an allocation failure
+/// that aborts.
 #[test]
 fn bench_refuses_a_scene_too_large_for_memory() {
+    // the smallest resolution whose estimate exceeds this machine's free memory; where none
+    // up to the largest allowed, 200, does (more than ≈ 70 GB free, or no /proc/meminfo),
+    // 200, which the particle-count limit refuses as too large: either way the bench must
+    // refuse it before allocating (no skip)
+    let free = coldspray::scene::available_memory();
     let mut s = coldspray::Scene::default_scene();
-    s.set("numerics.resolution", "160").unwrap();
-    match coldspray::scene::available_memory() {
-        Some(free) if (free as f64) < s.memory_estimate() => {}
-        other => {
-            eprintln!(
-                "skipped: {other:?} bytes free, the scene needs {:e}",
-                s.memory_estimate()
-            );
-            return;
-        }
-    }
+    let res = (16..=200u32)
+        .step_by(8)
+        .find(|r| {
+            s.set("numerics.resolution", &r.to_string()).unwrap();
+            free.is_some_and(|f| (f as f64) < s.memory_estimate())
+        })
+        .unwrap_or(200);
     let out = coldspray()
-        .args(["bench", "--set", "numerics.resolution=160", "--steps", "1"])
+        .args(["bench", "--set"])
+        .arg(format!("numerics.resolution={res}"))
+        .args(["--steps", "1"])
         .output()
         .unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert_eq!(out.status.code(), Some(2), "resolution {res}: {stderr}");
     assert!(
         stderr.contains("scene too large") && stderr.contains("numerics.resolution"),
-        "{stderr}"
+        "resolution {res}: {stderr}"
     );
 }
 
