@@ -109,6 +109,81 @@ fn hertz_elastic_sphere_on_rigid_wall_penalty() {
     hertz_on_rigid_wall(ContactMethod::Penalty, 0.10, 0.10);
 }
 
+/// The ledger's stress work is a path integral, Σ V0 ½(Pₙ + Pₙ₊₁):ΔF, booked with the stress
+/// the forces use, so the energy balance it closes would close for any stress law. This checks
+/// it against the stored energy of the material instead, a state function computed from the
+/// particles' state alone: for the elastic Hertz sphere (100 m/s onto a rigid flat,
+/// resolution 12, no heating) at the turn of the contact, Σ V0 [∫_J^1 p(J′) dJ′ + J s:s/(4G)]
+/// (the Mie-Grüneisen pressure integrated from the particle's J to 1, Simpson's rule on 64
+/// intervals; the hypoelastic deviator's energy per current volume). Tolerance 3 %: at
+/// strains of a few per cent the Jaumann-rate deviator's work differs from s:s/(4G) by terms
+/// of the strain's order (measured −0.67 %, the stress work 86 % of the impact energy then; a
+/// pressure or shear stress off by a factor in the forces would show here, not in the energy
+/// balance).
+#[test]
+fn elastic_stress_work_is_the_stored_energy() {
+    let mut s = Scene::from_path(std::path::Path::new("examples/hertz.toml")).unwrap();
+    s.numerics.resolution = 12;
+    s.particle.velocity = 100.0;
+    let mut imp = Impact::new(&s).unwrap();
+    let mat = s.particle_material().unwrap();
+    let g = mat.shear_modulus();
+    // step to the turn: the first sample at which the centre of mass moves away again
+    let mut peak = 0.0;
+    let mut stored = 0.0;
+    for _ in 0..400 {
+        imp.step(2e-10).unwrap();
+        let sv = imp.solver();
+        let p = &sv.particles;
+        let np = sv.n_projectile;
+        let m: f64 = p.mass[..np].iter().sum();
+        let vz: f64 = (0..np).map(|i| p.mass[i] * p.v[i][2]).sum::<f64>() / m;
+        if vz > 0.0 {
+            peak = sv.ledger.stress_energy;
+            stored = (0..np)
+                .map(|i| {
+                    let j = p.det_f[i];
+                    let n = 64;
+                    let h = (1.0 - j) / n as f64;
+                    let f = |x: f64| mat.eos.pressure(mat.density, x, 0.0);
+                    let simpson: f64 = (0..=n)
+                        .map(|k| {
+                            let w = if k == 0 || k == n {
+                                1.0
+                            } else if k % 2 == 1 {
+                                4.0
+                            } else {
+                                2.0
+                            };
+                            w * f(j + k as f64 * h)
+                        })
+                        .sum::<f64>()
+                        * h
+                        / 3.0;
+                    let sd = &p.dev_stress[i];
+                    p.vol0[i] * (simpson + j * sd.component_mul(sd).sum() / (4.0 * g))
+                })
+                .sum();
+            break;
+        }
+    }
+    assert!(peak > 0.0, "no turn within 80 ns");
+    eprintln!(
+        "at the turn: stored {stored:e} J, stress work {peak:e} J ({:+.3} %)",
+        100.0 * (stored / peak - 1.0)
+    );
+    let e0 = imp.solver().ledger.initial;
+    assert!(
+        peak > 0.5 * e0,
+        "stress work at the turn {peak:e} J of {e0:e} J"
+    );
+    assert!(
+        (stored / peak - 1.0).abs() < 0.03,
+        "stored {stored:e} J against the ledger's stress work {peak:e} J ({:+.2} %)",
+        100.0 * (stored / peak - 1.0)
+    );
+}
+
 /// Elastic wave speed: a slender elastic bar (L = 10 d) hitting a rigid wall stays in contact
 /// for exactly the round trip 2L/c of the bar wave, c = √(E/ρ) (one-dimensional wave theory;
 /// Pochhammer dispersion is small for L/d = 10). Tolerance 3 % (the issue's).
