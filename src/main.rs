@@ -529,10 +529,18 @@ fn run_impact(scene: &Scene, json: bool, vtk: Option<PathBuf>, frames: usize) ->
     };
     write_frame(&impact, &mut written)?;
     let chunk = end / frames as f64;
+    // a failing step ends the loop; the snapshots so far (and one of the state at the
+    // failure) still get their series and the stale ones of an earlier run still go
+    let mut failed = None;
     while !impact.is_decided() && impact.time() < end * (1.0 - 1e-12) {
         let chunk = chunk.min(end - impact.time());
-        impact.step(chunk)?;
+        if let Err(e) = impact.step(chunk) {
+            failed = Some(e);
+        }
         write_frame(&impact, &mut written)?;
+        if failed.is_some() {
+            break;
+        }
         pb.set_position((impact.solver().time / end * 1000.0) as u64);
         pb.set_message(format!("{:.1} ns", impact.solver().time * 1e9));
     }
@@ -549,11 +557,19 @@ fn run_impact(scene: &Scene, json: bool, vtk: Option<PathBuf>, frames: usize) ->
             );
         }
         eprintln!(
-            "{} snapshots → {} (open {} in ParaView)",
+            "{} snapshots → {} (open {} in ParaView){}",
             written.len(),
             dir.display(),
-            series.display()
+            series.display(),
+            if failed.is_some() {
+                ", the last one at the failure"
+            } else {
+                ""
+            }
         );
+    }
+    if let Some(e) = failed {
+        return Err(e.into());
     }
     let out = impact.outputs();
     if json {

@@ -976,8 +976,9 @@ impl Scene {
     /// Settings that parse and validate but have no effect in this configuration, each as a
     /// sentence naming the key and why (the CLI prints them as warnings, the FMU logs them
     /// under logStatusWarning): adhesion on a rigid substrate (links form only between two
-    /// SPH bodies), a substrate size on a rigid wall, a penalty factor with multiplier contact,
-    /// a damage model with damage off. Only values that differ from the defaults are
+    /// SPH bodies), a substrate size, material, temperature or absorbing faces on a rigid wall,
+    /// a length on a sphere, adhesion settings with adhesion off, a penalty factor with
+    /// multiplier contact, a damage model with damage off. Only values that differ from the defaults are
     /// reported, so the default scene with one switch flipped stays quiet about the rest.
     pub fn inactive_settings(&self) -> Vec<String> {
         let mut out = Vec::new();
@@ -1000,6 +1001,38 @@ impl Scene {
             out.push(
                 "substrate.width / substrate.depth have no effect on a rigid substrate".into(),
             );
+        }
+        let sub_default = SubstrateSpec::default();
+        if rigid && self.substrate.material != sub_default.material {
+            out.push(format!(
+                "substrate.material = \"{}\" has no effect on a rigid substrate: the wall is \
+                 rigid whatever its material (substrate.kind = \"sph\" to deform it)",
+                self.substrate.material
+            ));
+        }
+        if rigid && self.substrate.temperature != sub_default.temperature {
+            out.push(
+                "substrate.temperature has no effect on a rigid substrate (the heating is \
+                 adiabatic and a rigid wall has no material state)"
+                    .into(),
+            );
+        }
+        if rigid && self.substrate.absorbing != sub_default.absorbing {
+            out.push(
+                "substrate.absorbing has no effect on a rigid substrate: it sets the dashpots \
+                 of an SPH block's faces"
+                    .into(),
+            );
+        }
+        if self.particle.shape == Shape::Sphere && self.particle.length.is_some() {
+            out.push(
+                "particle.length has no effect with particle.shape = \"sphere\" (it is the \
+                 cylinder's length along the impact axis)"
+                    .into(),
+            );
+        }
+        if !self.effects.adhesion && self.adhesion != AdhesionSpec::default() {
+            out.push("adhesion.* settings have no effect with effects.adhesion = false".into());
         }
         if self.contact.method == ContactMethod::Lagrange
             && self.contact.penalty_factor != ContactSpec::default().penalty_factor
@@ -1751,6 +1784,27 @@ mod tests {
             "substrate.width",
             "contact.penalty_factor",
             "damage.model",
+        ] {
+            assert!(notes.contains(key), "{key} missing from:\n{notes}");
+        }
+        let mut more = with("substrate.kind", "rigid");
+        for (k, v) in [
+            ("substrate.material", "Ni"),
+            ("substrate.temperature", "400"),
+            ("substrate.absorbing", "false"),
+            ("particle.length", "30e-6"),
+            ("effects.adhesion", "false"),
+            ("adhesion.stress", "1e8"),
+        ] {
+            more.set(k, v).unwrap();
+        }
+        let notes = more.inactive_settings().join("\n");
+        for key in [
+            "substrate.material",
+            "substrate.temperature",
+            "substrate.absorbing",
+            "particle.length",
+            "adhesion.*",
         ] {
             assert!(notes.contains(key), "{key} missing from:\n{notes}");
         }

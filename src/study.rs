@@ -1052,7 +1052,8 @@ impl CaseStudy {
 }
 
 /// Loads a scene: the file at `path` (or `default_text` when `None`), then the `preset` keys,
-/// then the user's `KEY=VALUE` overrides, then validates. Errors name the file or the key.
+/// then the user's `KEY=VALUE` overrides, then validates. Errors name the file or the key;
+/// settings without effect ([`Scene::inactive_settings`]) are printed as warnings on stderr.
 pub fn load_scene(
     path: Option<&Path>,
     default_text: Option<&str>,
@@ -1084,6 +1085,10 @@ pub fn load_scene(
         scene.set(k.trim(), v.trim())?;
     }
     scene.validate()?;
+    // as `coldspray impact` does: a setting that has no effect is said, on stderr
+    for note in scene.inactive_settings() {
+        eprintln!("warning: {note}");
+    }
     Ok(scene)
 }
 

@@ -805,6 +805,74 @@ fn critical_bracket_sliding_out_of_range_names_the_flag() {
     );
 }
 
+/// A run that fails part way (here "energy balance lost": 3000 m/s with reference updates at
+/// 0.99 and Courant number 0.6 at resolution 6) into a directory holding an earlier, longer
+/// run's snapshots: it exits non-zero with the failure, and the directory holds this run's
+/// snapshots, the last of the state at the failure, their series, and none of the earlier
+/// run's (they used to stay, mixed with the new ones, with no series at all).
+#[test]
+fn vtk_of_a_failing_run_keeps_its_series_and_drops_the_earlier_run() {
+    let dir = std::env::temp_dir().join(format!("coldspray-vtk-fail-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let run = |extra: &[&str]| {
+        coldspray()
+            .args([
+                "impact",
+                "--set",
+                "numerics.resolution=6",
+                "--vtk-frames",
+                "10",
+            ])
+            .args(extra)
+            .arg("--vtk")
+            .arg(&dir)
+            .output()
+            .unwrap()
+    };
+    let out = run(&[]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let frames = |dir: &std::path::Path| {
+        let mut v: Vec<String> = std::fs::read_dir(dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .filter(|n| n.ends_with(".vtk"))
+            .collect();
+        v.sort();
+        v
+    };
+    let before = frames(&dir);
+    let out = run(&[
+        "--set",
+        "numerics.reference_update=0.99",
+        "--set",
+        "particle.velocity=3000",
+        "--set",
+        "numerics.cfl=0.6",
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{err}");
+    assert!(err.contains("numerical failure"), "{err}");
+    let series: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("particles.vtk.series")).unwrap()).unwrap();
+    let listed: Vec<String> = series["files"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|f| f["name"].as_str().unwrap().to_string())
+        .collect();
+    let after = frames(&dir);
+    assert_eq!(after, listed, "{series}");
+    assert!(
+        listed.len() >= 2 && listed.len() < before.len(),
+        "{listed:?} after {before:?}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 #[test]
 fn vtk_snapshots_come_with_a_series_and_replace_a_longer_run() {
     // A directory holding a longer run's snapshots and a file of the user's: the run writes its
