@@ -683,31 +683,58 @@ pub struct DepositionArgs {
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
     /// Log-normal size distribution by mass: mass-median diameter, m.
-    #[arg(long, value_name = "M", conflicts_with = "psd", requires = "sigma_g")]
+    #[arg(
+        long,
+        value_name = "M",
+        conflicts_with = "psd",
+        requires = "sigma_g",
+        allow_hyphen_values = true
+    )]
     pub d50: Option<f64>,
     /// Log-normal size distribution: geometric standard deviation (dimensionless, ≥ 1).
-    #[arg(long, value_name = "SIGMA", requires = "d50")]
+    #[arg(
+        long,
+        value_name = "SIGMA",
+        requires = "d50",
+        allow_hyphen_values = true
+    )]
     pub sigma_g: Option<f64>,
     /// Size distribution as a CSV: diameter (m), mass fraction (dimensionless, normalised to
     /// sum 1); one row per size, a header line is allowed.
     #[arg(long, value_name = "CSV")]
     pub psd: Option<PathBuf>,
     /// Power law v = v_ref (d/d_ref)^(−alpha): velocity at the reference diameter, m/s.
-    #[arg(long, value_name = "M_PER_S", conflicts_with = "table")]
+    #[arg(
+        long,
+        value_name = "M_PER_S",
+        conflicts_with = "table",
+        allow_hyphen_values = true
+    )]
     pub v_ref: Option<f64>,
     /// Power law: reference diameter, m (default: d50, or the median of --psd).
-    #[arg(long, value_name = "M", conflicts_with = "table")]
+    #[arg(
+        long,
+        value_name = "M",
+        conflicts_with = "table",
+        allow_hyphen_values = true
+    )]
     pub d_ref: Option<f64>,
     /// Power law: exponent alpha (dimensionless; > 0 means small particles fly faster).
     #[arg(
         long,
         value_name = "ALPHA",
         default_value_t = 0.0,
-        conflicts_with = "table"
+        conflicts_with = "table",
+        allow_hyphen_values = true
     )]
     pub alpha: f64,
     /// Power law: particle temperature, K (default: the scene's particle temperature).
-    #[arg(long, value_name = "K", conflicts_with = "table")]
+    #[arg(
+        long,
+        value_name = "K",
+        conflicts_with = "table",
+        allow_hyphen_values = true
+    )]
     pub temperature: Option<f64>,
     /// Impact conditions as a CSV: diameter (m), velocity (m/s), temperature (K); linear in
     /// the diameter between rows, the end rows held outside.

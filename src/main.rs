@@ -72,14 +72,14 @@ enum Command {
         #[command(flatten)]
         scene: SceneArgs,
         /// Diameter that sticks, m (a guess: see --expand).
-        #[arg(long, default_value_t = 5e-6)]
+        #[arg(long, default_value_t = 5e-6, allow_hyphen_values = true)]
         lo: f64,
         /// Diameter that rebounds, m (a guess: see --expand).
-        #[arg(long, default_value_t = 50e-6)]
+        #[arg(long, default_value_t = 50e-6, allow_hyphen_values = true)]
         hi: f64,
         /// Stop when the bracket's ratio is below 1 + TOL (dimensionless, ≥ 1e-9). A
         /// diameter that fragments (damage scenes) is an error: it neither sticks nor rebounds.
-        #[arg(long, default_value_t = 0.02)]
+        #[arg(long, default_value_t = 0.02, allow_hyphen_values = true)]
         tol: f64,
         /// If an end has the other outcome (--lo rebounds, --hi sticks), slide the bracket
         /// away from it by its ratio hi/lo, at most this many times (0: an error at once).
@@ -119,7 +119,7 @@ enum Command {
         #[command(flatten)]
         scene: SceneArgs,
         /// Communication step, s.
-        #[arg(long, default_value_t = 1e-9)]
+        #[arg(long, default_value_t = 1e-9, allow_hyphen_values = true)]
         step: f64,
     },
     /// Run an FMI 2.0 co-simulation FMU with the built-in master (libloading).
@@ -366,7 +366,17 @@ fn main() -> ExitCode {
             params,
             output,
             png,
-        } => match (load_scene(&scene), sweep_axes(velocity, diameter, &params)) {
+        } => match (
+            load_scene(&scene),
+            sweep_axes(velocity, diameter, &params).and_then(|axes| {
+                // a --set of a swept key would be replaced by the sweep without a word
+                for ax in &axes {
+                    coldspray::scene::refuse_override(&scene.set, &ax.key, "the sweep's axis")
+                        .map_err(|e| Usage(e.to_string()))?;
+                }
+                Ok(axes)
+            }),
+        ) {
             (Ok(s), Ok(axes)) => {
                 if let (Some(p), 1) = (&png, axes.len()) {
                     eprintln!(

@@ -631,10 +631,10 @@ fn out_of_range(field: &str, value: impl std::fmt::Display, unit: &str, allowed:
     Error::scene(field, format!("is {value}{unit}; allowed: {allowed}"))
 }
 
-/// Checks that `v` is finite and satisfies `ok`.
 /// Fewest lattice spacings a body may be thick (a cylinder's length, an SPH block's depth).
 pub const MIN_LAYERS: u32 = 3;
 
+/// Checks that `v` is finite and satisfies `ok`.
 fn check(field: &str, v: f64, unit: &str, allowed: &str, ok: bool) -> Result<(), Error> {
     if v.is_finite() && ok {
         Ok(())

@@ -1017,6 +1017,65 @@ fn sweep_refuses_a_key_twice_in_another_spelling() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// A `--set` of a key the sweep sweeps would be replaced by the axis without a word: it is
+/// refused before any impact (exit 2, naming the key and the axis).
+#[test]
+fn sweep_refuses_a_set_of_a_swept_key() {
+    let out = coldspray()
+        .args([
+            "sweep",
+            "--set",
+            "numerics.resolution=6",
+            "--velocity",
+            "300,600",
+        ])
+        .args([
+            "--set",
+            "particle.velocity=400",
+            "--output",
+            "/nonexistent-dir/s.csv",
+        ])
+        .output()
+        .unwrap();
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{e}");
+    assert!(
+        e.contains("--set particle.velocity") && e.contains("sweep's axis"),
+        "{e}"
+    );
+}
+
+/// Numeric flags take values with a negative exponent or sign (clap's negative-number test
+/// took `-1e-6` for short flags, "unexpected argument '-1'"), so they reach the range checks
+/// that name the flag: `critical --lo -1e-6`, and `deposition --sigma-g -1E-1` beside
+/// `--alpha -1e-1` (a valid exponent: small particles slower).
+#[test]
+fn numeric_flags_take_negative_exponents() {
+    let out = coldspray()
+        .args(["critical", "--lo", "-1e-6"])
+        .output()
+        .unwrap();
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{e}");
+    assert!(e.contains("--lo") && e.contains("0 < lo < hi"), "{e}");
+    let out = coldspray()
+        .args([
+            "deposition",
+            "--d50",
+            "20e-6",
+            "--sigma-g",
+            "-1E-1",
+            "--v-ref",
+            "500",
+        ])
+        .args(["--alpha", "-1e-1"])
+        .output()
+        .unwrap();
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{e}");
+    assert!(e.contains("sigma-g") && e.contains("≥ 1, got -0.1"), "{e}");
+}
+
 /// `sweep` of one key with `--png` warns before running that a map needs two swept keys
 /// (it wrote no PNG without a word); without `--png` it stays quiet, and writes no PNG.
 #[test]
