@@ -1084,8 +1084,9 @@ impl Scene {
             "particle.velocity",
             p.velocity,
             "m/s",
-            "finite, in (0, 3000] m/s",
-            p.velocity > 0.0 && p.velocity <= 3000.0,
+            "finite, in [1e-3, 3000] m/s (below 1 mm/s the kinetic energy, the scale of the \
+             energy error and the outputs' shares, is lost to round-off)",
+            (1e-3..=3000.0).contains(&p.velocity),
         )?;
         let pmat = self.particle_material()?;
         check_temperature("particle.temperature", p.temperature, &pmat)?;
@@ -1482,6 +1483,7 @@ mod tests {
             ("particle.diameter", "inf", "particle.diameter"),
             ("particle.diameter", "0.2", "particle.diameter"),
             ("particle.velocity", "0", "particle.velocity"),
+            ("particle.velocity", "1e-200", "particle.velocity"),
             ("particle.velocity", "3500", "particle.velocity"),
             ("particle.velocity", "-500", "particle.velocity"),
             ("particle.temperature", "0", "particle.temperature"),
@@ -1548,7 +1550,7 @@ mod tests {
         match with("particle.velocity", "3500").validate() {
             Err(Error::InvalidScene { reason, .. }) => {
                 assert!(
-                    reason.contains("3500") && reason.contains("(0, 3000]"),
+                    reason.contains("3500") && reason.contains("[1e-3, 3000]"),
                     "{reason}"
                 )
             }
