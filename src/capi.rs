@@ -507,8 +507,9 @@ pub unsafe extern "C" fn cs_impact_set_inputs(
     })
 }
 
-/// Advances the impact by exactly `dt_s` seconds of physical time (> 0, finite). Once the
-/// outcome is decided, time still advances and the outputs hold.
+/// Advances the impact by exactly `dt_s` seconds of physical time (> 0, finite, and the new
+/// time `cs_impact_time` + `dt_s` finite: else `CS_ERR_INVALID_ARGUMENT`, the handle unchanged
+/// and still usable). Once the outcome is decided, time still advances and the outputs hold.
 /// Returns `CS_OK`, `CS_ERR_NULL`, `CS_ERR_INVALID_ARGUMENT`, `CS_ERR_SCENE`, `CS_ERR_TOO_LARGE`
 /// (building the impact on the first step) or `CS_ERR_NUMERICAL`. After a failed step every
 /// further step fails with the same status until `cs_impact_reset`; the outputs stay readable.
@@ -523,6 +524,18 @@ pub unsafe extern "C" fn cs_impact_step(h: *mut CsImpact, dt_s: f64) -> CsStatus
             return Err(Error::InvalidArgument {
                 name: "dt_s".into(),
                 reason: format!("time step must be finite and > 0 s, got {dt_s}"),
+            }
+            .into());
+        }
+        // checked here, not only by Impact::step, so that the refusal does not count as a
+        // failed step: the handle keeps its time and steps on
+        let now = h.impact.as_ref().map_or(0.0, Impact::time);
+        if !(now + dt_s).is_finite() {
+            return Err(Error::InvalidArgument {
+                name: "dt_s".into(),
+                reason: format!(
+                    "the impact time {now} s + dt_s {dt_s} s is not finite (beyond the largest double)"
+                ),
             }
             .into());
         }

@@ -266,8 +266,9 @@ CsStatus cs_impact_set_inputs(struct CsImpact *h,
                               double temperature_k);
 
 /**
- * Advances the impact by exactly `dt_s` seconds of physical time (> 0, finite). Once the
- * outcome is decided, time still advances and the outputs hold.
+ * Advances the impact by exactly `dt_s` seconds of physical time (> 0, finite, and the new
+ * time `cs_impact_time` + `dt_s` finite: else `CS_ERR_INVALID_ARGUMENT`, the handle unchanged
+ * and still usable). Once the outcome is decided, time still advances and the outputs hold.
  * Returns `CS_OK`, `CS_ERR_NULL`, `CS_ERR_INVALID_ARGUMENT`, `CS_ERR_SCENE`, `CS_ERR_TOO_LARGE`
  * (building the impact on the first step) or `CS_ERR_NUMERICAL`. After a failed step every
  * further step fails with the same status until `cs_impact_reset`; the outputs stay readable.

@@ -256,6 +256,8 @@ impl Impact {
 
     /// Advances the communication time by exactly `dt` seconds, running every internal step that
     /// ends at or before it. Once the outcome is decided, time advances and the outputs hold.
+    /// `dt` must be finite and > 0 s, and the new time finite ([`Error::InvalidArgument`]
+    /// otherwise, nothing changed).
     pub fn step(&mut self, dt: f64) -> Result<(), Error> {
         if !(dt.is_finite() && dt > 0.0) {
             return Err(Error::InvalidArgument {
@@ -264,6 +266,16 @@ impl Impact {
             });
         }
         let target = self.comm_time + dt;
+        if !target.is_finite() {
+            // refused before anything moves: the impact stays as it was
+            return Err(Error::InvalidArgument {
+                name: "dt".into(),
+                reason: format!(
+                    "the communication time {} s + dt {dt} s is not finite (beyond the largest f64)",
+                    self.comm_time
+                ),
+            });
+        }
         let t0 = std::time::Instant::now();
         let mut result = Ok(());
         while self.decision.outcome.is_none()
@@ -563,5 +575,24 @@ impl Impact {
             hourglass_energy_peak: s.hourglass_peak.max(s.ledger.hourglass_dissipated),
             contact_work: s.ledger.contact_work,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A step whose end is not a finite time is refused naming `dt`, with nothing moved.
+    #[test]
+    fn step_to_a_non_finite_time_is_refused() {
+        let mut scene = Scene::default_scene();
+        scene.numerics.resolution = 6;
+        let mut impact = Impact::new(&scene).unwrap();
+        impact.comm_time = f64::MAX;
+        let steps = impact.solver.steps;
+        let e = impact.step(f64::MAX).unwrap_err().to_string();
+        assert!(e.contains("dt") && e.contains("not finite"), "{e}");
+        assert_eq!(impact.time(), f64::MAX);
+        assert_eq!(impact.solver.steps, steps);
     }
 }

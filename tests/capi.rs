@@ -274,6 +274,26 @@ fn bad_inputs_are_rejected_naming_the_field() {
     }
 }
 
+/// A step whose end is not a finite time (1e308 s twice: 2e308 overflows to inf) is refused
+/// with CS_ERR_INVALID_ARGUMENT naming dt_s; the time stays 1e308 s and the handle steps on
+/// (the refusal is not a failed step).
+#[test]
+fn step_to_a_non_finite_time_is_refused() {
+    let h = new_handle(Some(SMALL_SCENE));
+    // SAFETY: live handle.
+    unsafe {
+        assert_eq!(cs_impact_step(h, 1e308), CS_OK, "{}", last_error());
+        assert_eq!(cs_impact_time(h), 1e308);
+        assert_eq!(cs_impact_step(h, 1e308), CS_ERR_INVALID_ARGUMENT);
+        let msg = last_error();
+        assert!(msg.contains("dt_s") && msg.contains("not finite"), "{msg}");
+        assert_eq!(cs_impact_time(h), 1e308);
+        assert_eq!(cs_impact_step(h, 1e-9), CS_OK, "{}", last_error());
+        assert_eq!(cs_impact_time(h), 1e308 + 1e-9);
+        cs_impact_free(h);
+    }
+}
+
 /// Scene errors: bad TOML and unknown keys → CS_ERR_SCENE, a missing file → CS_ERR_IO, each
 /// with a message; "" selects the default scene; *out is NULL after a failure.
 #[test]

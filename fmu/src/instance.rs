@@ -441,6 +441,12 @@ impl Instance {
                  (the start time before the first step)"
             ));
         }
+        if !(t + h).is_finite() {
+            return Err(format!(
+                "{f}: communicationStepSize {h} s from currentCommunicationPoint {t} s reaches a \
+                 time that is not finite (beyond the largest double)"
+            ));
+        }
         if let Some(stop) = self.stop_time {
             if t + h > stop + self.stop_slack(stop) {
                 return Err(format!(

@@ -548,3 +548,32 @@ fn refused_input_is_not_stored() {
         fmi2FreeInstance(c);
     }
 }
+
+/// A step whose end is not a finite time (1e308 s twice: 2e308 overflows to inf) is refused
+/// with fmi2Error before anything moves: the last successful time stays 1e308 s, and the
+/// instance goes on from an FMU state taken before the refused step.
+#[test]
+fn step_to_a_non_finite_time_is_refused() {
+    let c = stepped_tiny_instance();
+    let time = |c: Fmi2Component| unsafe { (*(c as *const Instance)).time };
+    unsafe {
+        assert_eq!(fmi2DoStep(c, 1e-9, 1e308, FMI2_TRUE), FMI2_OK);
+        assert_eq!(time(c), 1e-9 + 1e308);
+        let mut saved: Fmi2FmuState = null_mut();
+        assert_eq!(fmi2GetFMUstate(c, &mut saved), FMI2_OK);
+        let t = time(c);
+        assert_eq!(fmi2DoStep(c, t, 1e308, FMI2_TRUE), FMI2_ERROR);
+        assert_eq!(state_of(c), state::ERROR);
+        assert_eq!(time(c), t, "the refused step moved the time");
+        assert_eq!(fmi2SetFMUstate(c, saved), FMI2_OK);
+        assert_eq!(fmi2DoStep(c, t, 1e-9, FMI2_TRUE), FMI2_OK);
+        let mut last = 0.0;
+        assert_eq!(
+            fmi2GetRealStatus(c, FMI2_LAST_SUCCESSFUL_TIME, &mut last),
+            FMI2_OK
+        );
+        assert!(last.is_finite() && last == t + 1e-9, "{last}");
+        assert_eq!(fmi2FreeFMUstate(c, &mut saved), FMI2_OK);
+        fmi2FreeInstance(c);
+    }
+}
