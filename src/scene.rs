@@ -402,7 +402,8 @@ pub enum Volumetric {
 ///
 /// `accuracy` is a shorthand for `resolution` and `cfl` ([`Accuracy::numerics`]): in a scene
 /// file, `resolution` or `cfl` written beside it in `[numerics]` win over the preset; with
-/// `--set` (and the FMU parameter `accuracy`) the later setting wins.
+/// `--set` the later setting wins. The FMU follows the scene file's rule: an explicitly set
+/// parameter `resolution` wins over the parameter `accuracy` whatever the order of the calls.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Numerics {

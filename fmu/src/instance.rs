@@ -191,7 +191,7 @@ struct SerializedState {
     snapshot: Snapshot,
 }
 
-const STATE_FORMAT: &str = "coldspray-fmu-state/6";
+const STATE_FORMAT: &str = "coldspray-fmu-state/7";
 
 /// An FMU state handed to the master (`fmi2FMUstate` points to one).
 pub struct StateBox {
@@ -535,6 +535,14 @@ impl Instance {
         }
     }
 
+    /// Records that the parameter `v` was set through fmi2Set*: its value wins over an accuracy
+    /// preset (`resolution`) whatever the order of the calls.
+    fn mark_explicit(&mut self, v: &Variable) {
+        if let (Causality::Parameter, Some(k)) = (v.causality, v.scene_key) {
+            self.data.explicit.insert(k.to_string());
+        }
+    }
+
     /// After an input changed in stepComplete: check it against the scene (melting point).
     fn check_inputs_now(&self, func: &str) -> Result<(), Failure> {
         if let Some(s) = self.data.stream.as_ref() {
@@ -605,6 +613,7 @@ impl Instance {
                 if let Access::Real { set: Some(set), .. } = v.access {
                     set(&mut self.data, *x).map_err(|r| format!("{f}: {} = {x}: {r}", v.name))?;
                 }
+                self.mark_explicit(v);
                 input_changed |= v.causality == Causality::Input;
             }
             if input_changed {
@@ -626,6 +635,7 @@ impl Instance {
             if let Access::Integer { set: Some(set), .. } = v.access {
                 set(&mut self.data, *x).map_err(|r| format!("{f}: {} = {x}: {r}", v.name))?;
             }
+            self.mark_explicit(v);
         }
         Ok(FMI2_OK)
     }
@@ -639,6 +649,7 @@ impl Instance {
                 set(&mut self.data, *x != FMI2_FALSE)
                     .map_err(|r| format!("{f}: {}: {r}", v.name))?;
             }
+            self.mark_explicit(v);
         }
         Ok(FMI2_OK)
     }
@@ -655,6 +666,7 @@ impl Instance {
             if let Access::Str { set: Some(set), .. } = v.access {
                 set(&mut self.data, s).map_err(|r| format!("{f}: {}: {r}", v.name))?;
             }
+            self.mark_explicit(v);
         }
         Ok(FMI2_OK)
     }

@@ -2,8 +2,10 @@
 //! ([`coldspray::Impact`]). Nothing here knows about FMI; the FMI layer (`instance.rs`) owns the
 //! call sequence, the communication time and the logging.
 
+use coldspray::scene::Accuracy;
 use coldspray::{Error, Impact, Outputs, Scene};
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeSet;
 
 /// Relative change of an input that counts as a new particle.
 pub const INPUT_CHANGE_TOL: f64 = 1e-9;
@@ -216,15 +218,19 @@ impl ImpactStream {
 /// impact stream. This is what an FMU state snapshot copies.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Data {
-    /// Parameter values: the default scene with the parameters set by the master; after
-    /// initialization the effective scene (with the `scene` text applied).
+    /// Parameter values: the default scene with the parameters set by the master (an accuracy
+    /// preset filled into what is not set explicitly); after initialization the effective
+    /// scene (with the `scene` text applied).
     pub scene: Scene,
     /// TOML text overriding the parameters (empty: none).
     pub scene_text: String,
-    /// The resolution (particles across the diameter) and Courant number the parameters give
-    /// without a preset: the start values, the resolution as last set through `resolution`.
-    /// Clearing `accuracy` (setting it to "") restores them.
-    pub without_preset: (u32, f64),
+    /// Scene keys (`numerics.resolution`, ...) of the parameters set through fmi2Set* since
+    /// instantiation or reset. `numerics.resolution` wins over an accuracy preset, whatever
+    /// the order of the calls.
+    pub explicit: BTreeSet<String>,
+    /// The resolution (particles across the diameter) and Courant number of the default scene:
+    /// what no preset gives for the keys not set explicitly.
+    pub default_numerics: (u32, f64),
     /// Current input values.
     pub inputs: ParticleInputs,
     /// The impacts (after initialization).
@@ -237,12 +243,35 @@ impl Data {
         Data {
             scene: default_scene.clone(),
             scene_text: String::new(),
-            without_preset: (
+            explicit: BTreeSet::new(),
+            default_numerics: (
                 default_scene.numerics.resolution,
                 default_scene.numerics.cfl,
             ),
             inputs: ParticleInputs::from_scene(default_scene),
             stream: None,
+        }
+    }
+
+    /// Was the parameter of scene key `key` set explicitly?
+    pub fn is_explicit(&self, key: &str) -> bool {
+        self.explicit.contains(key)
+    }
+
+    /// Sets the accuracy preset (`None`: no preset) and fills in the resolution and Courant
+    /// number it gives (without a preset: the default scene's), except those set explicitly:
+    /// the same result whether `resolution` was set before or after.
+    pub fn set_accuracy(&mut self, a: Option<Accuracy>) {
+        let (res, cfl) = a.map_or(self.default_numerics, Accuracy::numerics);
+        let keep_res = self.is_explicit("numerics.resolution");
+        let keep_cfl = self.is_explicit("numerics.cfl");
+        let n = &mut self.scene.numerics;
+        n.accuracy = a;
+        if !keep_res {
+            n.resolution = res;
+        }
+        if !keep_cfl {
+            n.cfl = cfl;
         }
     }
 

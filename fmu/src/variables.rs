@@ -297,8 +297,8 @@ pub static VARIABLES: &[Variable] = &[
                     .ok()
                     .filter(|r| (4..=200).contains(r))
                     .ok_or_else(|| format!("must be an integer in [4, 200] (particles across the diameter), got {v}"))?;
+                // explicit: an accuracy preset set before or after leaves it alone
                 scene_mut(d).numerics.resolution = r;
-                d.without_preset.0 = r;
                 Ok(())
             }),
         }),
@@ -363,23 +363,17 @@ pub static VARIABLES: &[Variable] = &[
             set: Some(|d, s| { d.scene_text = s.to_string(); Ok(()) }),
         }),
     var!(115, "accuracy", PARAM, None, Some(Start::Str("")), Some("numerics.accuracy"),
-        "Accuracy preset: \"draft\", \"standard\" or \"fine\" (sets resolution and the Courant number; empty: no preset, the resolution as last given and the default Courant number); set after resolution, it wins. Measured on the default scene (2 threads, the 2-core build host): draft = resolution 8, Courant 0.5, about 0.6 s per impact, rebound velocity without adhesion 43 % above resolution 28 (81 % above 40); standard = 16, 0.45, 9-13 s, within 0.5 % of 28 (26 % above 40); fine = 24, 0.3, about 94 s, within 0.7 % of 28 (26 % above 40). Neither the rebound (it drops from resolution 32 on) nor the critical diameter (13.0 / 31.2 / 37.21 um at 500 m/s) is converged at any preset: README, What accuracy costs",
+        "Accuracy preset: \"draft\", \"standard\" or \"fine\" (sets the Courant number, and the resolution unless resolution is set explicitly: an explicit resolution wins whatever the order of the fmi2Set calls, as beside accuracy in a scene file; empty: no preset, the resolution as set or its start value and the default Courant number). Measured on the default scene (2 threads, the 2-core build host): draft = resolution 8, Courant 0.5, about 0.6 s per impact, rebound velocity without adhesion 43 % above resolution 28 (81 % above 40); standard = 16, 0.45, 9-13 s, within 0.5 % of 28 (26 % above 40); fine = 24, 0.3, about 94 s, within 0.7 % of 28 (26 % above 40). Neither the rebound (it drops from resolution 32 on) nor the critical diameter (13.0 / 31.2 / 37.21 um at 500 m/s) is converged at any preset: README, What accuracy costs",
         Access::Str {
             get: |d| d.scene.numerics.accuracy.map_or("", |a| a.name()).to_string(),
             set: Some(|d, s| {
-                if s.is_empty() {
-                    // No preset: the resolution as given and the Courant number of the
-                    // parameters, not the ones a preset set before.
-                    let (resolution, cfl) = d.without_preset;
-                    let n = &mut scene_mut(d).numerics;
-                    n.accuracy = None;
-                    n.resolution = resolution;
-                    n.cfl = cfl;
-                    return Ok(());
-                }
-                let a = Accuracy::from_name(s)
-                    .ok_or_else(|| format!("must be \"draft\", \"standard\", \"fine\" or empty, got \"{s}\""))?;
-                scene_mut(d).apply_accuracy(a);
+                let a = match s {
+                    "" => None,
+                    _ => Some(Accuracy::from_name(s).ok_or_else(|| {
+                        format!("must be \"draft\", \"standard\", \"fine\" or empty, got \"{s}\"")
+                    })?),
+                };
+                d.set_accuracy(a);
                 Ok(())
             }),
         }),
@@ -426,15 +420,19 @@ mod tests {
         }
     }
 
+    /// As fmi2SetInteger does: the setter, then the key marked as set explicitly.
     fn set_int(d: &mut Data, vr: u32, v: i32) -> SetResult {
-        match &lookup(vr, BaseType::Integer).unwrap().access {
-            Access::Integer { set: Some(f), .. } => f(d, v),
+        let var = lookup(vr, BaseType::Integer).unwrap();
+        match &var.access {
+            Access::Integer { set: Some(f), .. } => f(d, v)?,
             _ => unreachable!("variable {vr} is a settable integer"),
         }
+        d.explicit.insert(var.scene_key.unwrap().to_string());
+        Ok(())
     }
 
     /// Clearing `accuracy` leaves no trace of the preset it replaces: the resolution is the
-    /// one last given through `resolution` (or its start value) and the Courant number the
+    /// one given through `resolution` (or its start value) and the Courant number the
     /// default scene's, not the preset's.
     #[test]
     fn clearing_the_preset_restores_what_the_parameters_give() {
@@ -453,7 +451,8 @@ mod tests {
 
         set_int(&mut d, 104, 10).unwrap();
         set_str(&mut d, 115, "fine").unwrap();
-        assert_eq!(d.scene.numerics.resolution, Accuracy::Fine.numerics().0);
+        assert_eq!(d.scene.numerics.resolution, 10, "explicit resolution kept");
+        assert_eq!(d.scene.numerics.cfl, Accuracy::Fine.numerics().1);
         set_str(&mut d, 115, "").unwrap();
         assert_eq!(d.scene.numerics.resolution, 10);
         assert_eq!(d.scene.numerics.cfl, default.numerics.cfl);
@@ -461,5 +460,25 @@ mod tests {
         assert!(set_int(&mut d, 104, 2).is_err());
         set_str(&mut d, 115, "").unwrap();
         assert_eq!(d.scene.numerics.resolution, 10);
+    }
+
+    /// `accuracy` and an explicit `resolution` give the same parameters in either order: the
+    /// explicit resolution, the preset's Courant number.
+    #[test]
+    fn accuracy_and_resolution_commute() {
+        let default = Scene::default_scene();
+        let mut a = Data::new(&default);
+        set_str(&mut a, 115, "draft").unwrap();
+        set_int(&mut a, 104, 20).unwrap();
+        let mut b = Data::new(&default);
+        set_int(&mut b, 104, 20).unwrap();
+        set_str(&mut b, 115, "draft").unwrap();
+        for d in [&a, &b] {
+            let n = &d.scene.numerics;
+            assert_eq!(
+                (n.accuracy, n.resolution, n.cfl),
+                (Some(Accuracy::Draft), 20, Accuracy::Draft.numerics().1)
+            );
+        }
     }
 }

@@ -577,3 +577,38 @@ fn step_to_a_non_finite_time_is_refused() {
         fmi2FreeInstance(c);
     }
 }
+
+/// FMI gives the order of fmi2Set calls no meaning: `accuracy` = "draft" and `resolution` = 20
+/// give the explicit resolution and the preset's Courant number in either order, read back in
+/// initialization mode and run after fmi2ExitInitializationMode.
+#[test]
+fn accuracy_and_resolution_in_either_order() {
+    let text =
+        CString::new("[substrate]\nkind = \"rigid\"\n[numerics]\nend_time = 1e-7\n").unwrap();
+    let draft = CString::new("draft").unwrap();
+    let (_, draft_cfl) = coldspray::scene::Accuracy::Draft.numerics();
+    for accuracy_first in [true, false] {
+        let c = instantiate();
+        unsafe {
+            assert_eq!(fmi2SetString(c, &114, 1, &text.as_ptr()), FMI2_OK);
+            if accuracy_first {
+                assert_eq!(fmi2SetString(c, &115, 1, &draft.as_ptr()), FMI2_OK);
+                assert_eq!(fmi2SetInteger(c, &104, 1, &20), FMI2_OK);
+            } else {
+                assert_eq!(fmi2SetInteger(c, &104, 1, &20), FMI2_OK);
+                assert_eq!(fmi2SetString(c, &115, 1, &draft.as_ptr()), FMI2_OK);
+            }
+            assert_eq!(fmi2SetupExperiment(c, 0, 0.0, 0.0, 0, 0.0), FMI2_OK);
+            assert_eq!(fmi2EnterInitializationMode(c), FMI2_OK);
+            let what = format!("accuracy first: {accuracy_first}");
+            assert_eq!(get_str(c, 115), "draft", "{what}");
+            assert_eq!(get_int(c, 104), (FMI2_OK, 20), "{what}");
+            assert_ne!(fmi2ExitInitializationMode(c), FMI2_ERROR, "{what}");
+            assert_eq!(get_str(c, 115), "draft", "{what}");
+            assert_eq!(get_int(c, 104), (FMI2_OK, 20), "{what}");
+            let n = (*(c as *const Instance)).data.scene.numerics;
+            assert_eq!((n.resolution, n.cfl), (20, draft_cfl), "{what}");
+            fmi2FreeInstance(c);
+        }
+    }
+}

@@ -276,6 +276,25 @@ def test_unknown_accuracy_preset_is_an_error(slave):
     assert s.get("resolution") == 8
 
 
+@pytest.mark.parametrize("accuracy_first", [True, False])
+def test_explicit_resolution_wins_over_the_preset_in_either_order(slave, accuracy_first):
+    """FMI gives the order of fmi2Set calls no meaning: accuracy "draft" and resolution 20 read
+    back as ("draft", 20) whichever is set first, in initialization mode and after it (the
+    explicit resolution wins over the preset's 8, as beside accuracy in a scene file)."""
+    s = slave()
+    values = [("accuracy", "draft"), ("resolution", 20)]
+    if not accuracy_first:
+        values.reverse()
+    s.set(scene='[substrate]\nkind = "rigid"\n[numerics]\nend_time = 150e-9\n')
+    for name, value in values:
+        s.set(**{name: value})
+    s.fmu.setupExperiment(startTime=0.0)
+    s.fmu.enterInitializationMode()
+    assert (s.get("accuracy"), s.get("resolution")) == ("draft", 20)
+    s.fmu.exitInitializationMode()
+    assert (s.get("accuracy"), s.get("resolution")) == ("draft", 20)
+
+
 def test_input_table_feeds_three_particles(fmu_path, cli, tiny_scene_file):
     """A step-wise input table with three particle velocities gives three decided impacts
     (impact_count 3), each equal to the CLI run of that particle."""
@@ -389,7 +408,7 @@ def test_serialized_fmu_state_restores_in_another_instance(slave):
     s.run_to(t1, H)
     state = s.fmu.getFMUstate()
     data = s.fmu.serializeFMUstate(state)
-    assert data.startswith(b'{"format":"coldspray-fmu-state/6"')
+    assert data.startswith(b'{"format":"coldspray-fmu-state/7"')
     s.fmu.freeFMUstate(state)
     s.run_to(t2, H)
     later = s.outputs()
