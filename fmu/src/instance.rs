@@ -380,10 +380,20 @@ impl Instance {
 
     pub fn exit_initialization_mode(&mut self) -> CallResult {
         let f = "fmi2ExitInitializationMode";
-        let scene = self
+        let (scene, overridden) = self
             .data
             .effective_scene()
             .map_err(|e| format!("{f}: {}", describe(&e)))?;
+        for o in &overridden {
+            let name = VARIABLES
+                .iter()
+                .find(|v| v.scene_key == Some(o.key.as_str()))
+                .map_or(o.key.as_str(), |v| v.name);
+            self.warn(&format!(
+                "{f}: parameter {name} = {} was set explicitly and wins over the scene text's {} = {}",
+                o.value, o.key, o.text_value
+            ));
+        }
         for k in particle_keys_in(&self.data.scene_text) {
             self.warn(&format!(
                 "{f}: the scene text sets particle.{k}; the input particle_{k} drives every impact instead"

@@ -222,11 +222,11 @@ pub struct Data {
     /// preset filled into what is not set explicitly); after initialization the effective
     /// scene (with the `scene` text applied).
     pub scene: Scene,
-    /// TOML text overriding the parameters (empty: none).
+    /// TOML text supplying the keys no parameter was set for (empty: none).
     pub scene_text: String,
     /// Scene keys (`numerics.resolution`, ...) of the parameters set through fmi2Set* since
-    /// instantiation or reset. `numerics.resolution` wins over an accuracy preset, whatever
-    /// the order of the calls.
+    /// instantiation or reset. They win over the `scene` text and, for `numerics.resolution`,
+    /// over an accuracy preset, whatever the order of the calls.
     pub explicit: BTreeSet<String>,
     /// The resolution (particles across the diameter) and Courant number of the default scene:
     /// what no preset gives for the keys not set explicitly.
@@ -275,12 +275,13 @@ impl Data {
         }
     }
 
-    /// The scene the impacts run: the parameters, overridden by every key the `scene` text sets.
-    pub fn effective_scene(&self) -> Result<Scene, Error> {
+    /// The scene the impacts run: the parameters, then every key the `scene` text sets except
+    /// the explicitly set parameters' (which win), with the notes on those overridden.
+    pub fn effective_scene(&self) -> Result<(Scene, Vec<Overridden>), Error> {
         if self.scene_text.trim().is_empty() {
-            return Ok(self.scene.clone());
+            return Ok((self.scene.clone(), Vec::new()));
         }
-        overlay_scene(&self.scene, &self.scene_text)
+        overlay_scene(&self.scene, &self.scene_text, &self.explicit)
     }
 
     /// The outputs of the current impact (`None` before initialization).
@@ -289,32 +290,119 @@ impl Data {
     }
 }
 
+/// A key that the `scene` text sets to one value and an explicitly set parameter to another:
+/// the parameter's value is used.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Overridden {
+    /// Dotted scene key, e.g. `numerics.resolution`.
+    pub key: String,
+    /// The value the text gives (TOML).
+    pub text_value: String,
+    /// The parameter's value, used (TOML; `""` for a cleared accuracy preset).
+    pub value: String,
+}
+
 /// Parses and validates a complete scene from TOML text.
 pub fn parse_scene(text: &str) -> Result<Scene, Error> {
     Scene::from_toml_str(text)
 }
 
-/// `base` with every key that the TOML `text` sets replaced (tables merged recursively).
-pub fn overlay_scene(base: &Scene, text: &str) -> Result<Scene, Error> {
+/// `base` with every key that the TOML `text` sets replaced (tables merged recursively),
+/// except the keys in `explicit`: those keep `base`'s value (each one the text sets to another
+/// value is returned). An accuracy preset the text or an explicit parameter names fills in
+/// the resolution and Courant number that neither sets (as in a scene file).
+pub fn overlay_scene(
+    base: &Scene,
+    text: &str,
+    explicit: &BTreeSet<String>,
+) -> Result<(Scene, Vec<Overridden>), Error> {
     let overlay: toml::Table = text
         .parse()
         .map_err(|e: toml::de::Error| Error::Parse(format!("parameter `scene`: {e}")))?;
-    let preset_given = overlay
-        .get("numerics")
-        .and_then(|n| n.as_table())
-        .is_some_and(|n| n.contains_key("accuracy"));
-    let overlay_copy = preset_given.then(|| overlay.clone());
-    let mut merged = toml::Table::try_from(base).map_err(|e| Error::Parse(e.to_string()))?;
-    coldspray::scene::merge_tables(&mut merged, overlay);
+    let base_table = toml::Table::try_from(base).map_err(|e| Error::Parse(e.to_string()))?;
+    let mut merged = base_table.clone();
+    coldspray::scene::merge_tables(&mut merged, overlay.clone());
+    let mut overridden = Vec::new();
+    for key in explicit {
+        let path: Vec<&str> = key.split('.').collect();
+        let kept = lookup_path(&base_table, &path);
+        if let Some(t) = lookup_path(&overlay, &path) {
+            if !kept.is_some_and(|k| same_value(k, t)) {
+                overridden.push(Overridden {
+                    key: key.clone(),
+                    text_value: t.to_string(),
+                    value: kept.map_or_else(|| "\"\"".to_string(), |k| k.to_string()),
+                });
+            }
+        }
+        set_path(&mut merged, &path, kept.cloned());
+    }
     let mut scene = toml::Value::Table(merged)
         .try_into::<Scene>()
         .map_err(|e| Error::Parse(format!("parameter `scene`: {e}")))?;
-    // An accuracy preset in the text sets what the text does not say explicitly (as in a
-    // scene file).
-    if let Some(t) = overlay_copy {
+    // The preset fills what neither the text nor a parameter sets explicitly.
+    let mut given = overlay
+        .get("numerics")
+        .and_then(|n| n.as_table())
+        .cloned()
+        .unwrap_or_default();
+    for key in explicit {
+        if let Some(k) = key.strip_prefix("numerics.") {
+            given.insert(k.to_string(), toml::Value::Boolean(true));
+        }
+    }
+    if given.contains_key("accuracy") {
+        let t = toml::Table::from_iter([("numerics".to_string(), toml::Value::Table(given))]);
         scene.fill_accuracy_preset(&t);
     }
-    Ok(scene)
+    Ok((scene, overridden))
+}
+
+/// The value at a dotted path of `t` (`None`: not set).
+fn lookup_path<'a>(t: &'a toml::Table, path: &[&str]) -> Option<&'a toml::Value> {
+    let (last, dirs) = path.split_last()?;
+    let mut t = t;
+    for d in dirs {
+        t = t.get(*d)?.as_table()?;
+    }
+    t.get(*last)
+}
+
+/// Sets (or, with `None`, removes) the value at a dotted path of `t`, creating sections.
+fn set_path(t: &mut toml::Table, path: &[&str], v: Option<toml::Value>) {
+    let Some((last, dirs)) = path.split_last() else {
+        return;
+    };
+    let mut t = t;
+    for d in dirs {
+        let entry = t
+            .entry(d.to_string())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        if !entry.is_table() {
+            *entry = toml::Value::Table(toml::Table::new());
+        }
+        let Some(next) = entry.as_table_mut() else {
+            return;
+        };
+        t = next;
+    }
+    match v {
+        Some(v) => {
+            t.insert(last.to_string(), v);
+        }
+        None => {
+            t.remove(*last);
+        }
+    }
+}
+
+/// Equal TOML values, an integer equal to a float counting as equal (`293` and `293.0`).
+fn same_value(a: &toml::Value, b: &toml::Value) -> bool {
+    use toml::Value::{Float, Integer};
+    match (a, b) {
+        (Integer(i), Float(x)) | (Float(x), Integer(i)) => *i as f64 == *x,
+        _ => a == b,
+    }
 }
 
 /// Keys of `[particle]` that the TOML `text` sets and that the inputs override.
@@ -341,21 +429,104 @@ mod tests {
         let mut base = Scene::default();
         base.numerics.resolution = 9;
         base.adhesion.energy = 3.0;
-        let s = overlay_scene(
+        let (s, overridden) = overlay_scene(
             &base,
             "[numerics]\nresolution = 6\n[substrate]\nkind = \"rigid\"\n",
+            &BTreeSet::new(),
         )
         .unwrap();
+        assert!(overridden.is_empty());
         assert_eq!(s.numerics.resolution, 6);
         assert_eq!(s.substrate.kind, coldspray::scene::SubstrateKind::Rigid);
         assert_eq!(s.adhesion.energy, 3.0);
         assert_eq!(s.numerics.end_time, base.numerics.end_time);
     }
 
+    fn keys(k: &[&str]) -> BTreeSet<String> {
+        k.iter().map(|s| s.to_string()).collect()
+    }
+
+    /// Explicitly set parameters win over the scene text, which supplies everything else; each
+    /// key the text sets to another value is reported, one it sets to the same value is not.
+    #[test]
+    fn explicit_parameters_win_over_the_text() {
+        let mut base = Scene::default();
+        base.numerics.resolution = 20;
+        base.substrate.kind = coldspray::scene::SubstrateKind::Rigid;
+        base.substrate.temperature = 400.0;
+        let text = "[numerics]\nresolution = 6\nend_time = 1e-7\n\
+                    [substrate]\nkind = \"sph\"\ntemperature = 400\n";
+        let explicit = keys(&[
+            "numerics.resolution",
+            "substrate.kind",
+            "substrate.temperature",
+        ]);
+        let (s, overridden) = overlay_scene(&base, text, &explicit).unwrap();
+        assert_eq!(s.numerics.resolution, 20);
+        assert_eq!(s.substrate.kind, coldspray::scene::SubstrateKind::Rigid);
+        assert_eq!(s.numerics.end_time, 1e-7, "the text supplies the rest");
+        let got: Vec<(&str, &str, &str)> = overridden
+            .iter()
+            .map(|o| (o.key.as_str(), o.text_value.as_str(), o.value.as_str()))
+            .collect();
+        assert_eq!(
+            got,
+            [
+                ("numerics.resolution", "6", "20"),
+                ("substrate.kind", "\"sph\"", "\"rigid\""),
+            ]
+        );
+    }
+
+    /// An accuracy preset, in the text or a parameter, fills only what neither the text nor a
+    /// parameter sets explicitly; an explicitly cleared preset wins over the text's.
+    #[test]
+    fn preset_fills_only_what_is_not_set_explicitly() {
+        let (draft_res, draft_cfl) = Accuracy::Draft.numerics();
+        let mut base = Scene::default();
+        base.numerics.resolution = 20;
+        let text = "[numerics]\naccuracy = \"draft\"\n";
+        let (s, o) = overlay_scene(&base, text, &keys(&["numerics.resolution"])).unwrap();
+        assert_eq!((s.numerics.resolution, s.numerics.cfl), (20, draft_cfl));
+        assert!(o.is_empty());
+        let (s, _) = overlay_scene(&base, text, &BTreeSet::new()).unwrap();
+        assert_eq!(
+            (s.numerics.resolution, s.numerics.cfl),
+            (draft_res, draft_cfl)
+        );
+        // accuracy = "" set explicitly: no preset, whatever the text says
+        let (s, o) = overlay_scene(&base, text, &keys(&["numerics.accuracy"])).unwrap();
+        assert_eq!(s.numerics.accuracy, None);
+        assert_eq!(s.numerics.resolution, 20);
+        assert_eq!(o.len(), 1);
+        assert_eq!(
+            (o[0].text_value.as_str(), o[0].value.as_str()),
+            ("\"draft\"", "\"\"")
+        );
+        // the parameter's preset, the text's resolution
+        let mut fine = Scene::default();
+        fine.apply_accuracy(Accuracy::Fine);
+        let (s, _) = overlay_scene(
+            &fine,
+            "[numerics]\nresolution = 6\n",
+            &keys(&["numerics.accuracy"]),
+        )
+        .unwrap();
+        assert_eq!(
+            (s.numerics.accuracy, s.numerics.resolution, s.numerics.cfl),
+            (Some(Accuracy::Fine), 6, Accuracy::Fine.numerics().1)
+        );
+    }
+
     /// Unknown keys in the scene text are rejected (the scene schema denies unknown fields).
     #[test]
     fn overlay_rejects_unknown_keys() {
-        let e = overlay_scene(&Scene::default(), "[numerics]\nresolutoin = 6\n").unwrap_err();
+        let e = overlay_scene(
+            &Scene::default(),
+            "[numerics]\nresolutoin = 6\n",
+            &BTreeSet::new(),
+        )
+        .unwrap_err();
         assert!(e.to_string().contains("resolutoin"), "{e}");
     }
 

@@ -357,7 +357,7 @@ pub static VARIABLES: &[Variable] = &[
             set: Some(|d, v| { positive(v, "s")?; scene_mut(d).numerics.end_time = v; Ok(()) }),
         }),
     var!(114, "scene", PARAM, None, Some(Start::Str("")), None,
-        "Scene TOML text overriding every key it sets (empty: the parameters on the default scene resources/default.toml); the inputs still drive each impact's particle",
+        "Scene TOML text supplying every key it sets, except those of the parameters set explicitly through fmi2Set* (those win; each key the text sets to another value is logged as a warning at fmi2ExitInitializationMode); empty: the parameters on the default scene resources/default.toml. The inputs still drive each impact's particle",
         Access::Str {
             get: |d| d.scene_text.clone(),
             set: Some(|d, s| { d.scene_text = s.to_string(); Ok(()) }),

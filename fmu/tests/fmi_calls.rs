@@ -418,9 +418,10 @@ fn instances_are_independent() {
 fn tiny_run_matches_impact_run(end: f64, outcome: coldspray::Outcome) {
     let text =
         format!("[substrate]\nkind = \"rigid\"\n[numerics]\nresolution = 6\nend_time = {end:e}\n");
-    let scene = coldspray_fmu::model::overlay_scene(
+    let (scene, _) = coldspray_fmu::model::overlay_scene(
         &coldspray_fmu::model::parse_scene(coldspray::scene::DEFAULT_SCENE).unwrap(),
         &text,
+        &Default::default(),
     )
     .unwrap();
     let reference = coldspray::Impact::new(&scene).unwrap().run().unwrap();
@@ -610,5 +611,31 @@ fn accuracy_and_resolution_in_either_order() {
             assert_eq!((n.resolution, n.cfl), (20, draft_cfl), "{what}");
             fmi2FreeInstance(c);
         }
+    }
+}
+
+/// Parameters set explicitly win over the `scene` text, which supplies everything else:
+/// resolution 20 and substrate_kind "rigid" stay against the text's 6 and "sph", the text's
+/// end time is used.
+#[test]
+fn explicit_parameters_win_over_the_scene_text() {
+    let text =
+        CString::new("[numerics]\nresolution = 6\nend_time = 1e-7\n[substrate]\nkind = \"sph\"\n")
+            .unwrap();
+    let rigid = CString::new("rigid").unwrap();
+    let c = instantiate();
+    unsafe {
+        assert_eq!(fmi2SetInteger(c, &104, 1, &20), FMI2_OK);
+        assert_eq!(fmi2SetString(c, &102, 1, &rigid.as_ptr()), FMI2_OK);
+        assert_eq!(fmi2SetString(c, &114, 1, &text.as_ptr()), FMI2_OK);
+        assert_eq!(fmi2SetupExperiment(c, 0, 0.0, 0.0, 0, 0.0), FMI2_OK);
+        assert_eq!(fmi2EnterInitializationMode(c), FMI2_OK);
+        assert_ne!(fmi2ExitInitializationMode(c), FMI2_ERROR);
+        assert_eq!(get_int(c, 104), (FMI2_OK, 20));
+        assert_eq!(get_str(c, 102), "rigid");
+        let mut end = 0.0;
+        assert_eq!(fmi2GetReal(c, &113, 1, &mut end), FMI2_OK);
+        assert_eq!(end, 1e-7);
+        fmi2FreeInstance(c);
     }
 }

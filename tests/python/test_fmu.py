@@ -615,6 +615,20 @@ def test_setting_without_effect_is_logged_as_a_warning(slave):
     assert "no effect" not in q.messages()
 
 
+def test_explicit_parameters_win_over_the_scene_text(slave):
+    """Parameters set explicitly win over the `scene` text (which supplies everything else),
+    and fmi2ExitInitializationMode logs a warning naming each key the text sets otherwise;
+    a key the text sets to the parameter's own value is not named."""
+    s = slave(name="overridden", logging_on=True)
+    s.set(resolution=20, substrate_kind="rigid", end_time=150e-9)
+    s.init(scene='[numerics]\nresolution = 6\nend_time = 150e-9\n[substrate]\nkind = "sph"\n')
+    assert (s.get("resolution"), s.get("substrate_kind")) == (20, "rigid")
+    warnings = [m for _, cat, m in s.log if cat == "logStatusWarning"]
+    for name, key in [("resolution", "numerics.resolution"), ("substrate_kind", "substrate.kind")]:
+        assert any(f"parameter {name} =" in m and key in m for m in warnings), warnings
+    assert not any("numerics.end_time" in m for m in warnings), warnings
+
+
 def test_events_are_logged_only_when_enabled(slave):
     """With loggingOn the start of an impact is logged under logEvents; without it, not."""
     quiet = slave(name="quiet")
