@@ -29,7 +29,8 @@ fn panic_text(p: &(dyn std::any::Any + Send)) -> String {
     }
 }
 
-/// Runs `f` on the instance behind `c` if `func` is allowed in its state.
+/// Runs `f` on the instance behind `c` if `func` is allowed in its state; fmi2OK becomes
+/// fmi2Warning when `f` warned ([`Instance::warn`]).
 unsafe fn guard(
     c: Fmi2Component,
     func: &str,
@@ -41,11 +42,15 @@ unsafe fn guard(
     }
     // SAFETY: `c` came from fmi2Instantiate (FMI contract).
     let inst = unsafe { &mut *(c as *mut Instance) };
+    inst.take_warned();
     let r = catch_unwind(AssertUnwindSafe(|| {
         inst.check_state(func, allowed)?;
         f(inst)
     }));
+    let warned = inst.take_warned();
     let msg = match r {
+        // a call that warned returns fmi2Warning (FMI 2.0 §2.1.3), not fmi2OK
+        Ok(Ok(FMI2_OK)) if warned => return FMI2_WARNING,
         Ok(Ok(status)) => return status,
         Ok(Err(msg)) => msg,
         Err(p) => format!("{func}: internal error (panic): {}", panic_text(&*p)),

@@ -11,6 +11,7 @@ use crate::variables::{
 use crate::xml::real;
 use coldspray::{Error, Scene};
 use serde::{Deserialize, Serialize};
+use std::cell::Cell;
 use std::ffi::{c_void, CStr, CString};
 use std::path::PathBuf;
 
@@ -297,6 +298,9 @@ pub struct Instance {
     pub data: Data,
     /// Strings returned by the last fmi2GetString (valid until the next call).
     pub strings: Vec<CString>,
+    /// Set by [`Instance::warn`]: the call in progress returns fmi2Warning instead of fmi2OK
+    /// (cleared by [`Instance::take_warned`] when the call returns).
+    warned: Cell<bool>,
 }
 
 /// Relative tolerance of communication-point comparisons, as a fraction of the step (the
@@ -316,6 +320,7 @@ impl Instance {
             data: Data::new(&default_scene),
             default_scene,
             strings: Vec::new(),
+            warned: Cell::new(false),
         }
     }
 
@@ -341,8 +346,17 @@ impl Instance {
         self.log.log(FMI2_OK, category::EVENTS, msg);
     }
 
+    /// Logs a warning (category logStatusWarning, when enabled) and makes the call in progress
+    /// return fmi2Warning, whether or not the category is enabled: what a call returns does
+    /// not depend on the debug-logging settings.
     pub fn warn(&self, msg: &str) {
+        self.warned.set(true);
         self.log.log(FMI2_WARNING, category::WARNING, msg);
+    }
+
+    /// Did the call in progress warn? Clears the mark.
+    pub fn take_warned(&self) -> bool {
+        self.warned.replace(false)
     }
 
     /// Logs why a status query gets fmi2Discard (category `logStatusDiscard`, when enabled:

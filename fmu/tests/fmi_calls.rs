@@ -58,7 +58,8 @@ fn get_str(c: Fmi2Component, vr: u32) -> String {
 }
 
 /// An instance of a tiny rigid-wall scene (resolution 6, 100 ns), initialized at t = 0 and
-/// stepped once by 1 ns.
+/// stepped once by 1 ns. (Initialization returns fmi2Warning: adhesion, on by default, has no
+/// effect on a rigid wall.)
 fn stepped_tiny_instance() -> Fmi2Component {
     let text = "[substrate]\nkind = \"rigid\"\n[numerics]\nresolution = 6\nend_time = 1e-7\n";
     let t = CString::new(text).unwrap();
@@ -67,7 +68,7 @@ fn stepped_tiny_instance() -> Fmi2Component {
         assert_eq!(fmi2SetString(c, &114, 1, &t.as_ptr()), FMI2_OK);
         assert_eq!(fmi2SetupExperiment(c, 0, 0.0, 0.0, 0, 0.0), FMI2_OK);
         assert_eq!(fmi2EnterInitializationMode(c), FMI2_OK);
-        assert_eq!(fmi2ExitInitializationMode(c), FMI2_OK);
+        assert_eq!(fmi2ExitInitializationMode(c), FMI2_WARNING);
         assert_eq!(fmi2DoStep(c, 0.0, 1e-9, FMI2_TRUE), FMI2_OK);
     }
     c
@@ -434,7 +435,7 @@ fn tiny_run_matches_impact_run(end: f64, outcome: coldspray::Outcome) {
             assert_eq!(fmi2SetString(c, &114, 1, &t.as_ptr()), FMI2_OK);
             assert_eq!(fmi2SetupExperiment(c, 0, 0.0, 0.0, 0, 0.0), FMI2_OK);
             assert_eq!(fmi2EnterInitializationMode(c), FMI2_OK);
-            assert_eq!(fmi2ExitInitializationMode(c), FMI2_OK);
+            assert_eq!(fmi2ExitInitializationMode(c), FMI2_WARNING);
             let mut time = 0.0;
             while time < end * (1.0 - 1e-9) {
                 assert_eq!(fmi2DoStep(c, time, h, FMI2_TRUE), FMI2_OK);
@@ -489,7 +490,7 @@ fn time_rules_hold_at_a_late_start_time() {
         assert_eq!(fmi2SetString(c, &114, 1, &t.as_ptr()), FMI2_OK);
         assert_eq!(fmi2SetupExperiment(c, 0, 0.0, t0, FMI2_TRUE, stop), FMI2_OK);
         assert_eq!(fmi2EnterInitializationMode(c), FMI2_OK);
-        assert_eq!(fmi2ExitInitializationMode(c), FMI2_OK);
+        assert_eq!(fmi2ExitInitializationMode(c), FMI2_WARNING);
     };
     let terminated = |c: Fmi2Component| {
         let mut v = FMI2_FALSE;
@@ -630,12 +631,40 @@ fn explicit_parameters_win_over_the_scene_text() {
         assert_eq!(fmi2SetString(c, &114, 1, &text.as_ptr()), FMI2_OK);
         assert_eq!(fmi2SetupExperiment(c, 0, 0.0, 0.0, 0, 0.0), FMI2_OK);
         assert_eq!(fmi2EnterInitializationMode(c), FMI2_OK);
-        assert_ne!(fmi2ExitInitializationMode(c), FMI2_ERROR);
+        // warns: the overridden keys (and adhesion on the rigid wall)
+        assert_eq!(fmi2ExitInitializationMode(c), FMI2_WARNING);
         assert_eq!(get_int(c, 104), (FMI2_OK, 20));
         assert_eq!(get_str(c, 102), "rigid");
         let mut end = 0.0;
         assert_eq!(fmi2GetReal(c, &113, 1, &mut end), FMI2_OK);
         assert_eq!(end, 1e-7);
         fmi2FreeInstance(c);
+    }
+}
+
+/// A call that warns returns fmi2Warning, not fmi2OK, whether or not logStatusWarning is
+/// enabled (here debug logging is off): a rigid wall with adhesion on (the default) warns
+/// that adhesion has no effect there; the next call, which does not warn, returns fmi2OK; with
+/// adhesion off fmi2ExitInitializationMode returns fmi2OK.
+#[test]
+fn a_call_that_warns_returns_fmi2_warning() {
+    let text = CString::new("[substrate]\nkind = \"rigid\"\n[numerics]\nresolution = 6\n").unwrap();
+    for adhesion in [true, false] {
+        let c = instantiate();
+        let flag = if adhesion { FMI2_TRUE } else { FMI2_FALSE };
+        unsafe {
+            assert_eq!(fmi2SetString(c, &114, 1, &text.as_ptr()), FMI2_OK);
+            assert_eq!(fmi2SetBoolean(c, &111, 1, &flag), FMI2_OK);
+            assert_eq!(fmi2SetupExperiment(c, 0, 0.0, 0.0, 0, 0.0), FMI2_OK);
+            assert_eq!(fmi2EnterInitializationMode(c), FMI2_OK);
+            let expected = if adhesion { FMI2_WARNING } else { FMI2_OK };
+            assert_eq!(
+                fmi2ExitInitializationMode(c),
+                expected,
+                "adhesion {adhesion}"
+            );
+            assert_eq!(fmi2DoStep(c, 0.0, 1e-9, FMI2_TRUE), FMI2_OK);
+            fmi2FreeInstance(c);
+        }
     }
 }

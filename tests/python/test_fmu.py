@@ -19,8 +19,10 @@ from fmpy.fmi2 import (
     fmi2Discard,
     fmi2Error,
     fmi2LastSuccessfulTime,
+    fmi2OK,
     fmi2PendingStatus,
     fmi2Terminated,
+    fmi2Warning,
 )
 from fmpy.validation import validate_fmu
 
@@ -604,14 +606,24 @@ def test_unavailable_status_is_discard_and_the_run_goes_on(slave):
 
 def test_setting_without_effect_is_logged_as_a_warning(slave):
     """The tiny scene's rigid wall with adhesion left on (the default): initialization
-    succeeds and logs, under logStatusWarning, that adhesion has no effect there."""
+    succeeds, returns fmi2Warning (not fmi2OK) and logs, under logStatusWarning with status
+    fmi2Warning, that adhesion has no effect there; with adhesion off it returns fmi2OK."""
     s = slave(name="warned", logging_on=True)
-    s.init(scene=TINY_SCENE)
+    s.fmu.setupExperiment(startTime=0.0)
+    s.set(scene=TINY_SCENE)
+    s.fmu.enterInitializationMode()
+    assert s.fmu.exitInitializationMode() == fmi2Warning
     assert any(
-        cat == "logStatusWarning" and "effects.adhesion" in m and "rigid" in m for _, cat, m in s.log
+        st == fmi2Warning and cat == "logStatusWarning" and "effects.adhesion" in m and "rigid" in m
+        for st, cat, m in s.log
     ), s.messages()
+    # the next call does not warn: fmi2OK (fmpy's doStep drops the status: the raw call)
+    assert s.fmu.fmi2DoStep(s.fmu.component, 0.0, H, 1) == fmi2OK
     q = slave(name="unwarned", logging_on=True)
-    q.init(scene=TINY_SCENE, effect_adhesion=False)
+    q.fmu.setupExperiment(startTime=0.0)
+    q.set(scene=TINY_SCENE, effect_adhesion=False)
+    q.fmu.enterInitializationMode()
+    assert q.fmu.exitInitializationMode() == fmi2OK
     assert "no effect" not in q.messages()
 
 
