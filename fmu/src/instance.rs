@@ -82,20 +82,35 @@ pub struct LogSink {
     logger: Option<Fmi2CallbackLogger>,
     env: *mut c_void,
     enabled: u32,
+    /// The categories `loggingOn` of fmi2Instantiate enabled, restored by fmi2Reset.
+    initial: u32,
 }
 
 impl LogSink {
     pub fn new(name: &str, logger: Option<Fmi2CallbackLogger>, env: *mut c_void, on: bool) -> Self {
+        let enabled = if on {
+            category::EVERY
+        } else {
+            category::ALWAYS
+        };
         LogSink {
             name: c_string(name),
             logger,
             env,
-            enabled: if on {
-                category::EVERY
-            } else {
-                category::ALWAYS
-            },
+            enabled,
+            initial: enabled,
         }
+    }
+
+    /// The enabled categories (bits of [`category`]).
+    pub fn enabled(&self) -> u32 {
+        self.enabled
+    }
+
+    /// Back to the categories of fmi2Instantiate's `loggingOn` (fmi2Reset: FMI 2.0 returns
+    /// the instance to the state after fmi2Instantiate).
+    pub fn restore(&mut self) {
+        self.enabled = self.initial;
     }
 
     /// Logs `msg` if category `cat` (or logAll) is enabled. Always `"%s"` as the format, so a
@@ -437,9 +452,11 @@ impl Instance {
         Ok(FMI2_OK)
     }
 
-    /// Back to the instantiated state with start values, time 0, no stop time.
+    /// Back to the state after fmi2Instantiate: start values, time 0, no stop time, the debug
+    /// logging that `loggingOn` gave (not what fmi2SetDebugLogging set since).
     pub fn reset(&mut self) -> CallResult {
         self.state = state::INSTANTIATED;
+        self.log.restore();
         self.start_time = 0.0;
         self.stop_time = None;
         self.time = 0.0;

@@ -668,3 +668,43 @@ fn a_call_that_warns_returns_fmi2_warning() {
         }
     }
 }
+
+/// fmi2Reset returns to the state after fmi2Instantiate, debug logging included: what
+/// fmi2SetDebugLogging changed since is undone, in both directions.
+#[test]
+fn reset_restores_the_logging_of_instantiate() {
+    use coldspray_fmu::instance::category;
+    let enabled = |c: Fmi2Component| unsafe { (*(c as *const Instance)).log.enabled() };
+    for logging_on in [false, true] {
+        let cb = callbacks();
+        let name = CString::new("logging").unwrap();
+        let guid = CString::new(GUID).unwrap();
+        let flag = if logging_on { FMI2_TRUE } else { FMI2_FALSE };
+        let c = unsafe {
+            fmi2Instantiate(
+                name.as_ptr(),
+                FMI2_CO_SIMULATION,
+                guid.as_ptr(),
+                null(),
+                &cb,
+                FMI2_FALSE,
+                flag,
+            )
+        };
+        assert!(!c.is_null());
+        let initial = if logging_on {
+            category::EVERY
+        } else {
+            category::ALWAYS
+        };
+        assert_eq!(enabled(c), initial);
+        let other = if logging_on { FMI2_FALSE } else { FMI2_TRUE };
+        unsafe {
+            assert_eq!(fmi2SetDebugLogging(c, other, 0, null()), FMI2_OK);
+            assert_ne!(enabled(c), initial);
+            assert_eq!(fmi2Reset(c), FMI2_OK);
+            assert_eq!(enabled(c), initial, "loggingOn {logging_on}");
+            fmi2FreeInstance(c);
+        }
+    }
+}

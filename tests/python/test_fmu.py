@@ -641,6 +641,18 @@ def test_explicit_parameters_win_over_the_scene_text(slave):
     assert not any("numerics.end_time" in m for m in warnings), warnings
 
 
+@pytest.mark.parametrize("logging_on", [False, True])
+def test_reset_restores_the_logging_of_instantiate(slave, logging_on):
+    """fmi2Reset returns to the state after fmi2Instantiate: debug logging switched the other
+    way by fmi2SetDebugLogging is back to instantiate's loggingOn (events logged or not)."""
+    s = slave(name=f"reset-logging-{logging_on}", logging_on=logging_on)
+    s.fmu.setDebugLogging(not logging_on, [])
+    s.fmu.reset()
+    s.init(scene=TINY_SCENE)
+    s.step(H)
+    assert ("impact 1 starts" in s.messages()) == logging_on, s.messages()
+
+
 def test_events_are_logged_only_when_enabled(slave):
     """With loggingOn the start of an impact is logged under logEvents; without it, not."""
     quiet = slave(name="quiet")
