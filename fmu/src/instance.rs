@@ -11,6 +11,7 @@ use crate::variables::{
 use crate::xml::real;
 use coldspray::{Error, Scene};
 use serde::{Deserialize, Serialize};
+use std::cell::Cell;
 use std::ffi::{c_void, CStr, CString};
 use std::path::PathBuf;
 
@@ -81,20 +82,35 @@ pub struct LogSink {
     logger: Option<Fmi2CallbackLogger>,
     env: *mut c_void,
     enabled: u32,
+    /// The categories `loggingOn` of fmi2Instantiate enabled, restored by fmi2Reset.
+    initial: u32,
 }
 
 impl LogSink {
     pub fn new(name: &str, logger: Option<Fmi2CallbackLogger>, env: *mut c_void, on: bool) -> Self {
+        let enabled = if on {
+            category::EVERY
+        } else {
+            category::ALWAYS
+        };
         LogSink {
             name: c_string(name),
             logger,
             env,
-            enabled: if on {
-                category::EVERY
-            } else {
-                category::ALWAYS
-            },
+            enabled,
+            initial: enabled,
         }
+    }
+
+    /// The enabled categories (bits of [`category`]).
+    pub fn enabled(&self) -> u32 {
+        self.enabled
+    }
+
+    /// Back to the categories of fmi2Instantiate's `loggingOn` (fmi2Reset: FMI 2.0 returns
+    /// the instance to the state after fmi2Instantiate).
+    pub fn restore(&mut self) {
+        self.enabled = self.initial;
     }
 
     /// Logs `msg` if category `cat` (or logAll) is enabled. Always `"%s"` as the format, so a
@@ -191,7 +207,7 @@ struct SerializedState {
     snapshot: Snapshot,
 }
 
-const STATE_FORMAT: &str = "coldspray-fmu-state/6";
+const STATE_FORMAT: &str = "coldspray-fmu-state/7";
 
 /// An FMU state handed to the master (`fmi2FMUstate` points to one).
 pub struct StateBox {
@@ -297,6 +313,9 @@ pub struct Instance {
     pub data: Data,
     /// Strings returned by the last fmi2GetString (valid until the next call).
     pub strings: Vec<CString>,
+    /// Set by [`Instance::warn`]: the call in progress returns fmi2Warning instead of fmi2OK
+    /// (cleared by [`Instance::take_warned`] when the call returns).
+    warned: Cell<bool>,
 }
 
 /// Relative tolerance of communication-point comparisons, as a fraction of the step (the
@@ -316,6 +335,7 @@ impl Instance {
             data: Data::new(&default_scene),
             default_scene,
             strings: Vec::new(),
+            warned: Cell::new(false),
         }
     }
 
@@ -341,8 +361,17 @@ impl Instance {
         self.log.log(FMI2_OK, category::EVENTS, msg);
     }
 
+    /// Logs a warning (category logStatusWarning, when enabled) and makes the call in progress
+    /// return fmi2Warning, whether or not the category is enabled: what a call returns does
+    /// not depend on the debug-logging settings.
     pub fn warn(&self, msg: &str) {
+        self.warned.set(true);
         self.log.log(FMI2_WARNING, category::WARNING, msg);
+    }
+
+    /// Did the call in progress warn? Clears the mark.
+    pub fn take_warned(&self) -> bool {
+        self.warned.replace(false)
     }
 
     /// Logs why a status query gets fmi2Discard (category `logStatusDiscard`, when enabled:
@@ -380,10 +409,20 @@ impl Instance {
 
     pub fn exit_initialization_mode(&mut self) -> CallResult {
         let f = "fmi2ExitInitializationMode";
-        let scene = self
+        let (scene, overridden) = self
             .data
             .effective_scene()
             .map_err(|e| format!("{f}: {}", describe(&e)))?;
+        for o in &overridden {
+            let name = VARIABLES
+                .iter()
+                .find(|v| v.scene_key == Some(o.key.as_str()))
+                .map_or(o.key.as_str(), |v| v.name);
+            self.warn(&format!(
+                "{f}: parameter {name} = {} was set explicitly and wins over the scene text's {} = {}",
+                o.value, o.key, o.text_value
+            ));
+        }
         for k in particle_keys_in(&self.data.scene_text) {
             self.warn(&format!(
                 "{f}: the scene text sets particle.{k}; the input particle_{k} drives every impact instead"
@@ -413,9 +452,11 @@ impl Instance {
         Ok(FMI2_OK)
     }
 
-    /// Back to the instantiated state with start values, time 0, no stop time.
+    /// Back to the state after fmi2Instantiate: start values, time 0, no stop time, the debug
+    /// logging that `loggingOn` gave (not what fmi2SetDebugLogging set since).
     pub fn reset(&mut self) -> CallResult {
         self.state = state::INSTANTIATED;
+        self.log.restore();
         self.start_time = 0.0;
         self.stop_time = None;
         self.time = 0.0;
@@ -439,6 +480,12 @@ impl Instance {
             return Err(format!(
                 "{f}: currentCommunicationPoint {t} s must equal the previous point + step = {expected} s \
                  (the start time before the first step)"
+            ));
+        }
+        if !(t + h).is_finite() {
+            return Err(format!(
+                "{f}: communicationStepSize {h} s from currentCommunicationPoint {t} s reaches a \
+                 time that is not finite (beyond the largest double)"
             ));
         }
         if let Some(stop) = self.stop_time {
@@ -529,6 +576,14 @@ impl Instance {
         }
     }
 
+    /// Records that the parameter `v` was set through fmi2Set*: its value wins over an accuracy
+    /// preset (`resolution`) whatever the order of the calls.
+    fn mark_explicit(&mut self, v: &Variable) {
+        if let (Causality::Parameter, Some(k)) = (v.causality, v.scene_key) {
+            self.data.explicit.insert(k.to_string());
+        }
+    }
+
     /// After an input changed in stepComplete: check it against the scene (melting point).
     fn check_inputs_now(&self, func: &str) -> Result<(), Failure> {
         if let Some(s) = self.data.stream.as_ref() {
@@ -599,6 +654,7 @@ impl Instance {
                 if let Access::Real { set: Some(set), .. } = v.access {
                     set(&mut self.data, *x).map_err(|r| format!("{f}: {} = {x}: {r}", v.name))?;
                 }
+                self.mark_explicit(v);
                 input_changed |= v.causality == Causality::Input;
             }
             if input_changed {
@@ -620,6 +676,7 @@ impl Instance {
             if let Access::Integer { set: Some(set), .. } = v.access {
                 set(&mut self.data, *x).map_err(|r| format!("{f}: {} = {x}: {r}", v.name))?;
             }
+            self.mark_explicit(v);
         }
         Ok(FMI2_OK)
     }
@@ -633,6 +690,7 @@ impl Instance {
                 set(&mut self.data, *x != FMI2_FALSE)
                     .map_err(|r| format!("{f}: {}: {r}", v.name))?;
             }
+            self.mark_explicit(v);
         }
         Ok(FMI2_OK)
     }
@@ -649,6 +707,7 @@ impl Instance {
             if let Access::Str { set: Some(set), .. } = v.access {
                 set(&mut self.data, s).map_err(|r| format!("{f}: {}: {r}", v.name))?;
             }
+            self.mark_explicit(v);
         }
         Ok(FMI2_OK)
     }

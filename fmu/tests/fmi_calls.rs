@@ -58,7 +58,8 @@ fn get_str(c: Fmi2Component, vr: u32) -> String {
 }
 
 /// An instance of a tiny rigid-wall scene (resolution 6, 100 ns), initialized at t = 0 and
-/// stepped once by 1 ns.
+/// stepped once by 1 ns. (Initialization returns fmi2Warning: adhesion, on by default, has no
+/// effect on a rigid wall.)
 fn stepped_tiny_instance() -> Fmi2Component {
     let text = "[substrate]\nkind = \"rigid\"\n[numerics]\nresolution = 6\nend_time = 1e-7\n";
     let t = CString::new(text).unwrap();
@@ -67,7 +68,7 @@ fn stepped_tiny_instance() -> Fmi2Component {
         assert_eq!(fmi2SetString(c, &114, 1, &t.as_ptr()), FMI2_OK);
         assert_eq!(fmi2SetupExperiment(c, 0, 0.0, 0.0, 0, 0.0), FMI2_OK);
         assert_eq!(fmi2EnterInitializationMode(c), FMI2_OK);
-        assert_eq!(fmi2ExitInitializationMode(c), FMI2_OK);
+        assert_eq!(fmi2ExitInitializationMode(c), FMI2_WARNING);
         assert_eq!(fmi2DoStep(c, 0.0, 1e-9, FMI2_TRUE), FMI2_OK);
     }
     c
@@ -418,9 +419,10 @@ fn instances_are_independent() {
 fn tiny_run_matches_impact_run(end: f64, outcome: coldspray::Outcome) {
     let text =
         format!("[substrate]\nkind = \"rigid\"\n[numerics]\nresolution = 6\nend_time = {end:e}\n");
-    let scene = coldspray_fmu::model::overlay_scene(
+    let (scene, _) = coldspray_fmu::model::overlay_scene(
         &coldspray_fmu::model::parse_scene(coldspray::scene::DEFAULT_SCENE).unwrap(),
         &text,
+        &Default::default(),
     )
     .unwrap();
     let reference = coldspray::Impact::new(&scene).unwrap().run().unwrap();
@@ -433,7 +435,7 @@ fn tiny_run_matches_impact_run(end: f64, outcome: coldspray::Outcome) {
             assert_eq!(fmi2SetString(c, &114, 1, &t.as_ptr()), FMI2_OK);
             assert_eq!(fmi2SetupExperiment(c, 0, 0.0, 0.0, 0, 0.0), FMI2_OK);
             assert_eq!(fmi2EnterInitializationMode(c), FMI2_OK);
-            assert_eq!(fmi2ExitInitializationMode(c), FMI2_OK);
+            assert_eq!(fmi2ExitInitializationMode(c), FMI2_WARNING);
             let mut time = 0.0;
             while time < end * (1.0 - 1e-9) {
                 assert_eq!(fmi2DoStep(c, time, h, FMI2_TRUE), FMI2_OK);
@@ -488,7 +490,7 @@ fn time_rules_hold_at_a_late_start_time() {
         assert_eq!(fmi2SetString(c, &114, 1, &t.as_ptr()), FMI2_OK);
         assert_eq!(fmi2SetupExperiment(c, 0, 0.0, t0, FMI2_TRUE, stop), FMI2_OK);
         assert_eq!(fmi2EnterInitializationMode(c), FMI2_OK);
-        assert_eq!(fmi2ExitInitializationMode(c), FMI2_OK);
+        assert_eq!(fmi2ExitInitializationMode(c), FMI2_WARNING);
     };
     let terminated = |c: Fmi2Component| {
         let mut v = FMI2_FALSE;
@@ -546,5 +548,163 @@ fn refused_input_is_not_stored() {
         assert_eq!(fmi2GetReal(c, &3, 1, &mut after), FMI2_OK);
         assert_eq!(after, before);
         fmi2FreeInstance(c);
+    }
+}
+
+/// A step whose end is not a finite time (1e308 s twice: 2e308 overflows to inf) is refused
+/// with fmi2Error before anything moves: the last successful time stays 1e308 s, and the
+/// instance goes on from an FMU state taken before the refused step.
+#[test]
+fn step_to_a_non_finite_time_is_refused() {
+    let c = stepped_tiny_instance();
+    let time = |c: Fmi2Component| unsafe { (*(c as *const Instance)).time };
+    unsafe {
+        assert_eq!(fmi2DoStep(c, 1e-9, 1e308, FMI2_TRUE), FMI2_OK);
+        assert_eq!(time(c), 1e-9 + 1e308);
+        let mut saved: Fmi2FmuState = null_mut();
+        assert_eq!(fmi2GetFMUstate(c, &mut saved), FMI2_OK);
+        let t = time(c);
+        assert_eq!(fmi2DoStep(c, t, 1e308, FMI2_TRUE), FMI2_ERROR);
+        assert_eq!(state_of(c), state::ERROR);
+        assert_eq!(time(c), t, "the refused step moved the time");
+        assert_eq!(fmi2SetFMUstate(c, saved), FMI2_OK);
+        assert_eq!(fmi2DoStep(c, t, 1e-9, FMI2_TRUE), FMI2_OK);
+        let mut last = 0.0;
+        assert_eq!(
+            fmi2GetRealStatus(c, FMI2_LAST_SUCCESSFUL_TIME, &mut last),
+            FMI2_OK
+        );
+        assert!(last.is_finite() && last == t + 1e-9, "{last}");
+        assert_eq!(fmi2FreeFMUstate(c, &mut saved), FMI2_OK);
+        fmi2FreeInstance(c);
+    }
+}
+
+/// FMI gives the order of fmi2Set calls no meaning: `accuracy` = "draft" and `resolution` = 20
+/// give the explicit resolution and the preset's Courant number in either order, read back in
+/// initialization mode and run after fmi2ExitInitializationMode.
+#[test]
+fn accuracy_and_resolution_in_either_order() {
+    let text =
+        CString::new("[substrate]\nkind = \"rigid\"\n[numerics]\nend_time = 1e-7\n").unwrap();
+    let draft = CString::new("draft").unwrap();
+    let (_, draft_cfl) = coldspray::scene::Accuracy::Draft.numerics();
+    for accuracy_first in [true, false] {
+        let c = instantiate();
+        unsafe {
+            assert_eq!(fmi2SetString(c, &114, 1, &text.as_ptr()), FMI2_OK);
+            if accuracy_first {
+                assert_eq!(fmi2SetString(c, &115, 1, &draft.as_ptr()), FMI2_OK);
+                assert_eq!(fmi2SetInteger(c, &104, 1, &20), FMI2_OK);
+            } else {
+                assert_eq!(fmi2SetInteger(c, &104, 1, &20), FMI2_OK);
+                assert_eq!(fmi2SetString(c, &115, 1, &draft.as_ptr()), FMI2_OK);
+            }
+            assert_eq!(fmi2SetupExperiment(c, 0, 0.0, 0.0, 0, 0.0), FMI2_OK);
+            assert_eq!(fmi2EnterInitializationMode(c), FMI2_OK);
+            let what = format!("accuracy first: {accuracy_first}");
+            assert_eq!(get_str(c, 115), "draft", "{what}");
+            assert_eq!(get_int(c, 104), (FMI2_OK, 20), "{what}");
+            assert_ne!(fmi2ExitInitializationMode(c), FMI2_ERROR, "{what}");
+            assert_eq!(get_str(c, 115), "draft", "{what}");
+            assert_eq!(get_int(c, 104), (FMI2_OK, 20), "{what}");
+            let n = (*(c as *const Instance)).data.scene.numerics;
+            assert_eq!((n.resolution, n.cfl), (20, draft_cfl), "{what}");
+            fmi2FreeInstance(c);
+        }
+    }
+}
+
+/// Parameters set explicitly win over the `scene` text, which supplies everything else:
+/// resolution 20 and substrate_kind "rigid" stay against the text's 6 and "sph", the text's
+/// end time is used.
+#[test]
+fn explicit_parameters_win_over_the_scene_text() {
+    let text =
+        CString::new("[numerics]\nresolution = 6\nend_time = 1e-7\n[substrate]\nkind = \"sph\"\n")
+            .unwrap();
+    let rigid = CString::new("rigid").unwrap();
+    let c = instantiate();
+    unsafe {
+        assert_eq!(fmi2SetInteger(c, &104, 1, &20), FMI2_OK);
+        assert_eq!(fmi2SetString(c, &102, 1, &rigid.as_ptr()), FMI2_OK);
+        assert_eq!(fmi2SetString(c, &114, 1, &text.as_ptr()), FMI2_OK);
+        assert_eq!(fmi2SetupExperiment(c, 0, 0.0, 0.0, 0, 0.0), FMI2_OK);
+        assert_eq!(fmi2EnterInitializationMode(c), FMI2_OK);
+        // warns: the overridden keys (and adhesion on the rigid wall)
+        assert_eq!(fmi2ExitInitializationMode(c), FMI2_WARNING);
+        assert_eq!(get_int(c, 104), (FMI2_OK, 20));
+        assert_eq!(get_str(c, 102), "rigid");
+        let mut end = 0.0;
+        assert_eq!(fmi2GetReal(c, &113, 1, &mut end), FMI2_OK);
+        assert_eq!(end, 1e-7);
+        fmi2FreeInstance(c);
+    }
+}
+
+/// A call that warns returns fmi2Warning, not fmi2OK, whether or not logStatusWarning is
+/// enabled (here debug logging is off): a rigid wall with adhesion on (the default) warns
+/// that adhesion has no effect there; the next call, which does not warn, returns fmi2OK; with
+/// adhesion off fmi2ExitInitializationMode returns fmi2OK.
+#[test]
+fn a_call_that_warns_returns_fmi2_warning() {
+    let text = CString::new("[substrate]\nkind = \"rigid\"\n[numerics]\nresolution = 6\n").unwrap();
+    for adhesion in [true, false] {
+        let c = instantiate();
+        let flag = if adhesion { FMI2_TRUE } else { FMI2_FALSE };
+        unsafe {
+            assert_eq!(fmi2SetString(c, &114, 1, &text.as_ptr()), FMI2_OK);
+            assert_eq!(fmi2SetBoolean(c, &111, 1, &flag), FMI2_OK);
+            assert_eq!(fmi2SetupExperiment(c, 0, 0.0, 0.0, 0, 0.0), FMI2_OK);
+            assert_eq!(fmi2EnterInitializationMode(c), FMI2_OK);
+            let expected = if adhesion { FMI2_WARNING } else { FMI2_OK };
+            assert_eq!(
+                fmi2ExitInitializationMode(c),
+                expected,
+                "adhesion {adhesion}"
+            );
+            assert_eq!(fmi2DoStep(c, 0.0, 1e-9, FMI2_TRUE), FMI2_OK);
+            fmi2FreeInstance(c);
+        }
+    }
+}
+
+/// fmi2Reset returns to the state after fmi2Instantiate, debug logging included: what
+/// fmi2SetDebugLogging changed since is undone, in both directions.
+#[test]
+fn reset_restores_the_logging_of_instantiate() {
+    use coldspray_fmu::instance::category;
+    let enabled = |c: Fmi2Component| unsafe { (*(c as *const Instance)).log.enabled() };
+    for logging_on in [false, true] {
+        let cb = callbacks();
+        let name = CString::new("logging").unwrap();
+        let guid = CString::new(GUID).unwrap();
+        let flag = if logging_on { FMI2_TRUE } else { FMI2_FALSE };
+        let c = unsafe {
+            fmi2Instantiate(
+                name.as_ptr(),
+                FMI2_CO_SIMULATION,
+                guid.as_ptr(),
+                null(),
+                &cb,
+                FMI2_FALSE,
+                flag,
+            )
+        };
+        assert!(!c.is_null());
+        let initial = if logging_on {
+            category::EVERY
+        } else {
+            category::ALWAYS
+        };
+        assert_eq!(enabled(c), initial);
+        let other = if logging_on { FMI2_FALSE } else { FMI2_TRUE };
+        unsafe {
+            assert_eq!(fmi2SetDebugLogging(c, other, 0, null()), FMI2_OK);
+            assert_ne!(enabled(c), initial);
+            assert_eq!(fmi2Reset(c), FMI2_OK);
+            assert_eq!(enabled(c), initial, "loggingOn {logging_on}");
+            fmi2FreeInstance(c);
+        }
     }
 }

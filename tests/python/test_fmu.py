@@ -19,8 +19,10 @@ from fmpy.fmi2 import (
     fmi2Discard,
     fmi2Error,
     fmi2LastSuccessfulTime,
+    fmi2OK,
     fmi2PendingStatus,
     fmi2Terminated,
+    fmi2Warning,
 )
 from fmpy.validation import validate_fmu
 
@@ -276,6 +278,25 @@ def test_unknown_accuracy_preset_is_an_error(slave):
     assert s.get("resolution") == 8
 
 
+@pytest.mark.parametrize("accuracy_first", [True, False])
+def test_explicit_resolution_wins_over_the_preset_in_either_order(slave, accuracy_first):
+    """FMI gives the order of fmi2Set calls no meaning: accuracy "draft" and resolution 20 read
+    back as ("draft", 20) whichever is set first, in initialization mode and after it (the
+    explicit resolution wins over the preset's 8, as beside accuracy in a scene file)."""
+    s = slave()
+    values = [("accuracy", "draft"), ("resolution", 20)]
+    if not accuracy_first:
+        values.reverse()
+    s.set(scene='[substrate]\nkind = "rigid"\n[numerics]\nend_time = 150e-9\n')
+    for name, value in values:
+        s.set(**{name: value})
+    s.fmu.setupExperiment(startTime=0.0)
+    s.fmu.enterInitializationMode()
+    assert (s.get("accuracy"), s.get("resolution")) == ("draft", 20)
+    s.fmu.exitInitializationMode()
+    assert (s.get("accuracy"), s.get("resolution")) == ("draft", 20)
+
+
 def test_input_table_feeds_three_particles(fmu_path, cli, tiny_scene_file):
     """A step-wise input table with three particle velocities gives three decided impacts
     (impact_count 3), each equal to the CLI run of that particle."""
@@ -389,7 +410,7 @@ def test_serialized_fmu_state_restores_in_another_instance(slave):
     s.run_to(t1, H)
     state = s.fmu.getFMUstate()
     data = s.fmu.serializeFMUstate(state)
-    assert data.startswith(b'{"format":"coldspray-fmu-state/6"')
+    assert data.startswith(b'{"format":"coldspray-fmu-state/7"')
     s.fmu.freeFMUstate(state)
     s.run_to(t2, H)
     later = s.outputs()
@@ -585,15 +606,51 @@ def test_unavailable_status_is_discard_and_the_run_goes_on(slave):
 
 def test_setting_without_effect_is_logged_as_a_warning(slave):
     """The tiny scene's rigid wall with adhesion left on (the default): initialization
-    succeeds and logs, under logStatusWarning, that adhesion has no effect there."""
+    succeeds, returns fmi2Warning (not fmi2OK) and logs, under logStatusWarning with status
+    fmi2Warning, that adhesion has no effect there; with adhesion off it returns fmi2OK."""
     s = slave(name="warned", logging_on=True)
-    s.init(scene=TINY_SCENE)
+    s.fmu.setupExperiment(startTime=0.0)
+    s.set(scene=TINY_SCENE)
+    s.fmu.enterInitializationMode()
+    assert s.fmu.exitInitializationMode() == fmi2Warning
     assert any(
-        cat == "logStatusWarning" and "effects.adhesion" in m and "rigid" in m for _, cat, m in s.log
+        st == fmi2Warning and cat == "logStatusWarning" and "effects.adhesion" in m and "rigid" in m
+        for st, cat, m in s.log
     ), s.messages()
+    # the next call does not warn: fmi2OK (fmpy's doStep drops the status: the raw call)
+    assert s.fmu.fmi2DoStep(s.fmu.component, 0.0, H, 1) == fmi2OK
     q = slave(name="unwarned", logging_on=True)
-    q.init(scene=TINY_SCENE, effect_adhesion=False)
+    q.fmu.setupExperiment(startTime=0.0)
+    q.set(scene=TINY_SCENE, effect_adhesion=False)
+    q.fmu.enterInitializationMode()
+    assert q.fmu.exitInitializationMode() == fmi2OK
     assert "no effect" not in q.messages()
+
+
+def test_explicit_parameters_win_over_the_scene_text(slave):
+    """Parameters set explicitly win over the `scene` text (which supplies everything else),
+    and fmi2ExitInitializationMode logs a warning naming each key the text sets otherwise;
+    a key the text sets to the parameter's own value is not named."""
+    s = slave(name="overridden", logging_on=True)
+    s.set(resolution=20, substrate_kind="rigid", end_time=150e-9)
+    s.init(scene='[numerics]\nresolution = 6\nend_time = 150e-9\n[substrate]\nkind = "sph"\n')
+    assert (s.get("resolution"), s.get("substrate_kind")) == (20, "rigid")
+    warnings = [m for _, cat, m in s.log if cat == "logStatusWarning"]
+    for name, key in [("resolution", "numerics.resolution"), ("substrate_kind", "substrate.kind")]:
+        assert any(f"parameter {name} =" in m and key in m for m in warnings), warnings
+    assert not any("numerics.end_time" in m for m in warnings), warnings
+
+
+@pytest.mark.parametrize("logging_on", [False, True])
+def test_reset_restores_the_logging_of_instantiate(slave, logging_on):
+    """fmi2Reset returns to the state after fmi2Instantiate: debug logging switched the other
+    way by fmi2SetDebugLogging is back to instantiate's loggingOn (events logged or not)."""
+    s = slave(name=f"reset-logging-{logging_on}", logging_on=logging_on)
+    s.fmu.setDebugLogging(not logging_on, [])
+    s.fmu.reset()
+    s.init(scene=TINY_SCENE)
+    s.step(H)
+    assert ("impact 1 starts" in s.messages()) == logging_on, s.messages()
 
 
 def test_events_are_logged_only_when_enabled(slave):
