@@ -627,6 +627,17 @@ fn master_refuses_what_it_cannot_run_and_keeps_earlier_results() {
         "time,y,n,positive\n0,1,0,1\n",
         "an earlier result was touched"
     );
+    // the rows the failed run completed (t = 0 and 0.1 s) are not lost: beside the output
+    let partial = coldspray::master::cosim::partial_path(&output);
+    assert_eq!(partial.file_name().unwrap(), "keep.partial.csv");
+    assert!(
+        msg.contains("keep.partial.csv") && msg.contains("t = 1e-1 s"),
+        "{msg}"
+    );
+    let (header, rows) = read_csv(&partial);
+    assert_eq!(header, ["time", "y", "n", "positive"]);
+    assert_eq!(rows.len(), 2, "{rows:?}");
+    assert_eq!((rows[0][0], rows[1][0], rows[1][2]), (0.0, 0.1, 1.0));
     let report = run_cosim(
         &fmu,
         None,

@@ -6,7 +6,7 @@ use super::model_description::{Causality, ModelDescription, ScalarVariable, VarT
 use super::table::{write_csv_atomic, InputTable};
 use anyhow::{anyhow, bail, Context, Result};
 use std::collections::BTreeMap;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// Most communication steps one run may take (a typo in a step size should fail, not fill
 /// the memory): 10⁶, where the impact FMU's default experiment takes 300.
@@ -201,13 +201,28 @@ fn names_of<'a>(vars: impl Iterator<Item = &'a ScalarVariable>) -> String {
 /// fixed communication step `opts.step` (either from the FMU's `<DefaultExperiment>` when not
 /// given).
 ///
+/// Where the completed rows of a run that failed go: `out.csv` → `out.partial.csv` (beside the
+/// output, whose earlier content stays).
+pub fn partial_path(output: &Path) -> PathBuf {
+    let stem = output
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let name = match output.extension() {
+        Some(ext) => format!("{stem}.partial.{}", ext.to_string_lossy()),
+        None => format!("{stem}.partial"),
+    };
+    output.with_file_name(name)
+}
+
 /// `input_csv`: optional table `time,NAME,...` of FMU inputs (for the impact FMU a particle
 /// stream: `time` s, `particle_velocity` m/s, `particle_diameter` m, `particle_temperature` K);
 /// at each communication point t the latest row with time ≤ t is set (zero-order hold; before
 /// the first row the inputs keep their start values).
 /// `output_csv`: optional result file (`time` then every output, one row at the start time after
 /// initialisation and one per step), written atomically; its directory is checked before the
-/// FMU is loaded, and a run that fails leaves an earlier file under that name untouched.
+/// FMU is loaded, and a run that fails leaves an earlier file under that name untouched and
+/// writes the rows it completed to [`partial_path`] (`out.partial.csv`), which the error names.
 /// Errors: besides the FMU's own, a step longer than the run, more than [`MAX_STEPS`] steps,
 /// and an output the FMU returns as NaN or infinite (named, with its time).
 /// Returns the final outputs by name.
@@ -438,7 +453,11 @@ pub fn run_cosim(
     let inst = lib.instantiate("coldspray-master", &md.guid, &resource_uri, false, false)?;
     let reader = OutputReader::new(&md);
 
-    let result = (|| -> Result<(Vec<Vec<f64>>, u64, f64, bool)> {
+    // every row for the CSV (without one only the last is kept); outside the run's closure, so
+    // that a run failing part way still writes the rows it completed
+    let keep_all = output_csv.is_some();
+    let mut rows: Vec<Vec<f64>> = Vec::new();
+    let result = (|| -> Result<(u64, f64, bool)> {
         // parameters (and initial exact/approx) in the instantiated state, inputs in
         // initialization mode: what FMI 2.0 §4.2.4 allows in each state
         let is_input = |v: &ScalarVariable| v.causality == Causality::Input;
@@ -457,9 +476,7 @@ pub fn run_cosim(
         apply_inputs(&inst, t0)?;
         inst.exit_initialization_mode()?;
 
-        // every row for the CSV; without one only the last is kept
-        let keep_all = output_csv.is_some();
-        let mut rows = Vec::new();
+        let rows = &mut rows;
         let record = |rows: &mut Vec<Vec<f64>>, t: f64| -> Result<()> {
             let values = reader.read(&inst)?;
             if let Some((i, v)) = values.iter().enumerate().find(|(_, v)| !v.is_finite()) {
@@ -476,7 +493,7 @@ pub fn run_cosim(
             rows.push(row);
             Ok(())
         };
-        record(&mut rows, t0)?;
+        record(rows, t0)?;
 
         let eps = 1e-6 * step;
         let mut t = t0;
@@ -524,10 +541,10 @@ pub fn run_cosim(
             } else {
                 t0 + steps as f64 * step
             };
-            record(&mut rows, t)?;
+            record(rows, t)?;
         }
         inst.terminate()?;
-        Ok((rows, steps, t, terminated_early))
+        Ok((steps, t, terminated_early))
     })();
     let log = inst.log();
     let fatal = inst.is_fatal();
@@ -554,12 +571,32 @@ pub fn run_cosim(
         drop(lib);
     }
     drop(dir);
-    let (rows, steps, time, terminated_early) = result?;
-
-    if let Some(path) = output_csv {
+    let write_rows = |path: &Path| {
         let mut header = vec!["time".to_string()];
         header.extend(reader.names.iter().cloned());
-        write_csv_atomic(path, &header, &rows)?;
+        write_csv_atomic(path, &header, &rows)
+    };
+    let (steps, time, terminated_early) = match (result, output_csv) {
+        (Ok(r), _) => r,
+        (Err(e), Some(path)) if !rows.is_empty() => {
+            // the completed rows are not lost with the run; they go beside the output, which
+            // keeps what an earlier run wrote there
+            let partial = partial_path(path);
+            let t_last = rows.last().map_or(t0, |r| r[0]);
+            return Err(match write_rows(&partial) {
+                Ok(()) => e.context(format!(
+                    "the rows up to t = {t_last:e} s are in {} ({} is left as it was)",
+                    partial.display(),
+                    path.display()
+                )),
+                Err(w) => e.context(format!("and writing the rows so far failed too: {w:#}")),
+            });
+        }
+        (Err(e), _) => return Err(e),
+    };
+
+    if let Some(path) = output_csv {
+        write_rows(path)?;
     }
     let last = rows.last().expect("the row at t = 0 is always recorded");
     let outputs = reader
