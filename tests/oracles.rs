@@ -44,7 +44,9 @@ fn assert_finite(o: &coldspray::Outputs) {
 /// F_max = 2.05 mN · v^(6/5) for the sphere's nominal mass ρ π d³/6; the lattice sphere's mass
 /// (its particles' count × dx³ × ρ, from the run's initial kinetic energy) is 1.5 % above it at
 /// this resolution, so the oracle takes the simulated mass m: t_c ∝ m^(2/5), F_max ∝ m^(3/5)
-/// (δ_max ∝ m^(2/5), F = 4/3 E* √R δ^(3/2)). Asserts t_c within `tc_tol`, F_max within
+/// (δ_max ∝ m^(2/5), F = 4/3 E* √R δ^(3/2)). (`coldspray study` charts against the nominal
+/// sphere: there the lattice's mass error, +4.4 / +0.8 / +1.5 / −0.4 % at resolution 8 / 12 /
+/// 16 / 24, is part of the discretisation error it measures.) Asserts t_c within `tc_tol`, F_max within
 /// `force_tol`, restitution within [0.95, 1.005] (an elastic impact gives back at most what it
 /// got: the 1 % energy bound allows e up to √1.01 ≈ 1.005) and energy error ≤ 1 % (the
 /// issue's).
