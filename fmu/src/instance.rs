@@ -207,6 +207,15 @@ struct SerializedState {
     snapshot: Snapshot,
 }
 
+/// [`SerializedState`] by reference, for writing: the same JSON, without cloning the snapshot
+/// (a whole solver state) first.
+#[derive(Serialize)]
+struct SerializedStateRef<'a> {
+    format: &'a str,
+    guid: &'a str,
+    snapshot: &'a Snapshot,
+}
+
 const STATE_FORMAT: &str = "coldspray-fmu-state/7";
 
 /// An FMU state handed to the master (`fmi2FMUstate` points to one).
@@ -220,10 +229,11 @@ impl StateBox {
     /// The serialized bytes (computed on first use).
     pub fn bytes(&mut self) -> Result<&[u8], String> {
         if self.bytes.is_none() {
-            let s = SerializedState {
-                format: STATE_FORMAT.into(),
-                guid: GUID.into(),
-                snapshot: self.snapshot.clone(),
+            // borrowed: the same JSON as SerializedState, without a second copy of the state
+            let s = SerializedStateRef {
+                format: STATE_FORMAT,
+                guid: GUID,
+                snapshot: &self.snapshot,
             };
             let b = serde_json::to_vec(&s)
                 .map_err(|e| format!("cannot serialize the FMU state: {e}"))?;
@@ -765,4 +775,36 @@ pub fn describe(e: &Error) -> String {
         }
     }
     base
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::parse_scene;
+
+    /// The serialized state, written by reference (no clone of the snapshot), is the JSON of the
+    /// owned form byte for byte, and reads back to the same snapshot.
+    #[test]
+    fn serialized_state_by_reference_is_the_owned_form() {
+        let scene = parse_scene(coldspray::scene::DEFAULT_SCENE).unwrap();
+        let inst = Instance::new(LogSink::new("t", None, std::ptr::null_mut(), false), scene);
+        let snapshot = inst.snapshot();
+        let owned = serde_json::to_vec(&SerializedState {
+            format: STATE_FORMAT.into(),
+            guid: GUID.into(),
+            snapshot: snapshot.clone(),
+        })
+        .unwrap();
+        let mut b = StateBox {
+            snapshot,
+            bytes: None,
+        };
+        let bytes = b.bytes().unwrap().to_vec();
+        assert_eq!(bytes, owned);
+        let back = StateBox::from_bytes(&bytes).unwrap();
+        assert_eq!(
+            serde_json::to_vec(&back.snapshot).unwrap(),
+            serde_json::to_vec(&b.snapshot).unwrap()
+        );
+    }
 }
