@@ -734,6 +734,45 @@ fn impact_fmu_matches_impact_run() {
     assert_eq!(rows.len() as u64, report.steps + 1);
 }
 
+/// A start value the impact FMU itself refuses (a negative particle velocity; a preset name in
+/// the wrong case) is the user's argument like one the master refuses before loading: an
+/// InvalidArgument (exit code 2) naming `--start` / `--start-string`, with the FMU's reason.
+/// (It was a plain error, exit code 1, while a type error of the same flag was 2.)
+#[test]
+fn impact_fmu_refusing_a_start_value_names_the_flag() {
+    let fmu = impact_fmu();
+    for (opts, flag, needle) in [
+        (
+            CosimOptions {
+                start_values: vec![("particle_velocity".into(), -5.0)],
+                ..small_scene_options(1e-9)
+            },
+            "--start",
+            "particle_velocity",
+        ),
+        (
+            CosimOptions {
+                start_strings: vec![("accuracy".into(), "Draft".into())],
+                ..small_scene_options(1e-9)
+            },
+            "--start-string",
+            "accuracy",
+        ),
+    ] {
+        let e = run_cosim(&fmu, None, None, opts).unwrap_err();
+        match e.downcast_ref::<coldspray::Error>() {
+            Some(coldspray::Error::InvalidArgument { name, reason }) => {
+                assert_eq!(name, flag, "{e:#}");
+                assert!(
+                    reason.contains("the FMU refused") && reason.contains(needle),
+                    "{e:#}"
+                );
+            }
+            _ => panic!("not an argument error: {e:#}"),
+        }
+    }
+}
+
 /// A particle stream from a CSV: a second particle (650 m/s, 25 µm) arrives after the first
 /// impact is decided; the FMU starts a second impact from it, whose outputs equal
 /// `Impact::run()` on that particle.

@@ -461,17 +461,22 @@ pub fn run_cosim(
         // parameters (and initial exact/approx) in the instantiated state, inputs in
         // initialization mode: what FMI 2.0 §4.2.4 allows in each state
         let is_input = |v: &ScalarVariable| v.causality == Causality::Input;
+        // a start value the FMU refuses is the user's argument (exit code 2, naming the flag),
+        // as one the master refuses before loading it
+        let refused =
+            |flag: &str, e: anyhow::Error| arg_err(flag, format!("the FMU refused it: {e:#}"));
         for (v, value) in start_vars.iter().filter(|(v, _)| !is_input(v)) {
-            set_value(&inst, v, *value).context("start values")?;
+            set_value(&inst, v, *value).map_err(|e| refused("--start", e))?;
         }
         for (v, value) in &string_vars {
             inst.set_string(&[v.value_reference], &[value])
-                .with_context(|| format!("start values: setting `{}` = {value:?}", v.name))?;
+                .with_context(|| format!("setting `{}` = {value:?}", v.name))
+                .map_err(|e| refused("--start-string", e))?;
         }
         inst.setup_experiment(t0, Some(stop_time))?;
         inst.enter_initialization_mode()?;
         for (v, value) in start_vars.iter().filter(|(v, _)| is_input(v)) {
-            set_value(&inst, v, *value).context("start values")?;
+            set_value(&inst, v, *value).map_err(|e| refused("--start", e))?;
         }
         apply_inputs(&inst, t0)?;
         inst.exit_initialization_mode()?;
