@@ -725,9 +725,16 @@ impl Solver {
                 }
             })
             .collect();
+        // a particle whose J left the admissible range (the stress pass erodes it now) or is
+        // not finite is left out of its neighbours' averages, as an eroded one is
+        let skip: Vec<bool> = own
+            .iter()
+            .zip(&p.eroded)
+            .map(|(&j, &e)| e || !(tlsph::J_MIN..=tlsph::J_MAX).contains(&j))
+            .collect();
         let w_self = Wendland::new(SUPPORT_FACTOR * p.spacing).value(0.0);
         self.j_avg.resize(own.len(), 1.0);
-        tlsph::kernel_average(nb, &p.vol0, &p.eroded, w_self, &own, &mut self.j_avg);
+        tlsph::kernel_average(nb, &p.vol0, &skip, w_self, &own, &mut self.j_avg);
     }
 
     /// With damage: the pressure the damage criteria read in the next stress pass, this pass's
@@ -1869,11 +1876,14 @@ mod tests {
     /// re-corrected gradients. A free sphere compressed by 3 % with positions and velocities
     /// perturbed at random (a non-affine field, so the re-correction matters), an interior
     /// particle eroded: the booked change equals −½ Δt Σ (f_after − f_before)·v½ to 1e-7 of
-    /// the second-half work. The booking is in double precision from P; the kick's forces
-    /// come from P K⁻ᵀ rounded to single precision (2⁻²⁴ ≈ 6e-8 of each term): measured
-    /// 1.3e-8 of it (below 1e-9 before the damage criteria read the averaged pressure, whose
-    /// first pass reads zero and so lets this compressed, flowing sphere accumulate a little
-    /// damage). Without the correction the change was zero, 2.4 % of the second-half work.
+    /// the second-half work. Without the correction the change was zero (2.4 % of that work).
+    /// Measured: below 1e-9 while no particle is damaged (as before the damage criteria read
+    /// the averaged pressure, when this compressed sphere's first pass left D ≈ 0); 1.3e-8
+    /// as soon as damage is non-zero (its first pass now reads the constructor's zero
+    /// pressure and accumulates a little), and about as much with every particle preset to
+    /// D = 0.1 / 0.5 / 0.9 before the passes (1.3e-8 / 0.5e-8 / 1.3e-8: not growing with D).
+    /// Not traced further; at 1e-8 of one step's work per erosion it is far below the damage
+    /// scenes' energy bound (1e-3, tests/hard_cases.rs).
     #[test]
     fn erosion_corrects_the_stress_work_to_what_the_kick_does() {
         let mut solver = perturbed_sphere(7, 20.0);

@@ -1173,11 +1173,18 @@ pub fn command(opts: &StudyOptions) -> Result<Study, Error> {
     // every file can be written, before any run: a long study must not end with nothing saved
     let csv = opts.output_dir.join("study.csv");
     let mdp = opts.output_dir.join("study.md");
+    // the tables so far go beside the final ones while the study runs, so that an interrupted
+    // study keeps its finished runs without replacing an earlier, complete study's tables
+    let partial_csv = opts.output_dir.join("study.partial.csv");
+    let partial_md = opts.output_dir.join("study.partial.md");
     let pngs: Vec<PathBuf> = scenes
         .iter()
         .map(|(c, _)| opts.output_dir.join(format!("study_{}.png", c.name())))
         .collect();
-    for p in [&csv, &mdp].into_iter().chain(&pngs) {
+    for p in [&csv, &mdp, &partial_csv, &partial_md]
+        .into_iter()
+        .chain(&pngs)
+    {
         crate::vtk::check_writable("--output-dir", p)?;
     }
     let t0 = std::time::Instant::now();
@@ -1200,7 +1207,7 @@ pub fn command(opts: &StudyOptions) -> Result<Study, Error> {
                 done.len() + 1,
                 case.name()
             );
-            if let Err(e) = write_tables(&csv, &mdp, &cases, Some(&note)) {
+            if let Err(e) = write_tables(&partial_csv, &partial_md, &cases, Some(&note)) {
                 if !warned {
                     eprintln!("warning: the study's tables were not updated: {e}");
                     warned = true;
@@ -1235,6 +1242,9 @@ pub fn command(opts: &StudyOptions) -> Result<Study, Error> {
         study.cases.push(cs);
     }
     let md = write_tables(&csv, &mdp, &study.cases.iter().collect::<Vec<_>>(), None)?;
+    for p in [&partial_csv, &partial_md] {
+        let _ = std::fs::remove_file(p);
+    }
     println!("{md}");
     eprintln!(
         "study: {} runs in {:.1} s → {}, {}, study_<case>.png",

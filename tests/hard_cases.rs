@@ -235,11 +235,25 @@ fn bit_identical_across_thread_counts() {
             .build()
             .unwrap();
         pool.install(|| {
-            let mut s = Scene::default_scene();
-            s.numerics.resolution = 8;
-            let mut o = Impact::new(&s).unwrap().run().unwrap();
-            o.wall_time = 0.0;
-            o
+            // the default scene, and with damage (its kernel-averaged pressure) and the
+            // kernel-averaged J: every averaging pass is a gather in fixed chunks
+            [
+                vec![],
+                vec![("effects.damage", "true"), ("particle.velocity", "1000")],
+                vec![("numerics.volumetric", "averaged")],
+            ]
+            .into_iter()
+            .map(|set| {
+                let mut s = Scene::default_scene();
+                s.numerics.resolution = 8;
+                for (k, v) in set {
+                    s.set(k, v).unwrap();
+                }
+                let mut o = Impact::new(&s).unwrap().run().unwrap();
+                o.wall_time = 0.0;
+                o
+            })
+            .collect::<Vec<_>>()
         })
     };
     let one = run(1);
@@ -247,6 +261,7 @@ fn bit_identical_across_thread_counts() {
     let again = run(2);
     assert_eq!(one, two);
     assert_eq!(two, again);
+    assert!(one[1].eroded_particles > 0, "the damage run erodes");
 }
 
 /// Lemaitre damage at 1000 m/s used to end in a numerical failure; since failed particles are

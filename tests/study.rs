@@ -45,6 +45,10 @@ fn quick_hertz_study_writes_csv_png_and_markdown() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
+    // the tables of the runs so far are gone once the study is complete
+    for p in ["study.partial.csv", "study.partial.md"] {
+        assert!(!dir.join(p).exists(), "{p} left behind");
+    }
     let csv = std::fs::read_to_string(dir.join("study.csv")).unwrap();
     let mut lines = csv.lines();
     let head: Vec<&str> = lines.next().unwrap().split(',').collect();
@@ -329,13 +333,14 @@ fn bad_flags_are_named() {
 
 /// An interrupted study keeps what it finished: `study --case hertz --resolutions 4,24` (8
 /// runs: res 4 takes ms, res 24 seconds) killed right after its first progress line has
-/// already written study.csv with the header and that one run, and study.md saying the study
-/// is in progress (the old code wrote both only after the last case).
+/// already written study.partial.csv with the header and that one run, and study.partial.md
+/// saying the study is in progress (the old code wrote nothing before the last case), while
+/// an earlier study's study.csv in the same directory is left as it was.
 #[test]
 fn interrupted_study_keeps_finished_runs() {
     use std::io::BufRead;
     let dir = tmpdir("study-interrupted");
-    let _ = std::fs::remove_file(dir.join("study.csv"));
+    std::fs::write(dir.join("study.csv"), "an earlier study\n").unwrap();
     let mut child = coldspray()
         .args([
             "study",
@@ -367,15 +372,20 @@ fn interrupted_study_keeps_finished_runs() {
             .is_some_and(|l| l.starts_with("study hertz [1/8]")),
         "{seen:?}"
     );
-    let csv = std::fs::read_to_string(dir.join("study.csv")).unwrap();
+    let csv = std::fs::read_to_string(dir.join("study.partial.csv")).unwrap();
     let lines: Vec<&str> = csv.lines().collect();
     assert_eq!(lines.len(), 2, "{csv}");
     assert_eq!(lines[0], coldspray::study::CSV_COLUMNS.join(","));
     assert!(lines[1].starts_with("hertz,lagrange,4,"), "{csv}");
-    let md = std::fs::read_to_string(dir.join("study.md")).unwrap();
+    let md = std::fs::read_to_string(dir.join("study.partial.md")).unwrap();
     assert!(
         md.contains("Study in progress") && md.contains("run 1 of 8"),
         "{md}"
+    );
+    assert_eq!(
+        std::fs::read_to_string(dir.join("study.csv")).unwrap(),
+        "an earlier study\n",
+        "an earlier study's table was replaced"
     );
 }
 
@@ -385,7 +395,8 @@ fn interrupted_study_keeps_finished_runs() {
 /// that aborts.
 #[test]
 fn bench_refuses_a_scene_too_large_for_memory() {
-    // the smallest resolution whose estimate exceeds this machine's free memory; where none
+    // the smallest resolution whose estimate exceeds three times this machine's free memory;
+    // where none
     // up to the largest allowed, 200, does (more than ≈ 70 GB free, or no /proc/meminfo),
     // 200, which the particle-count limit refuses as too large: either way the bench must
     // refuse it before allocating (no skip)
@@ -395,7 +406,9 @@ fn bench_refuses_a_scene_too_large_for_memory() {
         .step_by(8)
         .find(|r| {
             s.set("numerics.resolution", &r.to_string()).unwrap();
-            free.is_some_and(|f| (f as f64) < s.memory_estimate())
+            // three times the free memory: free memory that grows while the test runs (other
+            // tests ending) must not let the bench build a scene of the machine's size
+            free.is_some_and(|f| 3.0 * (f as f64) < s.memory_estimate())
         })
         .unwrap_or(200);
     let out = coldspray()

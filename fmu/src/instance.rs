@@ -6,7 +6,7 @@
 use crate::fmi2::*;
 use crate::model::{parse_scene, particle_keys_in, Data, ImpactStream};
 use crate::variables::{
-    lookup, Access, BaseType, Causality, Variable, GUID, LOG_CATEGORIES, VARIABLES,
+    lookup, Access, BaseType, Causality, Start, Variable, GUID, LOG_CATEGORIES, VARIABLES,
 };
 use crate::xml::real;
 use coldspray::{Error, Scene};
@@ -334,6 +334,17 @@ const TIME_TOL: f64 = 1e-9;
 /// Rounding slack of communication points, in ulps of the time.
 const TIME_ULPS: f64 = 8.0;
 
+/// Whether variable `v` holds its start value in `d` (a variable without one never does).
+fn is_start_value(v: &Variable, d: &Data) -> bool {
+    match (&v.access, &v.start) {
+        (Access::Real { get, .. }, Some(Start::Real(x))) => get(d) == *x,
+        (Access::Integer { get, .. }, Some(Start::Integer(x))) => get(d) == *x,
+        (Access::Boolean { get, .. }, Some(Start::Boolean(x))) => get(d) == *x,
+        (Access::Str { get, .. }, Some(Start::Str(x))) => get(d) == *x,
+        _ => false,
+    }
+}
+
 impl Instance {
     pub fn new(log: LogSink, default_scene: Scene) -> Self {
         Instance {
@@ -586,11 +597,18 @@ impl Instance {
         }
     }
 
-    /// Records that the parameter `v` was set through fmi2Set*: its value wins over an accuracy
-    /// preset (`resolution`) whatever the order of the calls.
+    /// Records that the parameter `v` was set through fmi2Set* to a value other than its start
+    /// value: that value wins over an accuracy preset (`resolution`) whatever the order of the
+    /// calls, and over the `scene` text. Set to its start value, the parameter counts as not
+    /// set (many importers set every parameter to its start value; that must not cancel the
+    /// scene text).
     fn mark_explicit(&mut self, v: &Variable) {
         if let (Causality::Parameter, Some(k)) = (v.causality, v.scene_key) {
-            self.data.explicit.insert(k.to_string());
+            if is_start_value(v, &self.data) {
+                self.data.explicit.remove(k);
+            } else {
+                self.data.explicit.insert(k.to_string());
+            }
         }
     }
 

@@ -208,7 +208,7 @@ macro_rules! var {
 pub static VARIABLES: &[Variable] = &[
     // ---- inputs: the particle of the next impact (latched when an impact starts) ----
     var!(1, "particle_velocity", INPUT, Some("m/s"), Some(Start::Real(500.0)), None,
-        "Impact speed of the particle, normal to the substrate, towards it, m/s (> 0); latched when an impact starts",
+        "Impact speed of the particle, normal to the substrate, towards it, m/s (in [1e-3, 3000]); latched when an impact starts",
         Access::Real {
             get: |d| d.inputs.velocity,
             set: Some(|d, v| { set_input("particle_velocity", v)?; d.inputs.velocity = v; Ok(()) }),
@@ -357,7 +357,7 @@ pub static VARIABLES: &[Variable] = &[
             set: Some(|d, v| { positive(v, "s")?; scene_mut(d).numerics.end_time = v; Ok(()) }),
         }),
     var!(114, "scene", PARAM, None, Some(Start::Str("")), None,
-        "Scene TOML text supplying every key it sets, except those of the parameters set explicitly through fmi2Set* (those win; each key the text sets to another value is logged as a warning at fmi2ExitInitializationMode); empty: the parameters on the default scene resources/default.toml. The inputs still drive each impact's particle",
+        "Scene TOML text supplying every key it sets, except those of the parameters set explicitly through fmi2Set* to a value other than their start value (those win; each key the text sets to another value is logged as a warning at fmi2ExitInitializationMode); empty: the parameters on the default scene resources/default.toml. The inputs still drive each impact's particle",
         Access::Str {
             get: |d| d.scene_text.clone(),
             set: Some(|d, s| { d.scene_text = s.to_string(); Ok(()) }),

@@ -617,7 +617,7 @@ fn accuracy_and_resolution_in_either_order() {
 
 /// Parameters set explicitly win over the `scene` text, which supplies everything else:
 /// resolution 20 and substrate_kind "rigid" stay against the text's 6 and "sph", the text's
-/// end time is used.
+/// end time is used. A parameter set to its own start value is not explicit.
 #[test]
 fn explicit_parameters_win_over_the_scene_text() {
     let text =
@@ -638,6 +638,20 @@ fn explicit_parameters_win_over_the_scene_text() {
         let mut end = 0.0;
         assert_eq!(fmi2GetReal(c, &113, 1, &mut end), FMI2_OK);
         assert_eq!(end, 1e-7);
+        fmi2FreeInstance(c);
+    }
+    // A parameter set to its start value counts as not set (importers that apply every start
+    // value must not cancel the text): resolution 12, its start, then the text's 6 is used.
+    let c = instantiate();
+    unsafe {
+        assert_eq!(fmi2SetInteger(c, &104, 1, &12), FMI2_OK);
+        assert_eq!(fmi2SetString(c, &102, 1, &rigid.as_ptr()), FMI2_OK);
+        assert_eq!(fmi2SetString(c, &114, 1, &text.as_ptr()), FMI2_OK);
+        assert_eq!(fmi2SetupExperiment(c, 0, 0.0, 0.0, 0, 0.0), FMI2_OK);
+        assert_eq!(fmi2EnterInitializationMode(c), FMI2_OK);
+        assert_eq!(fmi2ExitInitializationMode(c), FMI2_WARNING);
+        assert_eq!(get_int(c, 104), (FMI2_OK, 6));
+        assert_eq!(get_str(c, 102), "rigid");
         fmi2FreeInstance(c);
     }
 }
