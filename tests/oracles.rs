@@ -91,7 +91,7 @@ fn hertz_on_rigid_wall(method: ContactMethod, tc_tol: f64, force_tol: f64) {
 /// Hertz with multiplier contact at resolution 16, against the simulated mass: t_c 0.895 of
 /// Hertz, peak force 1.11 of it. Neither meets Hertz's 10 %: both are asserted as regression
 /// bounds only (12 % and 15 %; against the nominal mass, as this test did before, t_c read
-/// 0.900 and passed 10 % by 1e-4). The peak force does not converge with resolution (1.124 /
+/// 0.9002 and passed 10 % by 2e-4). The peak force does not converge with resolution (1.124 /
 /// 1.121 / 1.152 of the nominal-mass Hertz at 16 / 24 / 32, where δ_max is 0.73 / 1.1 / 1.5
 /// spacings: `coldspray impact examples/hertz.toml --set numerics.resolution=R --set
 /// numerics.hourglass=1.0 --set particle.velocity=100 --json`): exact impenetrability stops
