@@ -9,8 +9,7 @@
 //! kernel, `tlsph::kernel_average`), which the odd–even pattern next to the contact does not
 //! reach.
 
-use coldspray::solver::SUPPORT_FACTOR;
-use coldspray::sph::kernel::Wendland;
+use coldspray::solver::kernel_self_weight;
 use coldspray::sph::tlsph::kernel_average;
 use coldspray::{Impact, Scene};
 
@@ -34,7 +33,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         imp.step(1e-10)?;
         let sv = imp.solver();
         let p = &sv.particles;
-        let w_self = Wendland::new(SUPPORT_FACTOR * p.spacing).value(0.0);
+        let w_self = kernel_self_weight(p.spacing);
         kernel_average(
             sv.neighbors(),
             &p.vol0,

@@ -213,6 +213,12 @@ fn ellipsoids_of<'a>(on: bool, p: &'a Particles, radii: &'a [f64]) -> Option<Ell
     })
 }
 
+/// W(0) of the kernel the neighbour lists of a lattice of spacing `dx` (m) are built with,
+/// 1/m³: the particle's own weight in [`tlsph::kernel_average`].
+pub fn kernel_self_weight(dx: f64) -> f64 {
+    Wendland::new(SUPPORT_FACTOR * dx).value(0.0)
+}
+
 /// The state of one simulation.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Solver {
@@ -228,6 +234,10 @@ pub struct Solver {
     /// "averaged"` (scratch, filled before each pass; empty otherwise).
     #[serde(skip, default)]
     j_avg: Vec<f64>,
+    /// Scratch of the kernel averages (the particles' own J, the damage pressure's first
+    /// average), kept so that no step allocates it anew; empty without those averages.
+    #[serde(skip, default)]
+    avg_scratch: Vec<f64>,
     pub bodies: Vec<BodyParams>,
     pub pass: PassParams,
     pub kernel: Kernel,
@@ -617,6 +627,7 @@ impl Solver {
             particles,
             neighbors,
             j_avg: Vec::new(),
+            avg_scratch: Vec::new(),
             table_checked: None,
             bodies,
             pass,
@@ -712,19 +723,16 @@ impl Solver {
         }
         let p = &self.particles;
         let nb = &self.neighbors;
-        let own: Vec<f64> = (0..p.len())
-            .into_par_iter()
-            .map(|i| {
-                if p.eroded[i] {
-                    return p.det_f[i];
-                }
+        let own = &mut self.avg_scratch;
+        own.resize(p.len(), 1.0);
+        own.par_iter_mut().enumerate().for_each(|(i, o)| {
+            *o = if p.eroded[i] {
+                p.det_f[i]
+            } else {
                 let j = nb.def_grad(i, &p.x).determinant();
-                match &p.reference {
-                    Some(r) => j * r.det_f[i],
-                    None => j,
-                }
-            })
-            .collect();
+                p.reference.as_ref().map_or(j, |r| j * r.det_f[i])
+            };
+        });
         // a particle whose J left the admissible range (the stress pass erodes it now) or is
         // not finite is left out of its neighbours' averages, as an eroded one is
         let skip: Vec<bool> = own
@@ -732,9 +740,9 @@ impl Solver {
             .zip(&p.eroded)
             .map(|(&j, &e)| e || !(tlsph::J_MIN..=tlsph::J_MAX).contains(&j))
             .collect();
-        let w_self = Wendland::new(SUPPORT_FACTOR * p.spacing).value(0.0);
         self.j_avg.resize(own.len(), 1.0);
-        tlsph::kernel_average(nb, &p.vol0, &skip, w_self, &own, &mut self.j_avg);
+        let w_self = kernel_self_weight(p.spacing);
+        tlsph::kernel_average(nb, &p.vol0, &skip, w_self, own, &mut self.j_avg);
     }
 
     /// With damage: the pressure the damage criteria read in the next stress pass, this pass's
@@ -749,11 +757,12 @@ impl Solver {
         ) else {
             return;
         };
-        let w_self = Wendland::new(SUPPORT_FACTOR * p.spacing).value(0.0);
-        let mut once = vec![0.0; local.len()];
+        let w_self = kernel_self_weight(p.spacing);
+        let once = &mut self.avg_scratch;
+        once.resize(local.len(), 0.0);
         let nb = &self.neighbors;
-        tlsph::kernel_average(nb, &p.vol0, &p.eroded, w_self, local, &mut once);
-        tlsph::kernel_average(nb, &p.vol0, &p.eroded, w_self, &once, averaged);
+        tlsph::kernel_average(nb, &p.vol0, &p.eroded, w_self, local, once);
+        tlsph::kernel_average(nb, &p.vol0, &p.eroded, w_self, once, averaged);
     }
 
     /// Stress pass + force pass + external forces at the current positions and velocities.
@@ -774,10 +783,10 @@ impl Solver {
         if track_rate {
             self.radius_rate.copy_from_slice(&self.radii); // the radii before the pass
         }
+        self.average_volume();
         // SAFETY: the table was checked for this particle count above; only this Solver holds
         // it (private field) and it changes only values (erosion detaches pairs), not the table
         // — except a reference update, which replaces it and resets `table_checked`.
-        self.average_volume();
         let sums = unsafe {
             tlsph::stress_pass(
                 self.kernel,
