@@ -49,7 +49,9 @@ pub mod mask {
     pub const RESET: u32 = ANY;
     pub const GET: u32 = INITIALIZATION_MODE | STEP_COMPLETE | TERMINATED | ERROR;
     pub const SET: u32 = INSTANTIATED | INITIALIZATION_MODE | STEP_COMPLETE;
-    pub const GET_FMU_STATE: u32 = INSTANTIATED | INITIALIZATION_MODE | STEP_COMPLETE | TERMINATED;
+    /// Also in the error state: FMI 2.0 §2.1.8 allows taking (and serializing) the state there
+    /// for debugging; such a state cannot be restored (`Instance::restore`).
+    pub const GET_FMU_STATE: u32 = ANY;
     pub const SET_FMU_STATE: u32 = ANY;
     pub const FREE_FMU_STATE: u32 = ANY;
     pub const SERIALIZE: u32 = ANY;
@@ -752,6 +754,14 @@ impl Instance {
 
     /// Restores a snapshot (after checking it is consistent).
     pub fn restore(&mut self, s: &Snapshot) -> CallResult {
+        if s.state == state::ERROR {
+            return Err(
+                "fmi2SetFMUstate: this FMU state was taken in the error state; it can be \
+                        serialized for inspection but not restored (restore a state taken before \
+                        the error, or call fmi2Reset)"
+                    .into(),
+            );
+        }
         let ok_state = [
             state::INSTANTIATED,
             state::INITIALIZATION_MODE,

@@ -56,7 +56,9 @@
 //!   no stop time (logging settings are kept).
 //! - **FMU state.** `fmi2GetFMUstate`/`SetFMUstate`/`FreeFMUstate` copy the whole instance
 //!   data (call state, time, parameters, inputs, the running impact); serialization is JSON
-//!   (serde_json, exact f64 round trip) tagged with the GUID.
+//!   (serde_json, exact f64 round trip) tagged with the GUID. A state can also be taken and
+//!   serialized in the error state, to inspect what failed; restoring such a state is
+//!   refused with fmi2Error.
 //! - **Status.** `fmi2GetBooleanStatus(fmi2Terminated)` is true after `fmi2Terminate` or once
 //!   the stop time is reached; `fmi2GetRealStatus(fmi2LastSuccessfulTime)` is the current
 //!   time; `fmi2GetStatus(fmi2DoStepStatus)` is fmi2OK. A status the FMU cannot give (a

@@ -580,6 +580,50 @@ fn step_to_a_non_finite_time_is_refused() {
     }
 }
 
+/// In the error state an FMU state can be taken and serialized (FMI 2.0 §2.1.8: for
+/// debugging), but not restored: fmi2SetFMUstate of it is fmi2Error, the same after a
+/// serialize / deserialize round trip, and fmi2Reset or a state taken before the error recovers.
+#[test]
+fn a_state_taken_in_the_error_state_is_kept_for_inspection_only() {
+    let c = stepped_tiny_instance();
+    let time = |c: Fmi2Component| unsafe { (*(c as *const Instance)).time };
+    unsafe {
+        let mut good: Fmi2FmuState = null_mut();
+        assert_eq!(fmi2GetFMUstate(c, &mut good), FMI2_OK);
+        let t = time(c);
+        assert_eq!(fmi2DoStep(c, t + 1.0, 1e-9, FMI2_TRUE), FMI2_ERROR);
+        assert_eq!(state_of(c), state::ERROR);
+        let mut bad: Fmi2FmuState = null_mut();
+        assert_eq!(fmi2GetFMUstate(c, &mut bad), FMI2_OK);
+        let mut n = 0usize;
+        assert_eq!(fmi2SerializedFMUstateSize(c, bad, &mut n), FMI2_OK);
+        let mut buf = vec![0 as Fmi2Byte; n];
+        assert_eq!(fmi2SerializeFMUstate(c, bad, buf.as_mut_ptr(), n), FMI2_OK);
+        let text = String::from_utf8(buf.iter().map(|&b| b as u8).collect()).unwrap();
+        assert!(text.contains("coldspray-fmu-state/"), "{}", &text[..80]);
+        assert_eq!(fmi2SetFMUstate(c, bad), FMI2_ERROR);
+        let mut copy: Fmi2FmuState = null_mut();
+        assert_eq!(
+            fmi2DeSerializeFMUstate(c, buf.as_ptr(), n, &mut copy),
+            FMI2_OK
+        );
+        assert_eq!(fmi2SetFMUstate(c, copy), FMI2_ERROR);
+        assert_eq!(state_of(c), state::ERROR);
+        // A state taken before the error brings the instance back where it was.
+        assert_eq!(fmi2SetFMUstate(c, good), FMI2_OK);
+        assert_eq!(state_of(c), state::STEP_COMPLETE);
+        assert_eq!(fmi2DoStep(c, t, 1e-9, FMI2_TRUE), FMI2_OK);
+        // Restoring the error state from a working instance is refused too.
+        assert_eq!(fmi2SetFMUstate(c, bad), FMI2_ERROR);
+        assert_eq!(fmi2Reset(c), FMI2_OK);
+        assert_eq!(state_of(c), state::INSTANTIATED);
+        for s in [&mut good, &mut bad, &mut copy] {
+            assert_eq!(fmi2FreeFMUstate(c, s), FMI2_OK);
+        }
+        fmi2FreeInstance(c);
+    }
+}
+
 /// FMI gives the order of fmi2Set calls no meaning: `accuracy` = "draft" and `resolution` = 20
 /// give the explicit resolution and the preset's Courant number in either order, read back in
 /// initialization mode and run after fmi2ExitInitializationMode.
