@@ -42,10 +42,10 @@ import time
 import tomllib
 import types
 
-AXES = {  # CLI flag -> (scene key, FMU input)
-    "velocity": ("particle.velocity", "particle_velocity"),
-    "diameter": ("particle.diameter", "particle_diameter"),
-    "temperature": ("particle.temperature", "particle_temperature"),
+AXES = {  # CLI flag -> (scene key, FMU input, CSV column: the key with its unit, as `coldspray sweep`)
+    "velocity": ("particle.velocity", "particle_velocity", "particle.velocity_m_s"),
+    "diameter": ("particle.diameter", "particle_diameter", "particle.diameter_m"),
+    "temperature": ("particle.temperature", "particle_temperature", "particle.temperature_K"),
 }
 OUTCOMES = {0: "undecided", 1: "stuck", 2: "rebounded", 3: "fragmented"}
 # Output columns: (CSV name, FMU output variable).
@@ -611,8 +611,7 @@ COLORS = {"stuck": "tab:green", "rebounded": "tab:red", "fragmented": "tab:orang
 def plot_window(path, keys, rows):
     """Sticking window over velocity x diameter (one panel per temperature)."""
     plt = _plt()
-    kv, kd = "particle.velocity", "particle.diameter"
-    kt = "particle.temperature"
+    kv, kd, kt = (AXES[f][2] for f in ("velocity", "diameter", "temperature"))
     temps = sorted({r[kt] for r in rows}) if kt in keys else [None]
     fig, axs = plt.subplots(1, len(temps), figsize=(6 * len(temps), 4.8), squeeze=False)
     for ax, t in zip(axs[0], temps):
@@ -716,7 +715,7 @@ def main(argv=None):
         apply_set(scene, kv)
     particle = scene.get("particle", {})
     base = {}
-    for flag, (key, var) in AXES.items():
+    for flag, (key, var, _) in AXES.items():
         field = key.split(".")[1]
         base[var] = float(particle.pop(field)) if field in particle else float(starts[var])
     if "particle" in scene and not scene["particle"]:
@@ -749,13 +748,13 @@ def main(argv=None):
             points.append(((d, v, temp), inputs, [lo, hi, w]))
     else:
         axes = [(flag, AXES[flag]) for flag in ("velocity", "diameter", "temperature") if getattr(a, flag)]
-        values = [parse_values(key, getattr(a, flag)) for flag, (key, _) in axes]
-        keys = [key for _, (key, _) in axes]
+        values = [parse_values(key, getattr(a, flag)) for flag, (key, _, _) in axes]
+        keys = [column for _, (_, _, column) in axes]
         header = keys + ["outcome"] + [c for c, _ in RESULT_COLUMNS] + ["error"]
         points = []
         for combo in itertools.product(*values):
             inputs = dict(base)
-            for (_, (_, var)), v in zip(axes, combo):
+            for (_, (_, var, _)), v in zip(axes, combo):
                 inputs[var] = v
             points.append((tuple(combo), inputs, []))
 
@@ -823,7 +822,7 @@ def main(argv=None):
                     de += c["mass_fraction"]
             summary.update(deposition_efficiency=de, classes=cls)
             plot_deposition(png, cls, de)
-        elif "particle.velocity" in keys and "particle.diameter" in keys:
+        elif AXES["velocity"][2] in keys and AXES["diameter"][2] in keys:
             plot_window(png, keys, rows)
         else:
             png = None

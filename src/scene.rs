@@ -609,6 +609,85 @@ pub fn override_sets(kv: &str, target: &str) -> bool {
     at.is_some()
 }
 
+/// Unit of a numeric scene key (SI), `"-"` for a dimensionless one, `None` for a key that is
+/// not numeric or not a scene key. Material keys are `materials.NAME.FIELD`. Every numeric
+/// field of every section has an entry (test `every_numeric_scene_key_has_a_unit`).
+pub fn unit_of(dotted_key: &str) -> Option<&'static str> {
+    let key = normalize_key(dotted_key);
+    let segs: Vec<&str> = key.split('.').collect();
+    let unit = match segs.as_slice() {
+        ["particle", f] => match *f {
+            "diameter" | "length" => "m",
+            "velocity" => "m/s",
+            "temperature" => "K",
+            _ => return None,
+        },
+        ["substrate", f] => match *f {
+            "temperature" => "K",
+            "width" | "depth" => "m",
+            _ => return None,
+        },
+        ["contact", "penalty_factor"] => "-",
+        ["adhesion", f] => match *f {
+            "energy" => "J/m²",
+            "stress" => "Pa",
+            _ => return None,
+        },
+        ["numerics", f] => match *f {
+            "end_time" => "s",
+            "resolution"
+            | "cfl"
+            | "hourglass"
+            | "viscosity_linear"
+            | "viscosity_quadratic"
+            | "mass_scaling"
+            | "reference_update"
+            | "stuck_hold"
+            | "stuck_drift" => "-",
+            _ => return None,
+        },
+        ["materials", _, f] => match *f {
+            "density" => "kg/m³",
+            "youngs_modulus"
+            | "jc_a"
+            | "jc_b"
+            | "lemaitre_strength"
+            | "brittle_tensile_strength" => "Pa",
+            "specific_heat" => "J/(kg·K)",
+            "jc_eps_dot0" => "1/s",
+            "jc_t_ref" | "jc_t_melt" => "K",
+            "eos_c0" => "m/s",
+            "brittle_fracture_energy" => "J/m²",
+            "poisson_ratio" | "taylor_quinney" | "jc_n" | "jc_c" | "jc_m" | "eos_s"
+            | "eos_gamma0" | "damage_d1" | "damage_d2" | "damage_d3" | "damage_d4"
+            | "damage_d5" | "lemaitre_exponent" | "lemaitre_threshold" | "lemaitre_critical" => "-",
+            _ => return None,
+        },
+        _ => return None,
+    };
+    Some(unit)
+}
+
+/// A CSV column name for a numeric scene key: the key with its unit as a suffix in the style
+/// of the other columns (`particle.velocity_m_s`, `materials.cu.density_kg_m3`); a
+/// dimensionless or unknown key stays as it is.
+pub fn column_name(dotted_key: &str) -> String {
+    let key = normalize_key(dotted_key);
+    match unit_of(&key) {
+        None | Some("-") => key,
+        Some(u) => {
+            let suffix: String = u
+                .replace("²", "2")
+                .replace("³", "3")
+                .chars()
+                .map(|c| if c.is_ascii_alphanumeric() { c } else { '_' })
+                .collect();
+            let parts: Vec<&str> = suffix.split('_').filter(|p| !p.is_empty()).collect();
+            format!("{key}_{}", parts.join("_"))
+        }
+    }
+}
+
 /// Refuses a `--set` override of a key that the command sets itself (it would be replaced
 /// without a word): [`Error::InvalidArgument`] naming `--set KEY` and `by`, the flag(s) that
 /// set it.
@@ -1312,6 +1391,91 @@ fn check_temperature(field: &str, t: f64, mat: &Material) -> Result<(), Error> {
 
 #[cfg(test)]
 mod tests {
+    /// Every field of every scene section (the field lists serde gives in its unknown-field
+    /// error, so a new field is covered without editing this test) is either numeric with a
+    /// unit or one of the named non-numeric fields, and a field the default scene holds has a
+    /// unit exactly when its value is a number. Column names carry the unit's suffix.
+    #[test]
+    fn every_numeric_scene_key_has_a_unit() {
+        let non_numeric = [
+            "particle.material",
+            "particle.shape",
+            "substrate.kind",
+            "substrate.material",
+            "substrate.absorbing",
+            "damage.model",
+            "contact.method",
+            "contact.pinball_radius",
+            "adhesion.opening",
+            "adhesion.glued_surface",
+            "adhesion.integration",
+            "numerics.accuracy",
+            "numerics.hourglass_plastic",
+            "numerics.volumetric",
+            "materials.m.base",
+        ];
+        let defaults = toml::Table::try_from(Scene::default_scene()).unwrap();
+        let mut seen = 0;
+        for section in [
+            "particle",
+            "substrate",
+            "effects",
+            "damage",
+            "contact",
+            "adhesion",
+            "numerics",
+            "materials.m",
+        ] {
+            let text = format!("[{section}]\nnot_a_field = 1\n");
+            let e = Scene::from_toml_str(&text).unwrap_err().to_string();
+            let list = e
+                .split("expected ")
+                .nth(1)
+                .and_then(|l| l.lines().next())
+                .unwrap_or_else(|| panic!("{section}: {e}"));
+            // the backticked names: `a`, `b` or `c`
+            for field in list.split('`').skip(1).step_by(2) {
+                let key = format!("{section}.{field}");
+                seen += 1;
+                if section == "effects" || non_numeric.contains(&key.as_str()) {
+                    assert_eq!(unit_of(&key), None, "{key} is not numeric");
+                    continue;
+                }
+                let unit = unit_of(&key).unwrap_or_else(|| panic!("{key} has no unit"));
+                assert!(!unit.is_empty(), "{key}");
+                let default = section
+                    .split('.')
+                    .next()
+                    .and_then(|s| defaults.get(s))
+                    .and_then(|t| t.get(field));
+                if let Some(v) = default {
+                    assert!(
+                        v.is_float() || v.is_integer(),
+                        "{key} = {v} has the unit {unit}"
+                    );
+                }
+            }
+        }
+        assert!(seen > 60, "{seen} fields");
+        assert_eq!(unit_of(" particle . velocity "), Some("m/s"));
+        assert_eq!(unit_of("particle.nope"), None);
+        assert_eq!(column_name("particle.velocity"), "particle.velocity_m_s");
+        assert_eq!(
+            column_name("materials.cu.density"),
+            "materials.cu.density_kg_m3"
+        );
+        assert_eq!(
+            column_name("materials.cu.specific_heat"),
+            "materials.cu.specific_heat_J_kg_K"
+        );
+        assert_eq!(column_name("adhesion.energy"), "adhesion.energy_J_m2");
+        assert_eq!(
+            column_name("materials.cu.jc_eps_dot0"),
+            "materials.cu.jc_eps_dot0_1_s"
+        );
+        assert_eq!(column_name("numerics.cfl"), "numerics.cfl");
+    }
+
     /// An override sets a key by its name in any spacing, or by a section with an inline
     /// table holding it (as `Scene::set` merges it); other keys, a section's other keys and a
     /// text without `=` do not; the refusal names `--set KEY` and the flag.

@@ -442,11 +442,13 @@ pub fn critical_diameter(
     })
 }
 
-/// CSV of a sweep: the swept keys, then outcome and the main outputs (SI units).
+/// CSV of a sweep: the swept keys (each with its unit as a suffix,
+/// [`crate::scene::column_name`]: `particle.velocity_m_s`), then outcome and the main outputs
+/// (SI units).
 pub fn to_csv(axes: &[Axis], points: &[Point]) -> String {
     let mut s = String::new();
     for ax in axes {
-        s.push_str(&ax.key);
+        s.push_str(&crate::scene::column_name(&ax.key));
         s.push(',');
     }
     s.push_str("outcome,rebound_velocity_m_s,restitution,adhesion_energy_J,plastic_work_J,energy_error,time_s,wall_time_s,error\n");
@@ -589,28 +591,9 @@ pub fn write_png(path: &std::path::Path, axes: &[Axis], points: &[Point]) -> Res
     })
 }
 
-/// Unit of a swept scene key, for axis labels.
+/// Unit of a swept scene key, for axis labels ([`crate::scene::unit_of`]; `-` when it has none).
 fn unit_of(key: &str) -> &'static str {
-    match key.rsplit('.').next().unwrap_or("") {
-        "velocity" => "m/s",
-        "diameter" | "length" | "width" | "depth" => "m",
-        "temperature" | "end_time" if key.ends_with("temperature") => "K",
-        "end_time" => "s",
-        "energy" => "J/m²",
-        "stress"
-        | "youngs_modulus"
-        | "jc_a"
-        | "jc_b"
-        | "brittle_tensile_strength"
-        | "lemaitre_strength" => "Pa",
-        "density" => "kg/m³",
-        "specific_heat" => "J/(kg·K)",
-        "jc_t_ref" | "jc_t_melt" => "K",
-        "jc_eps_dot0" => "1/s",
-        "eos_c0" => "m/s",
-        "brittle_fracture_energy" => "J/m²",
-        _ => "-",
-    }
+    crate::scene::unit_of(key).unwrap_or("-")
 }
 
 /// Draws a PNG under a temporary name beside `path` (`crate::vtk::temp_beside`, ending in

@@ -22,7 +22,7 @@ from conftest import CLI, ROOT
 SCRIPT = ROOT / "examples" / "sweep_dask.py"
 GRID = ["--velocity", "300:900:3", "--diameter", "5e-6:50e-6:3"]
 SETS = ["--set", "numerics.resolution=6"]
-KEYS = ["particle.velocity", "particle.diameter"]
+KEYS = ["particle.velocity_m_s", "particle.diameter_m"]  # the CSVs' first columns
 # Columns both CSVs carry (the CLI's also has simulated and wall time; the FMU's the maximum
 # temperature and contact time).
 COMPARED = [
@@ -68,6 +68,7 @@ def reference(cli, tmp_path_factory):
     )
     rows = read_rows(d / "ref.csv")
     assert len(rows) == 9
+    assert list(next(iter(rows.values())))[:2] == KEYS, "the swept keys' columns carry their units"
     return rows
 
 
@@ -95,6 +96,7 @@ def test_dask_sweep_equals_cli_sweep(fmu_path, reference, cluster, tmp_path):
                    "--output", str(out))
     assert s["points"] == 9 and s["computed"] == 9
     rows = read_rows(out)
+    assert list(next(iter(rows.values())))[:2] == KEYS
     assert set(rows) == set(reference)
     for k, ref in reference.items():
         same(rows[k], ref)
