@@ -379,7 +379,8 @@ def test_reset_then_rerun_equals_fresh_run(slave):
 
 def test_get_set_fmu_state_rolls_back_exactly(slave):
     """After fmi2SetFMUstate the FMU continues from the saved time and reproduces the outputs
-    bit for bit; the saved time is enforced; the state also rescues an errored instance."""
+    bit for bit; the saved time is enforced; the state also rescues an errored instance, and a
+    state taken in the error state serializes but is refused by fmi2SetFMUstate."""
     s = slave()
     s.init(scene=TINY_SCENE)
     t1, t2 = 30e-9, 80e-9
@@ -395,6 +396,12 @@ def test_get_set_fmu_state_rolls_back_exactly(slave):
     s.fmu.setFMUstate(saved)
     with pytest.raises(FMICallException):
         s.fmu.doStep(currentCommunicationPoint=t2, communicationStepSize=H)
+    # in the error state a state can be taken and serialized (for inspection), not restored
+    failed = s.fmu.getFMUstate()
+    assert bytes(s.fmu.serializeFMUstate(failed)).startswith(b'{"format":"coldspray-fmu-state/')
+    with pytest.raises(FMICallException):
+        s.fmu.setFMUstate(failed)
+    s.fmu.freeFMUstate(failed)
     s.fmu.setFMUstate(saved)  # allowed in the error state
     s.time = t1
     s.run_to(t2, H)
