@@ -1120,7 +1120,14 @@ impl Solver {
                 continue;
             }
             let half = 0.5 * dt;
-            let mut booked = -half * p.vol0[i] * p.pk1[i].dot(&self.neighbors.def_grad(i, &p.v));
+            // The booking uses the stress as the kick does: its single-precision P K⁻ᵀ
+            // (`kick_power`); with P itself it missed the kick's change by the rounding, ≈ 1e-8
+            // of the step's work per erosion (test
+            // `erosion_corrects_the_stress_work_to_what_the_kick_does`).
+            let nb = &self.neighbors;
+            let mut booked = -half
+                * p.vol0[i]
+                * kick_power(&p.pk1[i], &nb.kinv_t[i], &nb.uncorrected_grad(i, &p.v));
             p.eroded[i] = true;
             p.dev_stress[i] = M3::zeros();
             p.pressure[i] = 0.0;
@@ -1132,16 +1139,23 @@ impl Solver {
                 .filter(|&q| self.neighbors.w[q] != 0.0)
                 .map(|q| self.neighbors.index[q] as usize)
                 .collect();
-            // F's rate of each affected neighbour with the gradients before the detach
-            let rate_before: Vec<M3> = affected
+            // the stress power of each affected neighbour with the gradients before the detach
+            let power_before: Vec<f64> = affected
                 .iter()
-                .map(|&j| self.neighbors.def_grad(j, &p.v))
+                .map(|&j| {
+                    let nb = &self.neighbors;
+                    kick_power(&p.pk1[j], &nb.kinv_t[j], &nb.uncorrected_grad(j, &p.v))
+                })
                 .collect();
             self.neighbors.detach(i, &p.x0, &p.vol0);
-            for (&j, before) in affected.iter().zip(&rate_before) {
+            for (&j, before) in affected.iter().zip(&power_before) {
                 if !p.eroded[j] {
-                    let change = self.neighbors.def_grad(j, &p.v) - before;
-                    booked += half * p.vol0[j] * p.pk1[j].dot(&change);
+                    let nb = &self.neighbors;
+                    let after = kick_power(&p.pk1[j], &nb.kinv_t[j], &nb.uncorrected_grad(j, &p.v));
+                    booked += half * p.vol0[j] * (after - before);
+                    // the force pass's P K⁻ᵀ with the re-corrected K, the one just booked
+                    // (also for a neighbour the loop below fails: it keeps it until eroded)
+                    p.pk1_kinv_t[j] = crate::sph::particles::round_cols(&(p.pk1[j] * nb.kinv_t[j]));
                 }
             }
             self.ledger.stress_energy += booked;
@@ -1190,10 +1204,6 @@ impl Solver {
                 }
                 let j_ref = p.reference.as_ref().map_or(1.0, |r| r.det_f[j]);
                 p.det_f[j] = p.def_grad[j].determinant() * j_ref;
-                // P K⁻ᵀ with the re-corrected K (the force pass reads it before the next
-                // stress pass)
-                p.pk1_kinv_t[j] =
-                    crate::sph::particles::round_cols(&(p.pk1[j] * self.neighbors.kinv_t[j]));
                 if intact < MIN_INTACT_PAIRS {
                     stack.push((j, tlsph::Erosion::Cascade));
                 } else if !self.neighbors.surface[j] {
@@ -1696,6 +1706,21 @@ impl Solver {
     }
 }
 
+/// Particle i's stress power P : Ḟ (W/m³, per unit reference volume) as the kick does it:
+/// the force pass contracts the single-precision P K⁻ᵀ ([`crate::sph::particles::round_cols`])
+/// with the uncorrected velocity gradient `raw` = Σ_j (v_j − v_i) ⊗ V0_j g_ij, and
+/// P : (raw K⁻¹) = (P K⁻ᵀ) : raw. (`kinv_t` is K⁻ᵀ.)
+fn kick_power(pk1: &M3, kinv_t: &M3, raw: &M3) -> f64 {
+    let b = crate::sph::particles::round_cols(&(pk1 * kinv_t));
+    let mut s = 0.0;
+    for (c, col) in b.iter().enumerate() {
+        for (r, &v) in col.iter().take(3).enumerate() {
+            s += v as f64 * raw[(r, c)];
+        }
+    }
+    s
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -1805,11 +1830,16 @@ mod tests {
     /// 3 % with its positions perturbed by ±1 % of the spacing at random (xorshift from
     /// `seed`), and with random velocities of up to `speed` m/s per component when > 0.
     fn perturbed_sphere(seed: u64, speed: f64) -> Solver {
+        perturbed_sphere_with(seed, speed, true)
+    }
+
+    /// [`perturbed_sphere`] with damage on or off.
+    fn perturbed_sphere_with(seed: u64, speed: f64, damage: bool) -> Solver {
         let mut s = Scene::default_scene();
         s.substrate.kind = SubstrateKind::Rigid;
         s.numerics.resolution = 8;
         s.effects.adhesion = false;
-        s.effects.damage = true;
+        s.effects.damage = damage;
         let mut solver = Solver::new(&s).unwrap();
         let dx = solver.particles.spacing;
         let mut seed = seed;
@@ -1886,16 +1916,21 @@ mod tests {
     /// perturbed at random (a non-affine field, so the re-correction matters), an interior
     /// particle eroded: the booked change equals −½ Δt Σ (f_after − f_before)·v½ to 1e-7 of
     /// the second-half work. Without the correction the change was zero (2.4 % of that work).
-    /// Measured: below 1e-9 while no particle is damaged (as before the damage criteria read
-    /// the averaged pressure, when this compressed sphere's first pass left D ≈ 0); 1.3e-8
-    /// as soon as damage is non-zero (its first pass now reads the constructor's zero
-    /// pressure and accumulates a little), and about as much with every particle preset to
-    /// D = 0.1 / 0.5 / 0.9 before the passes (1.3e-8 / 0.5e-8 / 1.3e-8: not growing with D).
-    /// Not traced further; at 1e-8 of one step's work per erosion it is far below the damage
-    /// scenes' energy bound (1e-3, tests/hard_cases.rs).
+    /// The booking contracts the single-precision P K⁻ᵀ the force pass uses (`kick_power`):
+    /// with P itself it differed from the kick by that rounding, 1.2e-8 of the step's work
+    /// (measured with damage on; 7.6e-11 without, where the roundings before and after the
+    /// detach happened to cancel). Now both match to the double-precision sums' round-off
+    /// (measured 1.0e-12 with damage, 0.9e-12 without): asserted to 1e-10, with damage on and
+    /// off, so the rounding of the old booking (1.2e-8) would fail it.
     #[test]
     fn erosion_corrects_the_stress_work_to_what_the_kick_does() {
-        let mut solver = perturbed_sphere(7, 20.0);
+        for damage in [true, false] {
+            erosion_booking_matches_the_kick(damage);
+        }
+    }
+
+    fn erosion_booking_matches_the_kick(damage: bool) {
+        let mut solver = perturbed_sphere_with(7, 20.0, damage);
         let dt = 1e-11;
         solver.compute_forces(dt).unwrap();
         let i = interior_particle(&solver);
@@ -1915,8 +1950,8 @@ mod tests {
             "{expected:e} of {w_before:e}"
         );
         assert!(
-            (booked - expected).abs() <= 1e-7 * w_before.abs(),
-            "booked {booked:e} J, the kick's change {expected:e} J (second half {w_before:e} J)"
+            (booked - expected).abs() <= 1e-10 * w_before.abs(),
+            "damage {damage}: booked {booked:e} J, the kick's change {expected:e} J (second half {w_before:e} J)"
         );
     }
 

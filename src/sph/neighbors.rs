@@ -426,11 +426,18 @@ impl Neighbors {
     /// The deformation gradient of particle `i` at positions `x` (m): (Σ_j (x_j − x_i) ⊗ V0_j
     /// g_ij) K_i⁻¹, the stress pass's formula in the same order.
     pub fn def_grad(&self, i: usize, x: &[V3]) -> M3 {
+        self.uncorrected_grad(i, x) * self.kinv_t[i].transpose()
+    }
+
+    /// The uncorrected gradient Σ_j (x_j − x_i) ⊗ V0_j g_ij of a field `x` at particle `i`
+    /// ([`Self::def_grad`] without K_i⁻¹). With `x` the velocities, (P K⁻ᵀ) : this is the
+    /// particle's stress power P : Ḟ, contracted as the force pass does.
+    pub fn uncorrected_grad(&self, i: usize, x: &[V3]) -> M3 {
         let mut f = M3::zeros();
         for q in self.range(i) {
             f += (x[self.index[q] as usize] - x[i]) * self.grad(q).transpose();
         }
-        f * self.kinv_t[i].transpose()
+        f
     }
 
     /// Mean neighbours per particle.
