@@ -782,8 +782,7 @@ impl DepositionArgs {
         match (self.d50, self.sigma_g, &self.psd) {
             (Some(d50), Some(sg), None) => lognormal_classes(d50, sg, self.bins),
             (None, None, Some(p)) => {
-                let text = std::fs::read_to_string(p)
-                    .map_err(|e| arg_err("psd", format!("{}: {e}", p.display())))?;
+                let text = crate::scene::read_text_file(p).map_err(|e| arg_err("psd", e))?;
                 let rows: Vec<(f64, f64)> = parse_csv_rows("psd", &text, 2)?
                     .into_iter()
                     .map(|r| (r[0], r[1]))
@@ -802,8 +801,7 @@ impl DepositionArgs {
     pub fn conditions(&self, scene: &Scene, classes: &[SizeClass]) -> Result<Conditions, Error> {
         let c = match (&self.table, self.v_ref) {
             (Some(p), None) => {
-                let text = std::fs::read_to_string(p)
-                    .map_err(|e| arg_err("table", format!("{}: {e}", p.display())))?;
+                let text = crate::scene::read_text_file(p).map_err(|e| arg_err("table", e))?;
                 let mut rows: Vec<(f64, f64, f64)> = parse_csv_rows("table", &text, 3)?
                     .into_iter()
                     .map(|r| (r[0], r[1], r[2]))

@@ -199,8 +199,7 @@ struct Usage(String);
 fn load_scene(args: &SceneArgs) -> Result<Scene, Usage> {
     let mut scene = match &args.scene {
         Some(p) => {
-            let text =
-                std::fs::read_to_string(p).map_err(|e| Usage(format!("{}: {e}", p.display())))?;
+            let text = coldspray::scene::read_text_file(p).map_err(Usage)?;
             Scene::parse_toml_str(&text).map_err(|e| Usage(format!("{}: {e}", p.display())))?
         }
         None => Scene::default_scene(),

@@ -609,6 +609,30 @@ pub fn override_sets(kv: &str, target: &str) -> bool {
     at.is_some()
 }
 
+/// Largest text file read as a scene or a CSV table, bytes (64 MiB): a scene is a few kB and
+/// a table of a million rows fits, while a wrong path (`/dev/zero`, a disk image) is refused
+/// instead of filling the memory of the process (a C ABI or FMU host's included).
+pub const MAX_TEXT_FILE_BYTES: u64 = 64 << 20;
+
+/// Reads a text file of at most [`MAX_TEXT_FILE_BYTES`] (UTF-8); the error names the path and
+/// the reason.
+pub fn read_text_file(path: &std::path::Path) -> Result<String, String> {
+    use std::io::Read;
+    let file = std::fs::File::open(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let mut bytes = Vec::new();
+    file.take(MAX_TEXT_FILE_BYTES + 1)
+        .read_to_end(&mut bytes)
+        .map_err(|e| format!("{}: {e}", path.display()))?;
+    if bytes.len() as u64 > MAX_TEXT_FILE_BYTES {
+        return Err(format!(
+            "{}: larger than {} MiB, not a scene or table file",
+            path.display(),
+            MAX_TEXT_FILE_BYTES >> 20
+        ));
+    }
+    String::from_utf8(bytes).map_err(|e| format!("{}: not UTF-8 text: {e}", path.display()))
+}
+
 /// Unit of a numeric scene key (SI), `"-"` for a dimensionless one, `None` for a key that is
 /// not numeric or not a scene key. Material keys are `materials.NAME.FIELD`. Every numeric
 /// field of every section has an entry (test `every_numeric_scene_key_has_a_unit`).
@@ -803,8 +827,7 @@ impl Scene {
 
     /// Reads, parses and validates a scene file.
     pub fn from_path(path: &std::path::Path) -> Result<Scene, Error> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| Error::Io(format!("{}: {e}", path.display())))?;
+        let text = read_text_file(path).map_err(Error::Io)?;
         let scene = Scene::parse_toml_str(&text).map_err(|e| match e {
             Error::Parse(m) => Error::Parse(format!("{}: {m}", path.display())),
             other => other,

@@ -1063,10 +1063,11 @@ pub fn load_scene(
     let mut scene = match (path, default_text) {
         (Some(p), _) => {
             // an unreadable scene file is a bad argument (exit code 2), as for `impact`
-            let text = std::fs::read_to_string(p).map_err(|e| Error::InvalidArgument {
-                name: "SCENE".into(),
-                reason: format!("{}: {e}", p.display()),
-            })?;
+            let text =
+                crate::scene::read_text_file(p).map_err(|reason| Error::InvalidArgument {
+                    name: "SCENE".into(),
+                    reason,
+                })?;
             Scene::parse_toml_str(&text).map_err(|e| match e {
                 Error::Parse(m) => Error::Parse(format!("{}: {m}", p.display())),
                 other => other,

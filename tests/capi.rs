@@ -319,6 +319,14 @@ fn scene_errors_are_reported() {
             "{}",
             last_error()
         );
+        // an endless file is refused after 64 MiB, not read until the host runs out of memory
+        let endless = CString::new("/dev/zero").unwrap();
+        assert_eq!(cs_impact_new_from_path(endless.as_ptr(), &mut h), CS_ERR_IO);
+        assert!(
+            last_error().contains("larger than 64 MiB"),
+            "{}",
+            last_error()
+        );
         let invalid_utf8 = [0xffu8, 0xfe, 0];
         assert_eq!(
             cs_impact_new(invalid_utf8.as_ptr() as *const c_char, &mut h),

@@ -1110,3 +1110,42 @@ fn sweep_of_one_key_warns_that_png_needs_two() {
     assert!(!dir.join("sweep.png").exists());
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// A scene path that is not a scene file of sensible size (`/dev/zero`, endless) is refused
+/// after 64 MiB with exit 2 and a message naming it, instead of filling the memory; so is a
+/// `cosim --input` table and a `deposition --psd` file.
+#[test]
+fn an_endless_file_is_refused_not_read_into_memory() {
+    let runs: [&[&str]; 3] = [
+        &["impact", "/dev/zero"],
+        &[
+            "study",
+            "/dev/zero",
+            "--quick",
+            "--output-dir",
+            "/tmp/coldspray-never",
+        ],
+        &[
+            "deposition",
+            "--psd",
+            "/dev/zero",
+            "--v-ref",
+            "600",
+            "--d-ref",
+            "1e-5",
+            "--alpha",
+            "0",
+            "--output",
+            "/tmp/coldspray-never.csv",
+        ],
+    ];
+    for args in runs {
+        let out = coldspray().args(args).output().unwrap();
+        let e = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {e}");
+        assert!(
+            e.contains("/dev/zero") && e.contains("larger than 64 MiB"),
+            "{args:?}: {e}"
+        );
+    }
+}

@@ -286,8 +286,7 @@ pub fn load_default_scene(location: Option<&str>) -> Result<(Scene, Option<PathB
             candidates[0].display()
         )
     })?;
-    let text = std::fs::read_to_string(file)
-        .map_err(|e| format!("cannot read {}: {e}", file.display()))?;
+    let text = coldspray::scene::read_text_file(file).map_err(|e| format!("cannot read {e}"))?;
     let scene = parse_scene(&text).map_err(|e| format!("{}: {e}", file.display()))?;
     Ok((scene, Some(dir)))
 }

@@ -74,8 +74,8 @@ impl InputTable {
 
     /// Reads and parses a CSV file.
     pub fn read(path: &Path) -> Result<InputTable> {
-        let text = std::fs::read_to_string(path)
-            .with_context(|| format!("reading input CSV {}", path.display()))?;
+        let text = crate::scene::read_text_file(path)
+            .map_err(|e| anyhow::anyhow!("reading input CSV {e}"))?;
         InputTable::parse(&text, &path.display().to_string())
     }
 
