@@ -485,13 +485,68 @@ impl Default for Numerics {
 /// balance, 0.6 is below 1e-3 in both; without updates 0.9 passes the hard cases).
 pub const MAX_CFL_WITH_REFERENCE_UPDATES: f64 = 0.6;
 
-/// The memory this machine has available for a new run, bytes (`MemAvailable` of
-/// /proc/meminfo; `None` where that is not readable).
+/// The memory available to this process for a new run, bytes: the least of the machine's
+/// `MemAvailable` (/proc/meminfo), what the process's cgroup still allows (v2 `memory.max`
+/// − `memory.current`, or v1 `memory.limit_in_bytes` − `memory.usage_in_bytes`: a container's
+/// limit) and what its address-space limit still allows (`ulimit -v`: "Max address space" of
+/// /proc/self/limits − `VmSize` of /proc/self/status). `None` where none is readable. A
+/// failed allocation aborts the process, so a run must be refused before it starts.
 pub fn available_memory() -> Option<u64> {
-    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
-    let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
-    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kb.saturating_mul(1024))
+    let read = |p: &str| std::fs::read_to_string(p).ok();
+    let mem = read("/proc/meminfo").and_then(|t| {
+        let kb: u64 = field_after(&t, "MemAvailable:")?.parse().ok()?;
+        Some(kb.saturating_mul(1024))
+    });
+    let cgroup = read("/proc/self/cgroup").and_then(|t| cgroup_room(&t, |p| read(p)));
+    let address_space = match (read("/proc/self/limits"), read("/proc/self/status")) {
+        (Some(limits), Some(status)) => address_space_room(&limits, &status),
+        _ => None,
+    };
+    [mem, cgroup, address_space].into_iter().flatten().min()
+}
+
+/// The first whitespace-separated word after the line that starts with `key`.
+fn field_after<'a>(text: &'a str, key: &str) -> Option<&'a str> {
+    text.lines()
+        .find_map(|l| l.strip_prefix(key))?
+        .split_whitespace()
+        .next()
+}
+
+/// Room left under the cgroup memory limit of the process (its /proc/self/cgroup text; `read`
+/// reads a file), bytes; `None` without a limit.
+fn cgroup_room(cgroup: &str, read: impl Fn(&str) -> Option<String>) -> Option<u64> {
+    let num = |p: String| read(&p).and_then(|t| t.trim().parse::<u64>().ok());
+    // v2: the line "0::/path"
+    if let Some(path) = cgroup.lines().find_map(|l| l.strip_prefix("0::")) {
+        let dir = format!("/sys/fs/cgroup{}", path.trim().trim_end_matches('/'));
+        if let Some(max) = num(format!("{dir}/memory.max")) {
+            let used = num(format!("{dir}/memory.current")).unwrap_or(0);
+            return Some(max.saturating_sub(used));
+        }
+    }
+    // v1: the memory controller's line "N:memory:/path" (an "unlimited" limit is ~2^63)
+    let path = cgroup.lines().find_map(|l| {
+        let mut parts = l.splitn(3, ':');
+        let (_, ctrl, path) = (parts.next()?, parts.next()?, parts.next()?);
+        ctrl.split(',').any(|c| c == "memory").then_some(path)
+    })?;
+    let dir = format!("/sys/fs/cgroup/memory{}", path.trim().trim_end_matches('/'));
+    let limit = num(format!("{dir}/memory.limit_in_bytes"))
+        .or_else(|| num("/sys/fs/cgroup/memory/memory.limit_in_bytes".into()))?;
+    if limit >= 1 << 60 {
+        return None;
+    }
+    let used = num(format!("{dir}/memory.usage_in_bytes")).unwrap_or(0);
+    Some(limit.saturating_sub(used))
+}
+
+/// Room left under the address-space limit (`ulimit -v`), bytes, from the texts of
+/// /proc/self/limits and /proc/self/status; `None` when unlimited.
+fn address_space_room(limits: &str, status: &str) -> Option<u64> {
+    let soft: u64 = field_after(limits, "Max address space")?.parse().ok()?;
+    let size_kb: u64 = field_after(status, "VmSize:")?.parse().ok()?;
+    Some(soft.saturating_sub(size_kb.saturating_mul(1024)))
 }
 
 /// Largest linear artificial-viscosity coefficient Q1 a scene may set (dimensionless): the
@@ -1414,6 +1469,40 @@ fn check_temperature(field: &str, t: f64, mat: &Material) -> Result<(), Error> {
 
 #[cfg(test)]
 mod tests {
+    /// The memory limits a process can be under: a cgroup v2 or v1 limit and `ulimit -v` give
+    /// the room left under them; no limit gives none.
+    #[test]
+    fn memory_limits_of_the_process_are_read() {
+        let files = |p: &str| -> Option<String> {
+            match p {
+                "/sys/fs/cgroup/user.slice/a/memory.max" => Some("1000000\n".into()),
+                "/sys/fs/cgroup/user.slice/a/memory.current" => Some("250000\n".into()),
+                "/sys/fs/cgroup/memory/b/memory.limit_in_bytes" => Some("4096\n".into()),
+                "/sys/fs/cgroup/memory/b/memory.usage_in_bytes" => Some("1024\n".into()),
+                "/sys/fs/cgroup/memory/c/memory.limit_in_bytes" => {
+                    Some("9223372036854771712\n".into())
+                }
+                _ => None,
+            }
+        };
+        assert_eq!(cgroup_room("0::/user.slice/a\n", files), Some(750_000));
+        assert_eq!(cgroup_room("0::/unlimited\n", files), None);
+        assert_eq!(
+            cgroup_room("5:cpu,cpuacct:/x\n4:memory:/b\n", files),
+            Some(3072)
+        );
+        assert_eq!(cgroup_room("4:memory:/c\n", files), None);
+        let limits = "Limit                     Soft Limit           Hard Limit           Units\n\
+                      Max address space         1536000000           unlimited            bytes\n";
+        let status = "Name:\tcoldspray\nVmSize:\t  100000 kB\n";
+        assert_eq!(
+            address_space_room(limits, status),
+            Some(1_536_000_000 - 102_400_000)
+        );
+        let free = "Max address space         unlimited            unlimited            bytes\n";
+        assert_eq!(address_space_room(free, status), None);
+    }
+
     /// Every field of every scene section (the field lists serde gives in its unknown-field
     /// error, so a new field is covered without editing this test) is either numeric with a
     /// unit or one of the named non-numeric fields, and a field the default scene holds has a
