@@ -17,7 +17,10 @@ FMU2Slave: each worker process unpacks the FMU once (cache keyed by the FMU's pa
 hash) and keeps one instance per worker thread, reused through fmi2Reset. Results are appended
 to the CSV as the tasks finish (flushed and fsynced row by row, floats written with repr so they
 round-trip), so an interrupted sweep keeps its finished points; `--resume` skips the points
-already in the CSV. The scene is the FMU's default scene overlaid with `--scene` and `--set`
+already in the CSV (a failed point is computed again) and refuses a CSV computed with another
+FMU build or scene (recorded beside it in `<output>.settings.json`). Before any impact, the FMU
+checks the scene and every point's inputs (exit code 2 on a refusal, as `coldspray sweep`); a
+sweep whose every point failed exits with 1, one with some failed points warns. The scene is the FMU's default scene overlaid with `--scene` and `--set`
 (passed to the FMU's `scene` parameter), the same keys and values `coldspray sweep` takes, and
 the results equal `coldspray sweep` / `coldspray deposition` on the same grid bit for bit.
 
@@ -534,12 +537,95 @@ def read_done(path, header, nkeys):
             f"error: --resume: {path} has columns {lines[0]!r}, this sweep writes {','.join(header)!r}"
         )
     done = {}
+    kept = [lines[0]]
     for line in lines[1:]:
         fields = _split_csv(line)
         if len(fields) != len(header):
             continue
-        done[tuple(float(x) for x in fields[:nkeys])] = dict(zip(header, fields))
+        row = dict(zip(header, fields))
+        if row.get("outcome") == "error":
+            continue  # a failed point is computed again
+        done[tuple(float(x) for x in fields[:nkeys])] = row
+        kept.append(line)
+    if len(kept) != len(lines):
+        # drop the failed (and malformed) rows, so that each point appears once
+        tmp = path + ".tmp"
+        with open(tmp, "w", encoding="utf-8") as f:
+            f.write("\n".join(kept) + "\n")
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
     return done
+
+
+def fail(message, code=2):
+    """Prints `error: message` on stderr and exits with `code` (2: a bad argument, as the CLI)."""
+    print(f"error: {message}", file=sys.stderr)
+    sys.exit(code)
+
+
+def settings_path(output):
+    """The file beside the CSV that records what its rows were computed with."""
+    return output + ".settings.json"
+
+
+def check_settings(output, settings, resume):
+    """With --resume, the CSV's rows must come from the same FMU and scene (the record beside
+    it); otherwise (or when it matches) the record is (re)written."""
+    path = settings_path(output)
+    if resume and os.path.exists(output) and os.path.getsize(output) > 0:
+        try:
+            with open(path, encoding="utf-8") as f:
+                old = json.load(f)
+        except (OSError, ValueError):
+            fail(f"--resume: {output} has no record of the settings it was computed with ({path}); "
+                 "run without --resume, or with another --output")
+        for k in settings:
+            if old.get(k) != settings[k]:
+                what = {"fmu_sha256": "another FMU build", "scene": "another scene (--scene / --set)",
+                        "columns": "other swept keys"}.get(k, k)
+                fail(f"--resume: {output} was computed with {what} ({path}); "
+                     "run without --resume, or with another --output")
+    tmp = path + ".tmp"
+    with open(tmp, "w", encoding="utf-8") as f:
+        json.dump(settings, f, indent=1)
+    os.replace(tmp, path)
+
+
+def check_points(fmu_path, scene_text, points):
+    """Refuses the sweep before any impact when the FMU refuses its scene or a point's inputs,
+    as `coldspray sweep` checks its grid before it runs: one local instance is initialized with
+    the scene and the first point (the scene's checks), then takes every point's inputs
+    (fmi2SetReal checks their ranges once initialized; no impact is stepped). Checks that need
+    a point's impact (its diameter against the substrate) stay the point's own error."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi1 import FMICallException
+
+    d = tempfile.mkdtemp(prefix="coldspray-check-")
+    try:
+        unzipdir = extract(fmu_path, unzipdir=os.path.join(d, "unzipped"))
+        md = read_model_description(fmu_path)
+        inst = _Instance(_worker_cache(), unzipdir, md)
+        fmu = inst.fmu
+        try:
+            for n, (key, inputs, _) in enumerate(points):
+                inst.log.clear()
+                try:
+                    if n == 0:
+                        fmu.setupExperiment(startTime=0.0)
+                        fmu.setString(inst.vr("scene"), [scene_text])
+                    for name, value in inputs.items():
+                        fmu.setReal(inst.vr(name), [float(value)])
+                    if n == 0:
+                        fmu.enterInitializationMode()
+                        fmu.exitInitializationMode()
+                except FMICallException as e:
+                    where = ", ".join(f"{k} = {v!r}" for k, v in inputs.items())
+                    fail(f"the FMU refuses the point {where}: {'; '.join(inst.log) or e}")
+        finally:
+            fmu.freeInstance()
+    finally:
+        shutil.rmtree(d, ignore_errors=True)
 
 
 class CsvStream:
@@ -578,9 +664,9 @@ class Progress:
         frac = self.done / self.total if self.total else 1.0
         run = self.done - self.start_done
         el = time.time() - self.t0
-        eta = el / run * (self.total - self.done) if run else float("nan")
+        eta = f"{el / run * (self.total - self.done):.1f} s" if run else "-"
         bar = "#" * int(30 * frac) + "-" * (30 - int(30 * frac))
-        text = f"[{bar}] {self.done}/{self.total} impacts ({100 * frac:.0f} %), {el:.1f} s elapsed, eta {eta:.1f} s"
+        text = f"[{bar}] {self.done}/{self.total} impacts ({100 * frac:.0f} %), {el:.1f} s elapsed, eta {eta}"
         if self.tty:
             sys.stderr.write("\r" + text)
             if self.done == self.total:
@@ -758,6 +844,8 @@ def main(argv=None):
                 inputs[var] = v
             points.append((tuple(combo), inputs, []))
 
+    check_points(fmu_path, scene_text, points)
+    check_settings(output, {"fmu_sha256": digest, "scene": scene_text, "columns": header}, a.resume)
     done = read_done(output, header, len(keys)) if a.resume else {}
     todo = [pt for pt in points if pt[0] not in done]
     stream = CsvStream(output, header, append=a.resume)
@@ -842,6 +930,14 @@ def main(argv=None):
             print(f"deposition efficiency {summary['deposition_efficiency']:.4f}")
         if png:
             print(f"plot -> {png}")
+    failed = [r for r in rows if r["outcome"] == "error"]
+    if failed:
+        first = failed[0]["error"]
+        if len(failed) == len(rows):
+            print(f"error: all {len(rows)} points failed; the first: {first}", file=sys.stderr)
+            return 1
+        print(f"warning: {len(failed)} of {len(rows)} points failed (their `error` column says why); "
+              f"the first: {first}", file=sys.stderr)
     return 0
 
 

@@ -210,3 +210,48 @@ def test_dask_deposition_refuses_the_psd_rows_the_cli_refuses(fmu_path, cluster,
                         *SETS, "--scheduler", cluster.scheduler_address, "--json"],
                        capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert p.returncode != 0 and why in p.stderr, p.stderr[-2000:]
+
+
+def run_script_status(fmu_path, *args, timeout=300):
+    """(exit code, stdout, stderr) of the script."""
+    p = subprocess.run([sys.executable, str(SCRIPT), fmu_path, *args],
+                       capture_output=True, text=True, cwd=ROOT, timeout=timeout)
+    return p.returncode, p.stdout, p.stderr
+
+
+@pytest.mark.parametrize("args, says", [
+    (["--set", "bogus.key=1"], "bogus"),  # a scene key the FMU does not know
+    (["--set", "numerics.resolution=3"], "numerics.resolution"),  # out of range
+    (["--velocity", "300,5000"], "5000"),  # one point's input out of range
+])
+def test_a_sweep_the_fmu_refuses_stops_before_any_impact(fmu_path, tmp_path, args, says):
+    """As `coldspray sweep` (exit 2, before the first impact), the script refuses a scene or a
+    point the FMU refuses, naming it, and writes no CSV."""
+    out = tmp_path / "s.csv"
+    grid = [] if "--velocity" in args else ["--velocity", "300,400"]
+    code, _, err = run_script_status(fmu_path, *grid, *args, "--diameter", "5e-6",
+                                     "--workers", "1", "--output", str(out))
+    assert code == 2, err
+    assert "error: the FMU refuses the point" in err and says in err, err
+    assert not out.exists()
+
+
+def test_all_failed_is_exit_1_and_resume_computes_failed_points_again(fmu_path, tmp_path):
+    """A sweep whose every point failed (a rigid wall at 1000 m/s loses its energy balance at
+    resolution 8) exits with 1 naming the reason, the CSV keeps the failed row; --resume
+    computes that point again (it appears once), and refuses a CSV computed with another
+    scene."""
+    out = tmp_path / "f.csv"
+    fail = ["--velocity", "1000", "--diameter", "20e-6", "--set", 'substrate.kind="rigid"',
+            "--set", "numerics.resolution=8", "--workers", "1", "--output", str(out)]
+    code, _, err = run_script_status(fmu_path, *fail)
+    assert code == 1, err
+    assert "all 1 points failed" in err and "energy balance" in err, err
+    rows = read_rows(out, nkeys=2)
+    assert [r["outcome"] for r in rows.values()] == ["error"]
+    code, summary, err = run_script_status(fmu_path, *fail, "--resume", "--json")
+    assert code == 1, err
+    assert json.loads(summary.strip().splitlines()[-1])["computed"] == 1, summary
+    assert len(read_rows(out, nkeys=2)) == 1
+    code, _, err = run_script_status(fmu_path, *fail, "--set", "numerics.cfl=0.2", "--resume")
+    assert code == 2 and "another scene" in err, err
