@@ -773,6 +773,35 @@ fn impact_fmu_refusing_a_start_value_names_the_flag() {
     }
 }
 
+/// `cosim` shows the FMU's warnings on stderr: the master turns on its logStatusWarning
+/// category (loggingOn stays off: logAll would log every step). A `resolution` set as a start
+/// value over the `scene` text's, and a velocity in the text that the input replaces, are
+/// both named.
+#[test]
+fn cosim_shows_the_fmu_warnings() {
+    let fmu = impact_fmu();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_coldspray"))
+        .arg("cosim")
+        .arg(&fmu)
+        .args([
+            "--start",
+            "resolution=6",
+            "--stop-time",
+            "1e-9",
+            "--start-string",
+        ])
+        .arg("scene=[numerics]\nresolution = 8\n[particle]\nvelocity = 700\n")
+        .output()
+        .unwrap();
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{e}");
+    assert!(
+        e.contains("warning: FMU") && e.contains("wins over the scene text"),
+        "{e}"
+    );
+    assert!(e.contains("particle.velocity"), "{e}");
+}
+
 /// A particle stream from a CSV: a second particle (650 m/s, 25 µm) arrives after the first
 /// impact is decided; the FMU starts a second impact from it, whose outputs equal
 /// `Impact::run()` on that particle.

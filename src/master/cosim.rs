@@ -451,6 +451,11 @@ pub fn run_cosim(
 
     let lib = Fmi2Library::load(&lib_path)?;
     let inst = lib.instantiate("coldspray-master", &md.guid, &resource_uri, false, false)?;
+    // the FMU's warnings (a setting without effect, a parameter overriding the scene text) go
+    // to stderr; with loggingOn every category would log, logAll one line per step
+    if md.log_categories.iter().any(|c| c == "logStatusWarning") {
+        inst.set_debug_logging(true, &["logStatusWarning"])?;
+    }
     let reader = OutputReader::new(&md);
 
     // every row for the CSV (without one only the last is kept); outside the run's closure, so

@@ -137,6 +137,10 @@ pub unsafe extern "C" fn coldspray_master_log(
             Some(sink) => {
                 if sink.echo {
                     eprintln!("{m}");
+                } else if m.status == FMI2_WARNING {
+                    // a warning is for the user to read (the FMU sends it only in the
+                    // categories turned on: `cosim` turns on logStatusWarning)
+                    eprintln!("warning: FMU {m}");
                 }
                 if let Ok(mut v) = sink.messages.lock() {
                     v.push(m);
@@ -199,6 +203,8 @@ type GetBooleanStatusFn =
 type GetStatusFn = unsafe extern "C" fn(Fmi2Component, c_int, *mut Fmi2Status) -> Fmi2Status;
 type GetRealStatusFn = unsafe extern "C" fn(Fmi2Component, c_int, *mut c_double) -> Fmi2Status;
 type CancelStepFn = unsafe extern "C" fn(Fmi2Component) -> Fmi2Status;
+type SetDebugLoggingFn =
+    unsafe extern "C" fn(Fmi2Component, Fmi2Boolean, usize, *const *const c_char) -> Fmi2Status;
 
 /// The FMI 2.0 functions the master calls, resolved from the FMU's shared library.
 struct Api {
@@ -224,6 +230,8 @@ struct Api {
     /// `fmi2GetRealStatus`: asked for fmi2LastSuccessfulTime when the FMU ends the run
     /// within a step.
     get_real_status: Option<GetRealStatusFn>,
+    /// `fmi2SetDebugLogging`: the master turns on the categories it shows (warnings).
+    set_debug_logging: Option<SetDebugLoggingFn>,
 }
 
 /// A loaded FMU library. Instances borrow it, so it is unloaded only after they are freed.
@@ -266,6 +274,7 @@ impl Fmi2Library {
             get_status: sym(&lib, "fmi2GetStatus").ok(),
             cancel_step: sym(&lib, "fmi2CancelStep").ok(),
             get_real_status: sym(&lib, "fmi2GetRealStatus").ok(),
+            set_debug_logging: sym(&lib, "fmi2SetDebugLogging").ok(),
         };
         // SAFETY: fmi2GetVersion takes nothing and returns a static string.
         let version = lossy(unsafe { get_version() });
@@ -534,6 +543,27 @@ impl Instance<'_> {
         // SAFETY: both buffers hold vr.len() elements.
         let s = unsafe { (self.lib.api.set_boolean)(self.c, vr.as_ptr(), vr.len(), v.as_ptr()) };
         self.check("fmi2SetBoolean", s).map(drop)
+    }
+
+    /// `fmi2SetDebugLogging(on, categories)`.
+    pub fn set_debug_logging(&self, on: bool, categories: &[&str]) -> Result<()> {
+        self.live()?;
+        let f = self
+            .lib
+            .api
+            .set_debug_logging
+            .ok_or_else(|| anyhow!("the FMU does not export fmi2SetDebugLogging"))?;
+        let owned: Vec<CString> = categories
+            .iter()
+            .map(|c| CString::new(*c))
+            .collect::<std::result::Result<_, _>>()
+            .context("a category name contains a NUL byte")?;
+        let ptrs: Vec<*const c_char> = owned.iter().map(|c| c.as_ptr()).collect();
+        let on = if on { FMI2_TRUE } else { FMI2_FALSE };
+        // SAFETY: live component; `ptrs` holds categories.len() NUL-terminated strings that
+        // live for the call.
+        let s = unsafe { f(self.c, on, ptrs.len(), ptrs.as_ptr()) };
+        self.check("fmi2SetDebugLogging", s).map(drop)
     }
 
     pub fn set_string(&self, vr: &[u32], values: &[&str]) -> Result<()> {

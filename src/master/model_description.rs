@@ -81,6 +81,8 @@ pub struct ModelDescription {
     pub default_experiment: Option<DefaultExperiment>,
     /// In document order (FMI indices are 1-based positions in this list).
     pub variables: Vec<ScalarVariable>,
+    /// `<LogCategories>`: the names fmi2SetDebugLogging accepts.
+    pub log_categories: Vec<String>,
 }
 
 impl ModelDescription {
@@ -103,6 +105,7 @@ impl ModelDescription {
         let mut cosim: Option<HashMap<String, String>> = None;
         let mut default_experiment = None;
         let mut variables = Vec::new();
+        let mut log_categories = Vec::new();
         // The ScalarVariable being read (its attributes), waiting for its type element.
         let mut current: Option<HashMap<String, String>> = None;
 
@@ -134,6 +137,11 @@ impl ModelDescription {
             match e.name().as_ref() {
                 b"fmiModelDescription" => root = Some(attributes(e)?),
                 b"CoSimulation" => cosim = Some(attributes(e)?),
+                b"Category" => {
+                    if let Some(name) = attributes(e)?.remove("name") {
+                        log_categories.push(name);
+                    }
+                }
                 b"DefaultExperiment" => {
                     let a = attributes(e)?;
                     let num = |k: &str| -> Result<Option<f64>> {
@@ -220,6 +228,7 @@ impl ModelDescription {
                 .is_some_and(|v| v == "true" || v == "1"), // xs:boolean
             default_experiment,
             variables,
+            log_categories,
         })
     }
 }
