@@ -241,6 +241,13 @@ fn main() -> ExitCode {
                      got {vtk_frames}"
                 )))
             }
+            Ok(_) if vtk.as_ref().is_some_and(|d| d.exists() && !d.is_dir()) => {
+                return usage(Usage(format!(
+                    "--vtk: {} exists and is not a directory (the snapshots go into a directory)",
+                    vtk.as_ref()
+                        .map_or_else(String::new, |d| d.display().to_string())
+                )))
+            }
             Ok(s) => run_impact(&s, json, vtk, vtk_frames),
             Err(u) => return usage(u),
         },
@@ -270,7 +277,11 @@ fn main() -> ExitCode {
                     fmu.display()
                 )))
             }
-            Ok(s) => bench_fmu(&fmu, &s, step),
+            Ok(s) => match check_fmu(&fmu) {
+                // before the direct run: a file that is no FMU must not cost an impact first
+                Err(e) => return usage(Usage(format!("{}: not an FMU: {e:#}", fmu.display()))),
+                Ok(()) => bench_fmu(&fmu, &s, step),
+            },
             Err(u) => return usage(u),
         },
         Command::CompareContact { scene } => match load_scene(&scene) {
@@ -481,6 +492,16 @@ fn writable(paths: &[(&str, &Option<PathBuf>)]) -> bool {
         return false;
     }
     true
+}
+
+/// Whether `fmu` unpacks and holds a modelDescription.xml the master reads.
+fn check_fmu(fmu: &std::path::Path) -> anyhow::Result<()> {
+    use anyhow::Context;
+    let dir = coldspray::master::archive::unpack(fmu)?;
+    let xml = std::fs::read_to_string(dir.path().join("modelDescription.xml"))
+        .context("no readable modelDescription.xml at its root")?;
+    coldspray::master::model_description::ModelDescription::parse(&xml)?;
+    Ok(())
 }
 
 /// Most VTK snapshots one `impact --vtk` run writes.

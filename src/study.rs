@@ -1163,6 +1163,15 @@ pub fn command(opts: &StudyOptions) -> Result<Study, Error> {
             });
         }
     }
+    if opts.output_dir.exists() && !opts.output_dir.is_dir() {
+        return Err(Error::InvalidArgument {
+            name: "--output-dir".into(),
+            reason: format!(
+                "{} exists and is not a directory",
+                opts.output_dir.display()
+            ),
+        });
+    }
     // Build every scene first so that a bad key fails before any work.
     let scenes: Vec<(Case, Scene)> = opts
         .cases

@@ -1149,3 +1149,34 @@ fn an_endless_file_is_refused_not_read_into_memory() {
         );
     }
 }
+
+/// An existing file where a command wants a directory, and a file that is no FMU for
+/// `bench-fmu`, are argument errors (exit 2) before any run; `bench-fmu` used to run its
+/// whole direct impact first and then exit 1.
+#[test]
+fn a_file_where_a_directory_or_an_fmu_belongs_is_an_argument_error() {
+    let dir = std::env::temp_dir().join(format!("coldspray-cli-file-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("a-file");
+    std::fs::write(&file, "not a directory, not an FMU").unwrap();
+    let f = file.to_str().unwrap();
+    for (args, says) in [
+        (vec!["study", "--quick", "--output-dir", f], "--output-dir"),
+        (
+            vec!["impact", "--vtk", f, "--set", "numerics.resolution=6"],
+            "--vtk",
+        ),
+        (vec!["bench-fmu", f], "not an FMU"),
+    ] {
+        let t = std::time::Instant::now();
+        let out = coldspray().args(&args).output().unwrap();
+        let e = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {e}");
+        assert!(e.contains(says), "{args:?}: {e}");
+        assert!(
+            t.elapsed().as_secs_f64() < 5.0,
+            "{args:?} ran before refusing"
+        );
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -802,6 +802,49 @@ fn cosim_shows_the_fmu_warnings() {
     assert!(e.contains("particle.velocity"), "{e}");
 }
 
+/// What the user gives `cosim` and the FMU or the master refuses is an argument error (exit
+/// code 2), as a bad flag: a malformed `--input` table (a NaN cell, time going back) and a
+/// `scene` text the FMU refuses at fmi2ExitInitializationMode (both exited with 1).
+#[test]
+fn cosim_refusals_of_what_the_user_gave_exit_with_2() {
+    let fmu = impact_fmu();
+    let dir = std::env::temp_dir().join(format!("coldspray-cosim-args-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let nan = dir.join("nan.csv");
+    std::fs::write(&nan, "time,particle_velocity\n0,nan\n").unwrap();
+    let back = dir.join("back.csv");
+    std::fs::write(&back, "time,particle_velocity\n1e-9,500\n0,600\n").unwrap();
+    for (args, says) in [
+        (
+            vec!["--input".to_string(), nan.display().to_string()],
+            "--input",
+        ),
+        (
+            vec!["--input".to_string(), back.display().to_string()],
+            "--input",
+        ),
+        (
+            vec![
+                "--start-string".to_string(),
+                "scene=[numerics]\nresolution = 3\n".into(),
+            ],
+            "numerics.resolution",
+        ),
+    ] {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_coldspray"))
+            .arg("cosim")
+            .arg(&fmu)
+            .args(&args)
+            .args(["--stop-time", "1e-9"])
+            .output()
+            .unwrap();
+        let e = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {e}");
+        assert!(e.contains(says), "{args:?}: {e}");
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
 /// A particle stream from a CSV: a second particle (650 m/s, 25 µm) arrives after the first
 /// impact is decided; the FMU starts a second impact from it, whose outputs equal
 /// `Impact::run()` on that particle.

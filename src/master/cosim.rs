@@ -259,7 +259,10 @@ pub fn run_cosim(
     if let Some(path) = output_csv {
         crate::vtk::check_writable("output CSV", path)?;
     }
-    let inputs = input_csv.map(InputTable::read).transpose()?;
+    // a malformed table is the user's argument (exit code 2), as an unknown column of it
+    let inputs = input_csv
+        .map(|p| InputTable::read(p).map_err(|e| arg_err("--input", format!("{e:#}"))))
+        .transpose()?;
 
     let dir = archive::unpack(fmu)?;
     let md_path = dir.path().join("modelDescription.xml");
@@ -484,7 +487,23 @@ pub fn run_cosim(
             set_value(&inst, v, *value).map_err(|e| refused("--start", e))?;
         }
         apply_inputs(&inst, t0)?;
-        inst.exit_initialization_mode()?;
+        // the FMU checks its parameters and inputs together here: a refusal of what the user
+        // gave is an argument error (exit code 2), naming where they came from
+        let given: Vec<&str> = [
+            (!start_vars.is_empty(), "--start"),
+            (!string_vars.is_empty(), "--start-string"),
+            (inputs.is_some(), "--input"),
+        ]
+        .into_iter()
+        .filter_map(|(g, flag)| g.then_some(flag))
+        .collect();
+        inst.exit_initialization_mode().map_err(|e| {
+            if given.is_empty() {
+                e
+            } else {
+                refused(&given.join(" / "), e)
+            }
+        })?;
 
         let rows = &mut rows;
         let record = |rows: &mut Vec<Vec<f64>>, t: f64| -> Result<()> {
