@@ -523,7 +523,10 @@ pub unsafe extern "C" fn cs_impact_step(h: *mut CsImpact, dt_s: f64) -> CsStatus
         if !(dt_s.is_finite() && dt_s > 0.0) {
             return Err(Error::InvalidArgument {
                 name: "dt_s".into(),
-                reason: format!("time step must be finite and > 0 s, got {dt_s}"),
+                reason: format!(
+                    "time step must be finite and > 0 s, got {}",
+                    crate::error::num(dt_s)
+                ),
             }
             .into());
         }
@@ -534,7 +537,9 @@ pub unsafe extern "C" fn cs_impact_step(h: *mut CsImpact, dt_s: f64) -> CsStatus
             return Err(Error::InvalidArgument {
                 name: "dt_s".into(),
                 reason: format!(
-                    "the impact time {now} s + dt_s {dt_s} s is not finite (beyond the largest double)"
+                    "the impact time {} s + dt_s {} s is not finite (beyond the largest double)",
+                    crate::error::num(now),
+                    crate::error::num(dt_s)
                 ),
             }
             .into());

@@ -44,3 +44,29 @@ impl From<std::io::Error> for Error {
         Error::Io(e.to_string())
     }
 }
+
+/// A number for a message: as written (`500`, `2e-5`, `0.3`) while that is short, else in
+/// exponent form (`1e-300`, `1.7976931348623157e308`) instead of hundreds of digits.
+pub fn num(v: f64) -> String {
+    let plain = format!("{v}");
+    if plain.len() <= 12 {
+        plain
+    } else {
+        format!("{v:e}")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    /// Short numbers as written, long ones in exponent form.
+    #[test]
+    fn numbers_in_messages_stay_short() {
+        assert_eq!(super::num(500.0), "500");
+        assert_eq!(super::num(2e-5), "0.00002");
+        assert_eq!(super::num(0.3), "0.3");
+        assert_eq!(super::num(1e-300), "1e-300");
+        assert_eq!(super::num(1e30), "1e30");
+        assert_eq!(super::num(f64::MAX), "1.7976931348623157e308");
+        assert_eq!(super::num(f64::NAN), "NaN");
+    }
+}

@@ -527,6 +527,13 @@ fn progress_bar(len: u64) -> indicatif::ProgressBar {
 fn run_impact(scene: &Scene, json: bool, vtk: Option<PathBuf>, frames: usize) -> Result<()> {
     let mut impact = Impact::new(scene)?;
     let end = scene.numerics.end_time;
+    let dt0 = impact.solver().dt0;
+    if dt0 > end {
+        eprintln!(
+            "warning: numerics.end_time = {end:e} s is shorter than one time step ({dt0:e} s at \
+             this size and resolution): the run ends before its first step, undecided"
+        );
+    }
     let pb = progress_bar(1000);
     let series = vtk
         .as_ref()

@@ -725,22 +725,13 @@ pub fn unit_of(dotted_key: &str) -> Option<&'static str> {
             | "stuck_drift" => "-",
             _ => return None,
         },
-        ["materials", _, f] => match *f {
-            "density" => "kg/m³",
-            "youngs_modulus"
-            | "jc_a"
-            | "jc_b"
-            | "lemaitre_strength"
-            | "brittle_tensile_strength" => "Pa",
-            "specific_heat" => "J/(kg·K)",
-            "jc_eps_dot0" => "1/s",
-            "jc_t_ref" | "jc_t_melt" => "K",
-            "eos_c0" => "m/s",
-            "brittle_fracture_energy" => "J/m²",
-            "poisson_ratio" | "taylor_quinney" | "jc_n" | "jc_c" | "jc_m" | "eos_s"
-            | "eos_gamma0" | "damage_d1" | "damage_d2" | "damage_d3" | "damage_d4"
-            | "damage_d5" | "lemaitre_exponent" | "lemaitre_threshold" | "lemaitre_critical" => "-",
-            _ => return None,
+        // the material table's own units, written as the scene keys' ("kg/m^3" → "kg/m³")
+        ["materials", _, f] => match crate::material::library::key_unit(f)? {
+            "" => "-",
+            "kg/m^3" => "kg/m³",
+            "J/(kg K)" => "J/(kg·K)",
+            "J/m^2" => "J/m²",
+            u => u,
         },
         _ => return None,
     };
@@ -798,7 +789,7 @@ fn check(field: &str, v: f64, unit: &str, allowed: &str, ok: bool) -> Result<(),
     if v.is_finite() && ok {
         Ok(())
     } else {
-        Err(out_of_range(field, v, unit, allowed))
+        Err(out_of_range(field, crate::error::num(v), unit, allowed))
     }
 }
 

@@ -42,7 +42,10 @@ impl ParticleInputs {
         if !value.is_finite() || value <= 0.0 {
             return Err(Error::InvalidArgument {
                 name: name.into(),
-                reason: format!("must be finite and > 0 {unit}, got {value}"),
+                reason: format!(
+                    "must be finite and > 0 {unit}, got {}",
+                    coldspray::error::num(value)
+                ),
             });
         }
         Ok(())

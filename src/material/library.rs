@@ -298,6 +298,12 @@ enum Range {
     PositiveFraction,
     /// In (−1, 0.5) (Poisson's ratio of an isotropic solid).
     Poisson,
+    /// A density of a solid, kg/m³: in [100, 1e5] (the lightest foams to beyond osmium's
+    /// 22 590; outside, the wave speeds and the stable step are not those of a solid).
+    Density,
+    /// A specific heat of a solid, J/(kg·K): in [10, 1e5] (metals and ceramics are 100–2000;
+    /// 1e-300 heated a particle to 1e301 K without a complaint).
+    SpecificHeat,
 }
 
 impl Range {
@@ -310,6 +316,8 @@ impl Range {
                 Range::Fraction => (0.0..=1.0).contains(&v),
                 Range::PositiveFraction => v > 0.0 && v <= 1.0,
                 Range::Poisson => v > -1.0 && v < 0.5,
+                Range::Density => (100.0..=1e5).contains(&v),
+                Range::SpecificHeat => (10.0..=1e5).contains(&v),
             }
     }
     fn describe(self) -> &'static str {
@@ -320,6 +328,8 @@ impl Range {
             Range::Fraction => "in [0, 1]",
             Range::PositiveFraction => "in (0, 1]",
             Range::Poisson => "in (-1, 0.5)",
+            Range::Density => "in [100, 1e5]",
+            Range::SpecificHeat => "in [10, 1e5]",
         }
     }
 }
@@ -357,10 +367,16 @@ macro_rules! key {
 
 /// Every flat key of [`MaterialSpec`] with its target field of [`Material`].
 const KEYS: [Key; 27] = [
-    key!(density, "kg/m^3", Positive, Required, density),
+    key!(density, "kg/m^3", Density, Required, density),
     key!(youngs_modulus, "Pa", Positive, Required, youngs_modulus),
     key!(poisson_ratio, "", Poisson, Required, poisson_ratio),
-    key!(specific_heat, "J/(kg K)", Positive, Required, specific_heat),
+    key!(
+        specific_heat,
+        "J/(kg K)",
+        SpecificHeat,
+        Required,
+        specific_heat
+    ),
     key!(taylor_quinney, "", Fraction, Optional, taylor_quinney),
     key!(jc_a, "Pa", NonNegative, Required, jc.a),
     key!(jc_b, "Pa", NonNegative, Required, jc.b),
@@ -416,6 +432,13 @@ const KEYS: [Key; 27] = [
     ),
 ];
 
+/// The unit of a flat material key (`density` → "kg/m^3"; "" for a dimensionless one),
+/// `None` for a name that is no material key: the table the scene keys' units read
+/// ([`crate::scene::unit_of`]).
+pub fn key_unit(name: &str) -> Option<&'static str> {
+    KEYS.iter().find(|k| k.name == name).map(|k| k.unit)
+}
+
 fn keys() -> &'static [Key] {
     &KEYS
 }
@@ -444,7 +467,8 @@ impl Material {
                 return Err(Error::scene(
                     format!("{prefix}.{}", k.name),
                     format!(
-                        "is {v}{}; allowed: {}{}",
+                        "is {}{}; allowed: {}{}",
+                        crate::error::num(v),
                         fmt_unit(k.unit),
                         k.range.describe(),
                         fmt_unit(k.unit)
@@ -543,7 +567,8 @@ impl MaterialSpec {
                     return Err(Error::scene(
                         format!("{prefix}.{}", k.name),
                         format!(
-                            "is {v}{}; allowed: {}{}",
+                            "is {}{}; allowed: {}{}",
+                            crate::error::num(v),
                             fmt_unit(k.unit),
                             k.range.describe(),
                             fmt_unit(k.unit)
