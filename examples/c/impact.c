@@ -10,7 +10,7 @@
  *
  * Build (from the repository root, after `cargo build --release`):
  *   cc -std=c99 -Isrc examples/c/impact.c -Ltarget/release -lcoldspray \
- *      -Wl,-rpath,$PWD/target/release -o impact
+ *      -Wl,-rpath,$PWD/target/release -o examples/c/impact
  */
 #include <stdio.h>
 #include <stdlib.h>

@@ -384,6 +384,20 @@ pub fn lookup(vr: u32, ty: BaseType) -> Option<&'static Variable> {
     VARIABLES.iter().find(|v| v.vr == vr && v.base_type() == ty)
 }
 
+/// The `min` / `max` attributes a variable declares (exact texts, inclusive, as FMI 2.0's
+/// are): the ranges the scene enforces where they are inclusive and fixed (a temperature's
+/// bound depends on the material's melting point, a strictly positive one cannot be written
+/// inclusively). Test `declared_ranges_are_the_enforced_ones`.
+pub fn declared_range(name: &str) -> (Option<&'static str>, Option<&'static str>) {
+    match name {
+        "particle_velocity" => (Some("1e-3"), Some("3000")),
+        "particle_diameter" => (Some("1e-7"), Some("0.1")),
+        "resolution" => (Some("4"), Some("200")),
+        "adhesion_energy_density" => (Some("0"), None),
+        _ => (None, None),
+    }
+}
+
 /// Log categories: (name, description). `logStatusError` and `logStatusFatal` are always on.
 pub const LOG_CATEGORIES: &[(&str, &str)] = &[
     ("logEvents", "Impacts started and decided, initialization"),

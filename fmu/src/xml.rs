@@ -131,6 +131,13 @@ pub fn model_description() -> String {
         if let Some(u) = v.unit {
             let _ = write!(w, r#" unit="{}""#, escape(u));
         }
+        let (min, max) = crate::variables::declared_range(v.name);
+        if let Some(m) = min {
+            let _ = write!(w, r#" min="{m}""#);
+        }
+        if let Some(m) = max {
+            let _ = write!(w, r#" max="{m}""#);
+        }
         match v.start {
             Some(Start::Real(x)) => {
                 let _ = write!(w, r#" start="{}""#, real(x));

@@ -159,3 +159,63 @@ fn default_toml_equals_scene_defaults() {
     .unwrap();
     assert_eq!(parse_scene(&text).unwrap(), coldspray::Scene::default());
 }
+
+/// Every `min` / `max` the modelDescription declares is where the scene's own check draws
+/// the line: the bound itself is accepted, a value just beyond it refused (a velocity's,
+/// diameter's, resolution's and adhesion energy's), so importers that check the declared
+/// range refuse exactly what the FMU would.
+#[test]
+fn declared_ranges_are_the_enforced_ones() {
+    let mut checked = 0;
+    for v in VARIABLES {
+        let (min, max) = coldspray_fmu::variables::declared_range(v.name);
+        if min.is_none() && max.is_none() {
+            continue;
+        }
+        let key = match v.name {
+            "particle_velocity" => "particle.velocity",
+            "particle_diameter" => "particle.diameter",
+            "particle_temperature" => "particle.temperature",
+            _ => v
+                .scene_key
+                .expect("a declared range belongs to a scene key"),
+        };
+        let integer = v.base_type() == BaseType::Integer;
+        let with = |x: f64| {
+            let mut s = coldspray::Scene::default_scene();
+            let text = if integer {
+                format!("{}", x as i64)
+            } else {
+                format!("{x:e}")
+            };
+            s.set(key, &text).and_then(|()| s.validate())
+        };
+        for (bound, outward) in [(min, -1.0), (max, 1.0)] {
+            let Some(b) = bound else { continue };
+            let b: f64 = b.parse().unwrap();
+            // the bound passes the range check (at resolution 200 the default scene is then
+            // too large for memory: a size check, not the range)
+            assert!(
+                matches!(with(b), Ok(()) | Err(coldspray::Error::TooLarge(_))),
+                "{}: its bound {b} is refused: {:?}",
+                v.name,
+                with(b)
+            );
+            let beyond = if integer {
+                b + outward
+            } else if b == 0.0 {
+                outward * 1e-12
+            } else {
+                b * (1.0 + outward * 1e-9 * b.signum())
+            };
+            assert!(
+                matches!(with(beyond), Err(coldspray::Error::InvalidScene { ref field, .. }) if field == key),
+                "{}: {beyond} beyond {b}: {:?}",
+                v.name,
+                with(beyond)
+            );
+            checked += 1;
+        }
+    }
+    assert_eq!(checked, 7, "bounds checked");
+}

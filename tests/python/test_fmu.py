@@ -106,6 +106,14 @@ def test_interface_is_as_specified(md):
         v.name: (v.type, v.causality, v.variability, v.unit, v.start) for v in md.modelVariables
     }
     assert got == expected
+    # the declared ranges, inclusive, are the ones the FMU enforces
+    ranges = {v.name: (v.min, v.max) for v in md.modelVariables if v.min is not None or v.max is not None}
+    assert ranges == {
+        "particle_velocity": ("1e-3", "3000"),
+        "particle_diameter": ("1e-7", "0.1"),
+        "resolution": ("4", "200"),
+        "adhesion_energy_density": ("0", None),
+    }
     cs = md.coSimulation
     assert cs.modelIdentifier == "ColdSprayImpact"
     assert cs.canHandleVariableCommunicationStepSize
