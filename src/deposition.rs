@@ -873,9 +873,10 @@ pub fn run_cli(scene: &Scene, args: &DepositionArgs) -> anyhow::Result<()> {
             );
         }
         println!(
-            "deposition efficiency {:.4} ({} classes in {:.1} s) → {}",
+            "deposition efficiency {:.4} ({} class{} in {:.1} s) → {}",
             dep.efficiency,
             dep.classes.len(),
+            if dep.classes.len() == 1 { "" } else { "es" },
             t0.elapsed().as_secs_f64(),
             args.output.display()
         );

@@ -504,6 +504,15 @@ fn check_fmu(fmu: &std::path::Path) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// A ratio as "2.4×", or in exponent form when it would print as 0.0× or as a long number.
+fn times(ratio: f64) -> String {
+    if (0.05..1e4).contains(&ratio.abs()) {
+        format!("{ratio:.1}×")
+    } else {
+        format!("{ratio:.2e}×")
+    }
+}
+
 /// Most VTK snapshots one `impact --vtk` run writes.
 const MAX_VTK_FRAMES: usize = 10_000;
 
@@ -631,14 +640,15 @@ fn run_impact(scene: &Scene, json: bool, vtk: Option<PathBuf>, frames: usize) ->
         );
         if let Some(ratio) = out.hourglass_back_over_rebound() {
             hg_line += &format!(
-                "; gave back {:.4e} J = {ratio:.1}× the rebound energy",
-                out.hourglass_given_back()
+                "; gave back {:.4e} J = {} the rebound energy",
+                out.hourglass_given_back(),
+                times(ratio)
             );
         }
         println!("{hg_line}");
         let mut wc_line = format!("contact work          {:.4e} J", out.contact_work);
         if let Some(ratio) = out.contact_work_over_rebound() {
-            wc_line += &format!(" = {ratio:.1}× the rebound energy");
+            wc_line += &format!(" = {} the rebound energy", times(ratio));
         }
         println!("{wc_line}");
         println!("max temperature       {:.1} K", out.max_temperature);
@@ -806,13 +816,37 @@ fn run_sweep(
             Err(e) => eprintln!("warning: no PNG map: {e}"),
         }
     }
-    for (v, dc, ds, dr) in coldspray::sweep::critical_diameters(axes, &points) {
+    let critical = coldspray::sweep::critical_diameters(axes, &points);
+    for (v, dc, ds, dr) in &critical {
         println!(
             "critical diameter at {v:.1} m/s: {:.2} µm (sticks at {:.2} µm, rebounds at {:.2} µm)",
             dc * 1e6,
             ds * 1e6,
             dr * 1e6
         );
+    }
+    // a velocity whose diameters do not bracket the critical one says so, rather than nothing
+    let iv = axes.iter().position(|a| a.key == "particle.velocity");
+    let has_d = axes.iter().any(|a| a.key == "particle.diameter");
+    if let (Some(iv), true) = (iv, has_d) {
+        for &v in &axes[iv].values {
+            if critical.iter().any(|c| c.0 == v) {
+                continue;
+            }
+            let at_v = || points.iter().filter(|p| p.values[iv] == v);
+            let count = |o: coldspray::Outcome| {
+                at_v()
+                    .filter(|p| matches!(&p.result, Ok(r) if r.outcome == o))
+                    .count()
+            };
+            println!(
+                "critical diameter at {v:.1} m/s: not bracketed by the swept diameters ({} stuck, \
+                 {} rebounded, of {})",
+                count(coldspray::Outcome::Stuck),
+                count(coldspray::Outcome::Rebounded),
+                at_v().count()
+            );
+        }
     }
     let failed = points.iter().filter(|p| p.result.is_err()).count();
     if let Some(first) = points.iter().find_map(|p| p.result.as_ref().err()) {

@@ -1070,9 +1070,19 @@ impl Scene {
         } else {
             format!("{:.0} MB", mem / 1e6)
         };
+        let count = if n == usize::MAX {
+            "more than 1.8e19".to_string() // the estimate saturated
+        } else {
+            format!("about {}", crate::error::num(n as f64))
+        };
+        let mem_text = if mem >= 1e12 {
+            format!("{mem:.1e} B")
+        } else {
+            mem_text
+        };
         Err(Error::TooLarge(format!(
-            "about {n} SPH particles (~{mem_text} of memory at ~2 kB per particle) exceed the \
-             limit of {max_particles}; lower numerics.resolution (now {}) or the substrate size \
+            "{count} SPH particles (~{mem_text} of memory at ~2 kB per particle) exceed \
+             the limit of {max_particles}; lower numerics.resolution (now {}) or the substrate size \
              (substrate.width/depth)",
             self.numerics.resolution
         )))
@@ -1110,7 +1120,7 @@ impl Scene {
             "about {} SPH particles need ~{:.1} GB of memory (~2 kB per particle), but {:.1} GB \
              are available{beside}; lower numerics.resolution (now {}) or the substrate size \
              (substrate.width/depth)",
-            self.estimate_particles(),
+            crate::error::num(self.estimate_particles() as f64),
             need / 1e9,
             avail as f64 / 1e9,
             self.numerics.resolution
