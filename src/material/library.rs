@@ -296,7 +296,9 @@ enum Range {
     Fraction,
     /// In (0, 1].
     PositiveFraction,
-    /// In (−1, 0.5) (Poisson's ratio of an isotropic solid).
+    /// In (−1, 0.49] (Poisson's ratio of an isotropic solid short of incompressible: towards
+    /// 0.5 the bulk modulus E / (3 (1 − 2ν)), the wave speed and the step count diverge, and
+    /// 0.4999999 took 128 002 steps; metals and ceramics are 0.2–0.35).
     Poisson,
     /// A density of a solid, kg/m³: in [100, 1e5] (the lightest foams to beyond osmium's
     /// 22 590; outside, the wave speeds and the stable step are not those of a solid).
@@ -315,7 +317,7 @@ impl Range {
                 Range::NonNegative => v >= 0.0,
                 Range::Fraction => (0.0..=1.0).contains(&v),
                 Range::PositiveFraction => v > 0.0 && v <= 1.0,
-                Range::Poisson => v > -1.0 && v < 0.5,
+                Range::Poisson => v > -1.0 && v <= 0.49,
                 Range::Density => (100.0..=1e5).contains(&v),
                 Range::SpecificHeat => (10.0..=1e5).contains(&v),
             }
@@ -327,7 +329,7 @@ impl Range {
             Range::NonNegative => "finite and >= 0",
             Range::Fraction => "in [0, 1]",
             Range::PositiveFraction => "in (0, 1]",
-            Range::Poisson => "in (-1, 0.5)",
+            Range::Poisson => "in (-1, 0.49] (nearer 0.5 the step count diverges)",
             Range::Density => "in [100, 1e5]",
             Range::SpecificHeat => "in [10, 1e5]",
         }
@@ -726,6 +728,14 @@ mod tests {
             (
                 MaterialSpec {
                     poisson_ratio: Some(0.5),
+                    ..Default::default()
+                },
+                "poisson_ratio",
+            ),
+            (
+                // valid for a rubber, but its wave speed takes the step count to ~10⁵
+                MaterialSpec {
+                    poisson_ratio: Some(0.4999999),
                     ..Default::default()
                 },
                 "poisson_ratio",
