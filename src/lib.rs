@@ -17,6 +17,9 @@
 
 pub mod adhesion;
 pub mod bench;
+// The C ABI (`cs_*`, `#[no_mangle]`): behind the default feature `capi`, so that a library
+// linking this crate without it (the FMU, `fmu/build.sh`) exports no `cs_*` symbols.
+#[cfg(feature = "capi")]
 pub mod capi;
 pub mod contact;
 pub mod deposition;
