@@ -816,8 +816,7 @@ fn run_sweep(
             Err(e) => eprintln!("warning: no PNG map: {e}"),
         }
     }
-    let critical = coldspray::sweep::critical_diameters(axes, &points);
-    for (v, dc, ds, dr) in &critical {
+    for (v, dc, ds, dr) in coldspray::sweep::critical_diameters(axes, &points) {
         println!(
             "critical diameter at {v:.1} m/s: {:.2} µm (sticks at {:.2} µm, rebounds at {:.2} µm)",
             dc * 1e6,
@@ -826,27 +825,11 @@ fn run_sweep(
         );
     }
     // a velocity whose diameters do not bracket the critical one says so, rather than nothing
-    let iv = axes.iter().position(|a| a.key == "particle.velocity");
-    let has_d = axes.iter().any(|a| a.key == "particle.diameter");
-    if let (Some(iv), true) = (iv, has_d) {
-        for &v in &axes[iv].values {
-            if critical.iter().any(|c| c.0 == v) {
-                continue;
-            }
-            let at_v = || points.iter().filter(|p| p.values[iv] == v);
-            let count = |o: coldspray::Outcome| {
-                at_v()
-                    .filter(|p| matches!(&p.result, Ok(r) if r.outcome == o))
-                    .count()
-            };
-            println!(
-                "critical diameter at {v:.1} m/s: not bracketed by the swept diameters ({} stuck, \
-                 {} rebounded, of {})",
-                count(coldspray::Outcome::Stuck),
-                count(coldspray::Outcome::Rebounded),
-                at_v().count()
-            );
-        }
+    for (v, stuck, rebounded, n) in coldspray::sweep::unbracketed_velocities(axes, &points) {
+        println!(
+            "critical diameter at {v:.1} m/s: not bracketed by the swept diameters ({stuck} \
+             stuck, {rebounded} rebounded, of {n})"
+        );
     }
     let failed = points.iter().filter(|p| p.result.is_err()).count();
     if let Some(first) = points.iter().find_map(|p| p.result.as_ref().err()) {

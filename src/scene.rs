@@ -1065,7 +1065,9 @@ impl Scene {
             return Ok(());
         }
         let mem = n as f64 * BYTES_PER_PARTICLE as f64;
-        let mem_text = if mem >= 1e9 {
+        let mem_text = if mem >= 1e12 {
+            format!("{mem:.1e} B")
+        } else if mem >= 1e9 {
             format!("{:.1} GB", mem / 1e9)
         } else {
             format!("{:.0} MB", mem / 1e6)
@@ -1074,11 +1076,6 @@ impl Scene {
             "more than 1.8e19".to_string() // the estimate saturated
         } else {
             format!("about {}", crate::error::num(n as f64))
-        };
-        let mem_text = if mem >= 1e12 {
-            format!("{mem:.1e} B")
-        } else {
-            mem_text
         };
         Err(Error::TooLarge(format!(
             "{count} SPH particles (~{mem_text} of memory at ~2 kB per particle) exceed \

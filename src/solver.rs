@@ -238,6 +238,9 @@ pub struct Solver {
     /// average), kept so that no step allocates it anew; empty without those averages.
     #[serde(skip, default)]
     avg_scratch: Vec<f64>,
+    /// Scratch of the averaged J: the particles left out of it (eroded, or J out of range).
+    #[serde(skip, default)]
+    skip_scratch: Vec<bool>,
     pub bodies: Vec<BodyParams>,
     pub pass: PassParams,
     pub kernel: Kernel,
@@ -628,6 +631,7 @@ impl Solver {
             neighbors,
             j_avg: Vec::new(),
             avg_scratch: Vec::new(),
+            skip_scratch: Vec::new(),
             table_checked: None,
             bodies,
             pass,
@@ -735,14 +739,16 @@ impl Solver {
         });
         // a particle whose J left the admissible range (the stress pass erodes it now) or is
         // not finite is left out of its neighbours' averages, as an eroded one is
-        let skip: Vec<bool> = own
-            .iter()
-            .zip(&p.eroded)
-            .map(|(&j, &e)| e || !(tlsph::J_MIN..=tlsph::J_MAX).contains(&j))
-            .collect();
+        let skip = &mut self.skip_scratch;
+        skip.clear();
+        skip.extend(
+            own.iter()
+                .zip(&p.eroded)
+                .map(|(&j, &e)| e || !(tlsph::J_MIN..=tlsph::J_MAX).contains(&j)),
+        );
         self.j_avg.resize(own.len(), 1.0);
         let w_self = kernel_self_weight(p.spacing);
-        tlsph::kernel_average(nb, &p.vol0, &skip, w_self, own, &mut self.j_avg);
+        tlsph::kernel_average(nb, &p.vol0, skip, w_self, own, &mut self.j_avg);
     }
 
     /// With damage: the pressure the damage criteria read in the next stress pass, this pass's

@@ -481,9 +481,7 @@ pub fn to_csv(axes: &[Axis], points: &[Point]) -> String {
 /// that rebounds (their midpoint), when the sweep brackets it. Needs axes
 /// `particle.velocity` and `particle.diameter`. Returns (velocity m/s, d_c m, d_stick, d_rebound).
 pub fn critical_diameters(axes: &[Axis], points: &[Point]) -> Vec<(f64, f64, f64, f64)> {
-    let iv = axes.iter().position(|a| a.key == "particle.velocity");
-    let id = axes.iter().position(|a| a.key == "particle.diameter");
-    let (Some(iv), Some(id)) = (iv, id) else {
+    let Some((iv, id)) = velocity_and_diameter(axes) else {
         return vec![];
     };
     let mut out = Vec::new();
@@ -503,6 +501,42 @@ pub fn critical_diameters(axes: &[Axis], points: &[Point]) -> Vec<(f64, f64, f64
         if stick.is_finite() && reb.is_finite() {
             out.push((v, 0.5 * (stick + reb), stick, reb));
         }
+    }
+    out
+}
+
+/// The positions of the `particle.velocity` and `particle.diameter` axes, when both are swept.
+fn velocity_and_diameter(axes: &[Axis]) -> Option<(usize, usize)> {
+    let iv = axes.iter().position(|a| a.key == "particle.velocity")?;
+    let id = axes.iter().position(|a| a.key == "particle.diameter")?;
+    Some((iv, id))
+}
+
+/// The velocities of a velocity × diameter sweep whose diameters do not bracket the critical
+/// one ([`critical_diameters`] has none for them): (velocity m/s, points stuck, points
+/// rebounded, points at that velocity).
+pub fn unbracketed_velocities(axes: &[Axis], points: &[Point]) -> Vec<(f64, usize, usize, usize)> {
+    let Some((iv, _)) = velocity_and_diameter(axes) else {
+        return vec![];
+    };
+    let critical = critical_diameters(axes, points);
+    let mut out = Vec::new();
+    for &v in &axes[iv].values {
+        if critical.iter().any(|c| c.0 == v) {
+            continue;
+        }
+        let at_v: Vec<&Point> = points.iter().filter(|p| p.values[iv] == v).collect();
+        let count = |o: Outcome| {
+            at_v.iter()
+                .filter(|p| matches!(&p.result, Ok(r) if r.outcome == o))
+                .count()
+        };
+        out.push((
+            v,
+            count(Outcome::Stuck),
+            count(Outcome::Rebounded),
+            at_v.len(),
+        ));
     }
     out
 }

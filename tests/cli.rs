@@ -1168,14 +1168,17 @@ fn a_file_where_a_directory_or_an_fmu_belongs_is_an_argument_error() {
         ),
         (vec!["bench-fmu", f], "not an FMU"),
     ] {
-        let t = std::time::Instant::now();
         let out = coldspray().args(&args).output().unwrap();
         let e = String::from_utf8_lossy(&out.stderr);
         assert_eq!(out.status.code(), Some(2), "{args:?}: {e}");
+        // each message is the pre-run check's (`bench-fmu`'s "not an FMU" comes from the
+        // check before its direct run; the late failure said "is not a zip archive" only)
         assert!(e.contains(says), "{args:?}: {e}");
+        // nothing ran: no result printed
         assert!(
-            t.elapsed().as_secs_f64() < 5.0,
-            "{args:?} ran before refusing"
+            out.stdout.is_empty(),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&out.stdout)
         );
     }
     std::fs::remove_dir_all(&dir).unwrap();
