@@ -2,7 +2,8 @@
 //!
 //! FMI 2.0's `fmi2CallbackLogger` is a C-variadic function; stable Rust can call such a
 //! function pointer but cannot define one, so the few lines that `vsnprintf` the message live
-//! in C and hand the formatted text to the Rust `coldspray_master_log`.
+//! in C and hand the formatted text to the Rust record function whose pointer heads the
+//! `componentEnvironment` (`LogSink`, src/master/fmi2.rs).
 
 fn main() {
     println!("cargo:rerun-if-changed=src/master/logger.c");

@@ -51,8 +51,8 @@ struct CallbackFunctions {
 }
 
 unsafe extern "C" {
-    /// src/master/logger.c: formats the printf-style message, then calls
-    /// [`coldspray_master_log`].
+    /// src/master/logger.c: formats the printf-style message, then hands the text to the
+    /// record function at the start of `env` ([`LogSink`]).
     fn coldspray_master_logger(
         env: *mut c_void,
         instance: *const c_char,
@@ -87,9 +87,19 @@ impl std::fmt::Display for LogMessage {
     }
 }
 
-/// Where the logger callback writes: the `componentEnvironment` of an instance.
-#[derive(Debug, Default)]
+/// The record function logger.c calls with the formatted text: (env, instance, status,
+/// category, message).
+type RecordFn =
+    unsafe extern "C" fn(*mut c_void, *const c_char, Fmi2Status, *const c_char, *const c_char);
+
+/// Where the logger callback writes: the `componentEnvironment` of an instance. It starts
+/// with the function that records a message (`repr(C)`, read by src/master/logger.c), so
+/// that the C logger reaches the Rust code through the pointer it is given and no Rust
+/// symbol needs exporting by name (a library linking this crate, the FMU, exports none).
+#[repr(C)]
+#[derive(Debug)]
 pub struct LogSink {
+    record: RecordFn,
     messages: Mutex<Vec<LogMessage>>,
     /// Also print each message to stderr as it arrives.
     echo: bool,
@@ -111,13 +121,13 @@ fn lossy(p: *const c_char) -> String {
     }
 }
 
-/// Called by src/master/logger.c with the formatted message. `env` is the `LogSink` the
-/// master passed as `componentEnvironment` (or NULL); all strings are borrowed for the call.
+/// Called by src/master/logger.c, through [`LogSink`]'s first field, with the formatted
+/// message. `env` is the `LogSink` the master passed as `componentEnvironment`; all strings
+/// are borrowed for the call.
 ///
 /// # Safety
 /// `env` is NULL or points to a live [`LogSink`]; the strings are NULL or NUL-terminated.
-#[no_mangle]
-pub unsafe extern "C" fn coldspray_master_log(
+unsafe extern "C" fn record_message(
     env: *mut c_void,
     instance: *const c_char,
     status: Fmi2Status,
@@ -304,6 +314,7 @@ impl Fmi2Library {
         echo_log: bool,
     ) -> Result<Instance<'_>> {
         let sink = Box::new(LogSink {
+            record: record_message,
             messages: Mutex::new(Vec::new()),
             echo: echo_log,
         });

@@ -72,7 +72,9 @@ def test_validate_fmu_reports_no_problem(fmu_path):
 def test_library_exports_the_fmi_functions_not_the_c_api(fmu_path, tmp_path):
     """The FMU's library is built without coldspray's C ABI (fmu/build.sh builds the FMU crate
     alone, without the `capi` feature): it exports the fmi2 functions and no `cs_*` symbol, so
-    a process that also loads libcoldspray.so gets no second copy of them."""
+    a process that also loads libcoldspray.so gets no second copy of them; nor does it export
+    the Rust master's logger record function (reached through the logger's environment
+    pointer, src/master/logger.c)."""
     import ctypes
 
     from fmpy import extract
@@ -80,7 +82,14 @@ def test_library_exports_the_fmi_functions_not_the_c_api(fmu_path, tmp_path):
     d = extract(fmu_path, unzipdir=str(tmp_path / "unzipped"))
     lib = ctypes.CDLL(f"{d}/binaries/linux64/ColdSprayImpact.so")
     assert hasattr(lib, "fmi2DoStep") and hasattr(lib, "fmi2Instantiate")
-    for name in ("cs_impact_new", "cs_impact_step", "cs_last_error_message", "cs_abi_version"):
+    for name in (
+        "cs_impact_new",
+        "cs_impact_step",
+        "cs_last_error_message",
+        "cs_abi_version",
+        "coldspray_master_log",
+        "coldspray_master_logger",
+    ):
         assert not hasattr(lib, name), name
 
 
