@@ -279,7 +279,7 @@ fn main() -> ExitCode {
             }
             Ok(s) => match check_fmu(&fmu) {
                 // before the direct run: a file that is no FMU must not cost an impact first
-                Err(e) => return usage(Usage(format!("{}: not an FMU: {e:#}", fmu.display()))),
+                Err(e) => return usage(Usage(format!("{e:#}"))),
                 Ok(()) => bench_fmu(&fmu, &s, step),
             },
             Err(u) => return usage(u),
@@ -496,11 +496,16 @@ fn writable(paths: &[(&str, &Option<PathBuf>)]) -> bool {
 
 /// Whether `fmu` unpacks and holds a modelDescription.xml the master reads.
 fn check_fmu(fmu: &std::path::Path) -> anyhow::Result<()> {
-    use anyhow::Context;
+    let not_fmu = |what: String| anyhow::anyhow!("{}: not an FMU: {what}", fmu.display());
+    // (names the file and says "not an FMU" itself)
     let dir = coldspray::master::archive::unpack(fmu)?;
-    let xml = std::fs::read_to_string(dir.path().join("modelDescription.xml"))
-        .context("no readable modelDescription.xml at its root")?;
-    coldspray::master::model_description::ModelDescription::parse(&xml)?;
+    let xml = std::fs::read_to_string(dir.path().join("modelDescription.xml")).map_err(|e| {
+        not_fmu(format!(
+            "no readable modelDescription.xml at its root ({e})"
+        ))
+    })?;
+    coldspray::master::model_description::ModelDescription::parse(&xml)
+        .map_err(|e| not_fmu(format!("{e:#}")))?;
     Ok(())
 }
 
@@ -880,7 +885,16 @@ fn bench_fmu(fmu: &std::path::Path, scene: &Scene, step: f64) -> Result<()> {
     let direct = Impact::new(scene)?.run()?;
     let t_direct = t0.elapsed().as_secs_f64();
     let t_end = (direct.time / step).ceil() * step;
-    let scene_text = scene.to_toml_string()?;
+    // the scene without the particle's velocity, diameter and temperature: the FMU's inputs
+    // carry those (as start values below), and a scene text that also set them would draw a
+    // warning per key
+    let mut table: toml::Table = toml::from_str(&scene.to_toml_string()?)?;
+    if let Some(toml::Value::Table(p)) = table.get_mut("particle") {
+        for k in ["velocity", "diameter", "temperature"] {
+            p.remove(k);
+        }
+    }
+    let scene_text = toml::to_string(&table)?;
     let opts = |stop: f64| CosimOptions {
         step: Some(step),
         stop_time: Some(stop),
@@ -903,9 +917,12 @@ fn bench_fmu(fmu: &std::path::Path, scene: &Scene, step: f64) -> Result<()> {
     // Then 100 000 more communication steps holding the decided outputs: the cost of the FMU
     // calls alone (doStep, getters, the master's bookkeeping), well above timing noise.
     let held = 100_000.0;
-    let (t2, r2) = run(t_end + held * step)?;
-    let calls = (r2.steps - r1.steps).max(1) as f64;
-    let per_step = ((t2 - t1) / calls).max(0.0);
+    let (_, r2) = run(t_end + held * step)?;
+    // the held steps' own wall times (not the difference of two runs: the impact's seconds
+    // vary more between runs than the held steps take)
+    let held_times = r2.step_wall_times.get(r1.steps as usize..).unwrap_or(&[]);
+    let calls = held_times.len().max(1) as f64;
+    let per_step = held_times.iter().map(|&s| f64::from(s)).sum::<f64>() / calls;
     let overhead = per_step * r1.steps as f64 / t_direct;
     let same = r1.output("rebound_velocity") == Some(direct.rebound_velocity);
     println!(

@@ -1167,6 +1167,9 @@ fn a_file_where_a_directory_or_an_fmu_belongs_is_an_argument_error() {
             "--vtk",
         ),
         (vec!["bench-fmu", f], "not an FMU"),
+        // `cosim` as `bench-fmu`: a file that is no FMU, or none at all, is the user's argument
+        (vec!["cosim", f], "not an FMU"),
+        (vec!["cosim", "no-such-file.fmu"], "no such file"),
     ] {
         let out = coldspray().args(&args).output().unwrap();
         let e = String::from_utf8_lossy(&out.stderr);

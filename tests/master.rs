@@ -306,6 +306,12 @@ fn master_runs_a_c_test_fmu() {
     assert_eq!(report.model_name, "Integrator");
     assert_eq!(report.steps, 6);
     assert_eq!(report.time, 0.55);
+    // one wall time per completed communication step
+    assert_eq!(report.step_wall_times.len(), 6);
+    assert!(report
+        .step_wall_times
+        .iter()
+        .all(|t| t.is_finite() && *t >= 0.0));
     assert!(!report.terminated_early);
     assert_eq!(report.output_names, vec!["y", "n", "positive"]);
     assert!(
@@ -800,6 +806,36 @@ fn cosim_shows_the_fmu_warnings() {
         "{e}"
     );
     assert!(e.contains("particle.velocity"), "{e}");
+}
+
+/// `bench-fmu` passes the scene to the FMU without the keys its inputs carry (it drew six
+/// warnings, "the scene text sets particle.velocity; the input particle_velocity drives every
+/// impact instead", one per key and run), and reports the held steps' own cost (it took the
+/// difference of two whole runs, which printed 0.00 µs when the impact's noise swamped it).
+#[test]
+fn bench_fmu_draws_no_warnings_and_times_the_held_steps() {
+    let fmu = impact_fmu();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_coldspray"))
+        .arg("bench-fmu")
+        .arg(&fmu)
+        .args(["--set", "numerics.resolution=6"])
+        .output()
+        .unwrap();
+    let (o, e) = (
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr),
+    );
+    assert!(out.status.success(), "{e}");
+    assert!(!e.contains("warning"), "{e}");
+    assert!(o.contains("same rebound velocity     true"), "{o}");
+    let per_step: f64 = o
+        .lines()
+        .find_map(|l| l.strip_prefix("FMU call cost per step"))
+        .and_then(|l| l.split_whitespace().next())
+        .and_then(|v| v.parse().ok())
+        .unwrap_or_else(|| panic!("no cost per step in {o}"));
+    assert!(per_step > 0.0, "{o}");
+    assert!(o.contains("measured on 100000 held steps"), "{o}");
 }
 
 /// What the user gives `cosim` and the FMU or the master refuses is an argument error (exit

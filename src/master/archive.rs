@@ -130,11 +130,25 @@ pub fn remove_stale(dir: &Path, prefix: &str) {
 
 /// Extracts the FMU archive `fmu` into a new temporary directory.
 /// Entry names that would escape the directory are refused by the zip crate.
+/// A file that is missing or not a zip archive is the caller's argument
+/// ([`crate::Error::InvalidArgument`] named `FMU`: the CLI's exit code 2).
 pub fn unpack(fmu: &Path) -> Result<TempDir> {
+    let not_fmu = |reason: String| crate::Error::InvalidArgument {
+        name: "FMU".into(),
+        reason: format!("{}: {reason}", fmu.display()),
+    };
+    if !fmu.is_file() {
+        let why = if fmu.exists() {
+            "not a file"
+        } else {
+            "no such file (build the impact FMU with `bash fmu/build.sh`)"
+        };
+        return Err(not_fmu(why.into()).into());
+    }
     let file =
         std::fs::File::open(fmu).with_context(|| format!("opening FMU {}", fmu.display()))?;
     let mut archive = zip::ZipArchive::new(file)
-        .with_context(|| format!("{} is not a zip archive", fmu.display()))?;
+        .map_err(|e| not_fmu(format!("not an FMU: not a zip archive ({e})")))?;
     let dir = TempDir::new("coldspray-fmu")?;
     archive
         .extract(dir.path())

@@ -52,6 +52,9 @@ pub struct CosimReport {
     pub outputs: BTreeMap<String, f64>,
     /// Everything the FMU logged.
     pub log: Vec<LogMessage>,
+    /// Wall time of each completed communication step, s: setting its inputs, fmi2DoStep and
+    /// reading the outputs (what a step costs the master; `bench-fmu` sums the held steps').
+    pub step_wall_times: Vec<f32>,
 }
 
 impl CosimReport {
@@ -266,15 +269,31 @@ pub fn run_cosim(
 
     let dir = archive::unpack(fmu)?;
     let md_path = dir.path().join("modelDescription.xml");
-    let bytes = std::fs::read(&md_path)
-        .with_context(|| format!("{} has no modelDescription.xml at its root", fmu.display()))?;
-    let xml = String::from_utf8(bytes).map_err(|e| {
-        anyhow!(
-            "the modelDescription.xml of {} is not UTF-8, which FMI 2.0 requires: {e}",
-            fmu.display()
+    // an archive without a readable modelDescription.xml is not an FMU: the user's argument
+    let bytes = std::fs::read(&md_path).map_err(|e| {
+        arg_err(
+            "FMU",
+            format!(
+                "{}: no modelDescription.xml at its root ({e})",
+                fmu.display()
+            ),
         )
     })?;
-    let md = ModelDescription::parse(&xml)?;
+    let xml = String::from_utf8(bytes).map_err(|e| {
+        arg_err(
+            "FMU",
+            format!(
+                "the modelDescription.xml of {} is not UTF-8, which FMI 2.0 requires: {e}",
+                fmu.display()
+            ),
+        )
+    })?;
+    let md = ModelDescription::parse(&xml).map_err(|e| {
+        arg_err(
+            "FMU",
+            format!("the modelDescription.xml of {}: {e:#}", fmu.display()),
+        )
+    })?;
     let de = md.default_experiment.unwrap_or_default();
     let t0 = de.start_time.unwrap_or(0.0);
     let step = opts.step.or(de.step_size).ok_or_else(|| {
@@ -465,6 +484,7 @@ pub fn run_cosim(
     // that a run failing part way still writes the rows it completed
     let keep_all = output_csv.is_some();
     let mut rows: Vec<Vec<f64>> = Vec::new();
+    let mut wall: Vec<f32> = Vec::new();
     let result = (|| -> Result<(u64, f64, bool)> {
         // parameters (and initial exact/approx) in the instantiated state, inputs in
         // initialization mode: what FMI 2.0 §4.2.4 allows in each state
@@ -538,6 +558,7 @@ pub fn run_cosim(
                      steps and the FMU cannot handle a variable communication step size"
                 );
             }
+            let step_started = std::time::Instant::now();
             apply_inputs(&inst, t)?;
             let done = inst.do_step(t, h)?;
             if !done {
@@ -571,6 +592,7 @@ pub fn run_cosim(
                 t0 + steps as f64 * step
             };
             record(rows, t)?;
+            wall.push(step_started.elapsed().as_secs_f32());
         }
         inst.terminate()?;
         Ok((steps, t, terminated_early))
@@ -644,5 +666,6 @@ pub fn run_cosim(
         output_units: reader.units,
         outputs,
         log,
+        step_wall_times: wall,
     })
 }
