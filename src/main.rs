@@ -821,20 +821,37 @@ fn run_sweep(
             Err(e) => eprintln!("warning: no PNG map: {e}"),
         }
     }
-    for (v, dc, ds, dr) in coldspray::sweep::critical_diameters(axes, &points) {
-        println!(
-            "critical diameter at {v:.1} m/s: {:.2} µm (sticks at {:.2} µm, rebounds at {:.2} µm)",
-            dc * 1e6,
-            ds * 1e6,
-            dr * 1e6
-        );
-    }
-    // a velocity whose diameters do not bracket the critical one says so, rather than nothing
-    for (v, stuck, rebounded, n) in coldspray::sweep::unbracketed_velocities(axes, &points) {
-        println!(
-            "critical diameter at {v:.1} m/s: not bracketed by the swept diameters ({stuck} \
-             stuck, {rebounded} rebounded, of {n})"
-        );
+    for c in coldspray::sweep::critical_diameters(axes, &points) {
+        // "at 500.0 m/s, 293 K": the condition's swept values with their units, or the
+        // scene's velocity when the diameter is the only axis
+        let at = if c.condition.is_empty() {
+            format!("{:.1} m/s (the scene's)", scene.particle.velocity)
+        } else {
+            c.condition
+                .iter()
+                .map(|(k, v)| match (k.as_str(), coldspray::scene::unit_of(k)) {
+                    ("particle.velocity", _) => format!("{v:.1} m/s"),
+                    ("particle.temperature", _) => format!("{v} K"),
+                    (_, Some(u)) if u != "1" => format!("{k} = {v} {u}"),
+                    _ => format!("{k} = {v}"),
+                })
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        match c.bracket {
+            Some((dc, ds, dr)) => println!(
+                "critical diameter at {at}: {:.2} µm (sticks at {:.2} µm, rebounds at {:.2} µm)",
+                dc * 1e6,
+                ds * 1e6,
+                dr * 1e6
+            ),
+            // diameters that do not bracket the critical one say so, rather than nothing
+            None => println!(
+                "critical diameter at {at}: not bracketed by the swept diameters ({} stuck, {} \
+                 rebounded, of {})",
+                c.stuck, c.rebounded, c.points
+            ),
+        }
     }
     let failed = points.iter().filter(|p| p.result.is_err()).count();
     if let Some(first) = points.iter().find_map(|p| p.result.as_ref().err()) {

@@ -477,68 +477,71 @@ pub fn to_csv(axes: &[Axis], points: &[Point]) -> String {
     s
 }
 
-/// Critical diameter per velocity: between the largest diameter that sticks and the smallest
-/// that rebounds (their midpoint), when the sweep brackets it. Needs axes
-/// `particle.velocity` and `particle.diameter`. Returns (velocity m/s, d_c m, d_stick, d_rebound).
-pub fn critical_diameters(axes: &[Axis], points: &[Point]) -> Vec<(f64, f64, f64, f64)> {
-    let Some((iv, id)) = velocity_and_diameter(axes) else {
-        return vec![];
-    };
-    let mut out = Vec::new();
-    for &v in &axes[iv].values {
-        let at_v: Vec<&Point> = points.iter().filter(|p| p.values[iv] == v).collect();
-        let stick = at_v
-            .iter()
-            .filter(|p| matches!(&p.result, Ok(o) if o.outcome == Outcome::Stuck))
-            .map(|p| p.values[id])
-            .fold(f64::NEG_INFINITY, f64::max);
-        let reb = at_v
-            .iter()
-            .filter(|p| matches!(&p.result, Ok(o) if o.outcome == Outcome::Rebounded))
-            .map(|p| p.values[id])
-            .filter(|d| *d > stick)
-            .fold(f64::INFINITY, f64::min);
-        if stick.is_finite() && reb.is_finite() {
-            out.push((v, 0.5 * (stick + reb), stick, reb));
-        }
-    }
-    out
+/// The critical diameter of one condition of a sweep over `particle.diameter` (the other
+/// swept keys at one value each).
+#[derive(Clone, Debug, PartialEq)]
+pub struct CriticalAt {
+    /// Every other swept key with its value (SI), in axis order; empty when the diameter is
+    /// the only axis (the scene's velocity and temperature hold).
+    pub condition: Vec<(String, f64)>,
+    /// (estimate, largest diameter that sticks, smallest larger one that rebounds), m: the
+    /// estimate is their midpoint; `None` when the swept diameters do not bracket it.
+    pub bracket: Option<(f64, f64, f64)>,
+    /// Points of the condition that stuck.
+    pub stuck: usize,
+    /// Points of the condition that rebounded.
+    pub rebounded: usize,
+    /// Points of the condition.
+    pub points: usize,
 }
 
-/// The positions of the `particle.velocity` and `particle.diameter` axes, when both are swept.
-fn velocity_and_diameter(axes: &[Axis]) -> Option<(usize, usize)> {
-    let iv = axes.iter().position(|a| a.key == "particle.velocity")?;
-    let id = axes.iter().position(|a| a.key == "particle.diameter")?;
-    Some((iv, id))
-}
-
-/// The velocities of a velocity × diameter sweep whose diameters do not bracket the critical
-/// one ([`critical_diameters`] has none for them): (velocity m/s, points stuck, points
-/// rebounded, points at that velocity).
-pub fn unbracketed_velocities(axes: &[Axis], points: &[Point]) -> Vec<(f64, usize, usize, usize)> {
-    let Some((iv, _)) = velocity_and_diameter(axes) else {
+/// Critical diameter per condition: between the largest diameter that sticks and the
+/// smallest larger one that rebounds (their midpoint), for every combination of the other
+/// swept keys' values (velocity, temperature, any `--param`), so that one temperature's
+/// points never bracket another's. Empty without a `particle.diameter` axis.
+pub fn critical_diameters(axes: &[Axis], points: &[Point]) -> Vec<CriticalAt> {
+    let Some(id) = axes.iter().position(|a| a.key == "particle.diameter") else {
         return vec![];
     };
-    let critical = critical_diameters(axes, points);
-    let mut out = Vec::new();
-    for &v in &axes[iv].values {
-        if critical.iter().any(|c| c.0 == v) {
-            continue;
+    let others: Vec<usize> = (0..axes.len()).filter(|&k| k != id).collect();
+    // the conditions in grid order (first axis slowest), each once
+    let mut conditions: Vec<Vec<f64>> = Vec::new();
+    for p in points {
+        let c: Vec<f64> = others.iter().map(|&k| p.values[k]).collect();
+        if !conditions.contains(&c) {
+            conditions.push(c);
         }
-        let at_v: Vec<&Point> = points.iter().filter(|p| p.values[iv] == v).collect();
-        let count = |o: Outcome| {
-            at_v.iter()
-                .filter(|p| matches!(&p.result, Ok(r) if r.outcome == o))
-                .count()
-        };
-        out.push((
-            v,
-            count(Outcome::Stuck),
-            count(Outcome::Rebounded),
-            at_v.len(),
-        ));
     }
-    out
+    conditions
+        .into_iter()
+        .map(|c| {
+            let at: Vec<&Point> = points
+                .iter()
+                .filter(|p| others.iter().zip(&c).all(|(&k, v)| p.values[k] == *v))
+                .collect();
+            let of = |o: Outcome| {
+                at.iter()
+                    .filter(move |p| matches!(&p.result, Ok(r) if r.outcome == o))
+                    .map(|p| p.values[id])
+            };
+            let stick = of(Outcome::Stuck).fold(f64::NEG_INFINITY, f64::max);
+            let reb = of(Outcome::Rebounded)
+                .filter(|d| *d > stick)
+                .fold(f64::INFINITY, f64::min);
+            CriticalAt {
+                condition: others
+                    .iter()
+                    .zip(&c)
+                    .map(|(&k, &v)| (axes[k].key.clone(), v))
+                    .collect(),
+                bracket: (stick.is_finite() && reb.is_finite())
+                    .then(|| (0.5 * (stick + reb), stick, reb)),
+                stuck: of(Outcome::Stuck).count(),
+                rebounded: of(Outcome::Rebounded).count(),
+                points: at.len(),
+            }
+        })
+        .collect()
 }
 
 /// Writes a PNG map of the sticking window over the first two axes: green = stuck (shade by
@@ -676,6 +679,86 @@ pub(crate) fn register_font() -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The critical diameter is bracketed per condition, every other swept key at one value:
+    /// one temperature's points do not hide another's bracket (grouped by velocity alone,
+    /// the 600 K points sticking up to 40 µm hid the 300 K bracket 10–20 µm, and nothing was
+    /// printed); a sweep of the diameter alone has one condition, the scene's.
+    #[test]
+    fn critical_diameters_are_bracketed_per_condition() {
+        let mut s = Scene::default_scene();
+        s.numerics.resolution = 4;
+        s.numerics.end_time = 1e-12;
+        let base = crate::Impact::new(&s).unwrap().run().unwrap();
+        let with = |o: Outcome| {
+            let mut r = base.clone();
+            r.outcome = o;
+            Ok(r)
+        };
+        let (st, rb) = (Outcome::Stuck, Outcome::Rebounded);
+        // (velocity, temperature, diameter, outcome)
+        let grid = [
+            (500.0, 300.0, 10e-6, st),
+            (500.0, 300.0, 20e-6, rb),
+            (500.0, 300.0, 30e-6, rb),
+            (500.0, 300.0, 40e-6, rb),
+            (500.0, 600.0, 10e-6, st),
+            (500.0, 600.0, 20e-6, st),
+            (500.0, 600.0, 30e-6, st),
+            (500.0, 600.0, 40e-6, st),
+        ];
+        let axes = [
+            Axis {
+                key: "particle.velocity".into(),
+                values: vec![500.0],
+            },
+            Axis {
+                key: "particle.temperature".into(),
+                values: vec![300.0, 600.0],
+            },
+            Axis {
+                key: "particle.diameter".into(),
+                values: vec![10e-6, 20e-6, 30e-6, 40e-6],
+            },
+        ];
+        let points: Vec<Point> = grid
+            .iter()
+            .map(|&(v, t, d, o)| Point {
+                values: vec![v, t, d],
+                result: with(o),
+            })
+            .collect();
+        let c = critical_diameters(&axes, &points);
+        assert_eq!(c.len(), 2);
+        let key = |k: &str, v: f64| (k.to_string(), v);
+        assert_eq!(
+            c[0].condition,
+            vec![
+                key("particle.velocity", 500.0),
+                key("particle.temperature", 300.0)
+            ]
+        );
+        assert_eq!(c[0].bracket, Some((0.5 * (10e-6 + 20e-6), 10e-6, 20e-6)));
+        assert_eq!((c[0].stuck, c[0].rebounded, c[0].points), (1, 3, 4));
+        assert_eq!(c[1].condition[1], key("particle.temperature", 600.0));
+        assert_eq!(c[1].bracket, None, "all stuck: not bracketed");
+        assert_eq!((c[1].stuck, c[1].rebounded, c[1].points), (4, 0, 4));
+
+        // the diameter alone: one condition, empty (the scene's velocity)
+        let points: Vec<Point> = grid[..4]
+            .iter()
+            .map(|&(_, _, d, o)| Point {
+                values: vec![d],
+                result: with(o),
+            })
+            .collect();
+        let c = critical_diameters(&axes[2..], &points);
+        assert_eq!(c.len(), 1);
+        assert!(c[0].condition.is_empty());
+        assert_eq!(c[0].bracket, Some((0.5 * (10e-6 + 20e-6), 10e-6, 20e-6)));
+        // no diameter axis: nothing to bracket
+        assert!(critical_diameters(&axes[..2], &[]).is_empty());
+    }
 
     /// A key swept twice is refused also when spelt differently (`Scene::set` trims the
     /// segments: `particle. velocity` is `particle.velocity`), naming the normalised key.

@@ -173,6 +173,29 @@ fn sweep_writes_csv_png_and_finds_the_critical_diameter() {
         stdout.contains("critical diameter at 500.0 m/s"),
         "{stdout}"
     );
+    // the diameter alone: the bracket at the scene's velocity (it printed nothing)
+    let out = coldspray()
+        .args([
+            "sweep",
+            "--set",
+            "numerics.resolution=6",
+            "--diameter",
+            "5e-6,45e-6",
+        ])
+        .arg("--output")
+        .arg(&csv)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        stdout.contains("critical diameter at 500.0 m/s (the scene's): 25.00 µm"),
+        "{stdout}"
+    );
     std::fs::remove_dir_all(&dir).ok();
 }
 
