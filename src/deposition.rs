@@ -39,9 +39,11 @@ pub struct SizeClass {
     pub mass_fraction: f64,
 }
 
+/// An argument error naming the command-line flag `--{name}` (`d50`, `sigma-g`, `psd`, ...),
+/// as the other commands name theirs.
 fn arg_err(name: &str, reason: impl Into<String>) -> Error {
     Error::InvalidArgument {
-        name: name.to_string(),
+        name: format!("--{name}"),
         reason: reason.into(),
     }
 }

@@ -72,10 +72,10 @@ enum Command {
         #[command(flatten)]
         scene: SceneArgs,
         /// Diameter that sticks, m (a guess: see --expand).
-        #[arg(long, default_value_t = 5e-6, allow_hyphen_values = true)]
+        #[arg(long, default_value = "5e-6", allow_hyphen_values = true)]
         lo: f64,
         /// Diameter that rebounds, m (a guess: see --expand).
-        #[arg(long, default_value_t = 50e-6, allow_hyphen_values = true)]
+        #[arg(long, default_value = "50e-6", allow_hyphen_values = true)]
         hi: f64,
         /// Stop when the bracket's ratio is below 1 + TOL (dimensionless, ≥ 1e-9). A
         /// diameter that fragments (damage scenes) is an error: it neither sticks nor rebounds.
@@ -119,7 +119,7 @@ enum Command {
         #[command(flatten)]
         scene: SceneArgs,
         /// Communication step, s.
-        #[arg(long, default_value_t = 1e-9, allow_hyphen_values = true)]
+        #[arg(long, default_value = "1e-9", allow_hyphen_values = true)]
         step: f64,
     },
     /// Run an FMI 2.0 co-simulation FMU with the built-in master (libloading).

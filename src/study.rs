@@ -1256,12 +1256,17 @@ pub fn command(opts: &StudyOptions) -> Result<Study, Error> {
         let _ = std::fs::remove_file(p);
     }
     println!("{md}");
+    // the files as written: every case's plot by its path
+    let written: Vec<String> = [&csv, &mdp]
+        .into_iter()
+        .chain(pngs.iter().filter(|p| p.is_file()))
+        .map(|p| p.display().to_string())
+        .collect();
     eprintln!(
-        "study: {} runs in {:.1} s → {}, {}, study_<case>.png",
+        "study: {} runs in {:.1} s → {}",
         study.cases.iter().map(|c| c.runs.len()).sum::<usize>(),
         t0.elapsed().as_secs_f64(),
-        csv.display(),
-        mdp.display()
+        written.join(", ")
     );
     Ok(study)
 }

@@ -45,6 +45,13 @@ fn quick_hertz_study_writes_csv_png_and_markdown() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
+    // the closing line names the files by their paths (it printed `study_<case>.png`)
+    let err = String::from_utf8_lossy(&out.stderr);
+    let png = dir.join("study_hertz.png");
+    assert!(
+        err.contains(&format!("{}", png.display())) && !err.contains("<case>"),
+        "{err}"
+    );
     // the tables of the runs so far are gone once the study is complete
     for p in ["study.partial.csv", "study.partial.md"] {
         assert!(!dir.join(p).exists(), "{p} left behind");
