@@ -534,8 +534,11 @@ pub fn critical_diameters(axes: &[Axis], points: &[Point]) -> Vec<CriticalAt> {
                     .zip(&c)
                     .map(|(&k, &v)| (axes[k].key.clone(), v))
                     .collect(),
-                bracket: (stick.is_finite() && reb.is_finite())
-                    .then(|| (0.5 * (stick + reb), stick, reb)),
+                bracket: (stick.is_finite() && reb.is_finite()).then_some((
+                    0.5 * (stick + reb),
+                    stick,
+                    reb,
+                )),
                 stuck: of(Outcome::Stuck).count(),
                 rebounded: of(Outcome::Rebounded).count(),
                 points: at.len(),
