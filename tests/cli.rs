@@ -139,27 +139,26 @@ fn sweep_writes_csv_png_and_finds_the_critical_diameter() {
     std::fs::create_dir_all(&dir).unwrap();
     let csv = dir.join("s.csv");
     let png = dir.join("s.png");
-    let out = coldspray()
-        .args([
-            "sweep",
-            "--set",
-            "numerics.resolution=6",
-            "--velocity",
-            "500",
-            "--diameter",
-            "5e-6,45e-6",
-        ])
-        .arg("--output")
-        .arg(&csv)
-        .arg("--png")
-        .arg(&png)
-        .output()
-        .unwrap();
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    // a sweep at resolution 6 with `axes` (and `--output`), its stdout after it succeeded
+    let sweep = |axes: &[&str], extra: &[&std::ffi::OsStr]| {
+        let out = coldspray()
+            .args(["sweep", "--set", "numerics.resolution=6"])
+            .args(axes)
+            .arg("--output")
+            .arg(&csv)
+            .args(extra)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        String::from_utf8_lossy(&out.stdout).into_owned()
+    };
+    let stdout = sweep(
+        &["--velocity", "500", "--diameter", "5e-6,45e-6"],
+        &["--png".as_ref(), png.as_os_str()],
     );
     let text = std::fs::read_to_string(&csv).unwrap();
     let rows: Vec<&str> = text.lines().collect();
@@ -174,24 +173,7 @@ fn sweep_writes_csv_png_and_finds_the_critical_diameter() {
         "{stdout}"
     );
     // the diameter alone: the bracket at the scene's velocity (it printed nothing)
-    let out = coldspray()
-        .args([
-            "sweep",
-            "--set",
-            "numerics.resolution=6",
-            "--diameter",
-            "5e-6,45e-6",
-        ])
-        .arg("--output")
-        .arg(&csv)
-        .output()
-        .unwrap();
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let stdout = sweep(&["--diameter", "5e-6,45e-6"], &[]);
     assert!(
         stdout.contains("critical diameter at 500.0 m/s (the scene's): 25.00 µm"),
         "{stdout}"
