@@ -285,10 +285,12 @@ impl Conditions {
                     return Err(arg_err("table", "the table has no rows"));
                 }
                 for (i, &(d, v, t)) in rows.iter().enumerate() {
+                    // (the column's name, not a flag: `pos` names its flag `--{name}`)
                     let row = |e: Error| match e {
-                        Error::InvalidArgument { name, reason } => {
-                            arg_err("table", format!("row {}: {name} {reason}", i + 1))
-                        }
+                        Error::InvalidArgument { name, reason } => arg_err(
+                            "table",
+                            format!("row {}: {} {reason}", i + 1, name.trim_start_matches('-')),
+                        ),
                         e => e,
                     };
                     pos("diameter", d, "m").map_err(row)?;
@@ -449,16 +451,17 @@ pub fn run(
     for (k, c) in classes.iter().enumerate() {
         let (velocity, temperature, _) = conditions.at(c.diameter);
         class_scene(c).map_err(|e| {
-            arg_err(
-                "classes",
-                format!(
+            Error::InvalidArgument {
+                // (no flag of its own: the size distribution and the impact conditions)
+                name: "classes".into(),
+                reason: format!(
                     "class {} of {} (d = {:e} m, v = {velocity:e} m/s, T = {temperature:e} K, \
                      from the size distribution and the impact conditions given): {e}",
                     k + 1,
                     classes.len(),
                     c.diameter
                 ),
-            )
+            }
         })?;
     }
     let runs = crate::impact::run_parallel(
@@ -970,7 +973,21 @@ mod tests {
             alpha: 0.3,
             temperature: 293.0,
         };
-        assert!(bad.validate().unwrap_err().to_string().contains("v-ref"));
+        assert!(bad
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("`--v-ref`"));
+        // a table row names its column, not a flag (as the Dask script's `--table: row N:
+        // velocity must …`)
+        let e = Conditions::Table(vec![(1e-5, -5.0, 293.0)])
+            .validate()
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("`--table`: row 1: velocity must") && !e.contains("--velocity"),
+            "{e}"
+        );
     }
 
     /// A PSD table with few rows keeps them as classes (normalised); with more rows than bins

@@ -45,7 +45,8 @@ enum Command {
         vtk_frames: usize,
     },
     /// Run many impacts in parallel over a grid of scene keys: CSV, PNG sticking map and the
-    /// critical diameter per velocity.
+    /// critical diameter per condition (each combination of the other swept keys' values; at
+    /// the scene's velocity when the diameter is swept alone).
     Sweep {
         #[command(flatten)]
         scene: SceneArgs,
@@ -824,20 +825,21 @@ fn run_sweep(
     for c in coldspray::sweep::critical_diameters(axes, &points) {
         // "at 500.0 m/s, 293 K": the condition's swept values with their units, or the
         // scene's velocity when the diameter is the only axis
-        let at = if c.condition.is_empty() {
-            format!("{:.1} m/s (the scene's)", scene.particle.velocity)
-        } else {
-            c.condition
-                .iter()
-                .map(|(k, v)| match (k.as_str(), coldspray::scene::unit_of(k)) {
+        // the scene's velocity when it is not swept
+        let swept_v = c.condition.iter().any(|(k, _)| k == "particle.velocity");
+        let at = (!swept_v)
+            .then(|| format!("{:.1} m/s (the scene's)", scene.particle.velocity))
+            .into_iter()
+            .chain(c.condition.iter().map(|(k, v)| {
+                match (k.as_str(), coldspray::scene::unit_of(k)) {
                     ("particle.velocity", _) => format!("{v:.1} m/s"),
-                    ("particle.temperature", _) => format!("{v} K"),
-                    (_, Some(u)) if u != "1" => format!("{k} = {v} {u}"),
-                    _ => format!("{k} = {v}"),
-                })
-                .collect::<Vec<_>>()
-                .join(", ")
-        };
+                    ("particle.temperature", _) => format!("{v:.1} K"),
+                    (_, Some(u)) if u != "1" => format!("{k} = {} {u}", coldspray::error::num(*v)),
+                    _ => format!("{k} = {}", coldspray::error::num(*v)),
+                }
+            }))
+            .collect::<Vec<_>>()
+            .join(", ");
         match c.bracket {
             Some((dc, ds, dr)) => println!(
                 "critical diameter at {at}: {:.2} µm (sticks at {:.2} µm, rebounds at {:.2} µm)",
@@ -848,8 +850,8 @@ fn run_sweep(
             // diameters that do not bracket the critical one say so, rather than nothing
             None => println!(
                 "critical diameter at {at}: not bracketed by the swept diameters ({} stuck, {} \
-                 rebounded, of {})",
-                c.stuck, c.rebounded, c.points
+                 rebounded, {} failed, of {})",
+                c.stuck, c.rebounded, c.failed, c.points
             ),
         }
     }
@@ -938,8 +940,15 @@ fn bench_fmu(fmu: &std::path::Path, scene: &Scene, step: f64) -> Result<()> {
     // the held steps' own wall times (not the difference of two runs: the impact's seconds
     // vary more between runs than the held steps take)
     let held_times = r2.step_wall_times.get(r1.steps as usize..).unwrap_or(&[]);
-    let calls = held_times.len().max(1) as f64;
-    let per_step = held_times.iter().map(|&s| f64::from(s)).sum::<f64>() / calls;
+    if held_times.is_empty() {
+        anyhow::bail!(
+            "the held run did no communication step beyond the impact's {} (it ended at t = {:e} s): no cost per step to report",
+            r1.steps,
+            r2.time
+        );
+    }
+    let calls = held_times.len();
+    let per_step = held_times.iter().map(|&s| f64::from(s)).sum::<f64>() / calls as f64;
     let overhead = per_step * r1.steps as f64 / t_direct;
     let same = r1.output("rebound_velocity") == Some(direct.rebound_velocity);
     println!(

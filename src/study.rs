@@ -1202,6 +1202,8 @@ pub fn command(opts: &StudyOptions) -> Result<Study, Error> {
     let n_cases = scenes.len();
     // a failed rewrite of the tables mid-study is said once; the final write is an error
     let mut warned = false;
+    // the plots this run wrote (not an earlier run's file left where one failed)
+    let mut plotted: Vec<&PathBuf> = Vec::new();
     for ((case, scene), png) in scenes.into_iter().zip(&pngs) {
         let plan = match &opts.resolutions {
             Some(r) => Plan::with_resolutions(r.clone(), opts.quick, scene.numerics.cfl),
@@ -1246,8 +1248,9 @@ pub fn command(opts: &StudyOptions) -> Result<Study, Error> {
         };
         let cs = CaseStudy::run(case, &scene, plan, &mut progress);
         // a plot that fails is a warning: the runs still go into the CSV and the table
-        if let Err(e) = cs.write_png(png) {
-            eprintln!("warning: {}: the plot was not written: {e}", png.display());
+        match cs.write_png(png) {
+            Ok(()) => plotted.push(png),
+            Err(e) => eprintln!("warning: {}: the plot was not written: {e}", png.display()),
         }
         study.cases.push(cs);
     }
@@ -1259,7 +1262,7 @@ pub fn command(opts: &StudyOptions) -> Result<Study, Error> {
     // the files as written: every case's plot by its path
     let written: Vec<String> = [&csv, &mdp]
         .into_iter()
-        .chain(pngs.iter().filter(|p| p.is_file()))
+        .chain(plotted)
         .map(|p| p.display().to_string())
         .collect();
     eprintln!(

@@ -1,5 +1,6 @@
 //! Parameter sweeps: many impacts in parallel over a grid of scene keys, a CSV of the outputs,
-//! a PNG map of the sticking window, and the critical diameter per velocity.
+//! a PNG map of the sticking window, and the critical diameter per condition (the other swept
+//! keys at one value each).
 
 use crate::scene::Scene;
 use crate::{Error, Impact, Outcome, Outputs};
@@ -491,6 +492,8 @@ pub struct CriticalAt {
     pub stuck: usize,
     /// Points of the condition that rebounded.
     pub rebounded: usize,
+    /// Points of the condition whose impact failed (an error, no outcome).
+    pub failed: usize,
     /// Points of the condition.
     pub points: usize,
 }
@@ -504,21 +507,22 @@ pub fn critical_diameters(axes: &[Axis], points: &[Point]) -> Vec<CriticalAt> {
         return vec![];
     };
     let others: Vec<usize> = (0..axes.len()).filter(|&k| k != id).collect();
-    // the conditions in grid order (first axis slowest), each once
-    let mut conditions: Vec<Vec<f64>> = Vec::new();
+    // the points of each condition, the conditions in grid order (first axis slowest); keyed
+    // by the values' bits (the points copy the axes' values)
+    let mut index: std::collections::HashMap<Vec<u64>, usize> = Default::default();
+    let mut groups: Vec<(Vec<f64>, Vec<&Point>)> = Vec::new();
     for p in points {
         let c: Vec<f64> = others.iter().map(|&k| p.values[k]).collect();
-        if !conditions.contains(&c) {
-            conditions.push(c);
-        }
+        let key: Vec<u64> = c.iter().map(|v| v.to_bits()).collect();
+        let g = *index.entry(key).or_insert_with(|| {
+            groups.push((c, Vec::new()));
+            groups.len() - 1
+        });
+        groups[g].1.push(p);
     }
-    conditions
+    groups
         .into_iter()
-        .map(|c| {
-            let at: Vec<&Point> = points
-                .iter()
-                .filter(|p| others.iter().zip(&c).all(|(&k, v)| p.values[k] == *v))
-                .collect();
+        .map(|(c, at)| {
             let of = |o: Outcome| {
                 at.iter()
                     .filter(move |p| matches!(&p.result, Ok(r) if r.outcome == o))
@@ -541,6 +545,7 @@ pub fn critical_diameters(axes: &[Axis], points: &[Point]) -> Vec<CriticalAt> {
                 )),
                 stuck: of(Outcome::Stuck).count(),
                 rebounded: of(Outcome::Rebounded).count(),
+                failed: at.iter().filter(|p| p.result.is_err()).count(),
                 points: at.len(),
             }
         })

@@ -628,7 +628,7 @@ fn refusals_come_before_any_work_and_keep_earlier_outputs() {
         ),
         (
             dep("1.6", &["--bins", "1000000000"]),
-            "`bins`: must be in [1, 10000]",
+            "`--bins`: must be in [1, 10000]",
         ),
         (dep("1e300", &["--bins", "2"]), "particle.diameter"),
         (dep("1.6", &["--alpha", "1e300"]), "particle.velocity"),

@@ -32,8 +32,9 @@ pub struct CosimOptions {
     pub start_strings: Vec<(String, String)>,
 }
 
-/// What a co-simulation run produced.
-#[derive(Clone, Debug, PartialEq)]
+/// What a co-simulation run produced. (No `PartialEq`: two runs of the same FMU differ in
+/// their wall times.)
+#[derive(Clone, Debug)]
 pub struct CosimReport {
     pub model_name: String,
     pub guid: String,
