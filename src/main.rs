@@ -278,10 +278,10 @@ fn main() -> ExitCode {
                     fmu.display()
                 )))
             }
-            Ok(s) => match check_fmu(&fmu) {
+            Ok(s) => match coldspray::master::cosim::read_model_description(&fmu) {
                 // before the direct run: a file that is no FMU must not cost an impact first
                 Err(e) => return usage(Usage(format!("{e:#}"))),
-                Ok(()) => bench_fmu(&fmu, &s, step),
+                Ok(_) => bench_fmu(&fmu, &s, step),
             },
             Err(u) => return usage(u),
         },
@@ -493,21 +493,6 @@ fn writable(paths: &[(&str, &Option<PathBuf>)]) -> bool {
         return false;
     }
     true
-}
-
-/// Whether `fmu` unpacks and holds a modelDescription.xml the master reads.
-fn check_fmu(fmu: &std::path::Path) -> anyhow::Result<()> {
-    let not_fmu = |what: String| anyhow::anyhow!("{}: not an FMU: {what}", fmu.display());
-    // (names the file and says "not an FMU" itself)
-    let dir = coldspray::master::archive::unpack(fmu)?;
-    let xml = std::fs::read_to_string(dir.path().join("modelDescription.xml")).map_err(|e| {
-        not_fmu(format!(
-            "no readable modelDescription.xml at its root ({e})"
-        ))
-    })?;
-    coldspray::master::model_description::ModelDescription::parse(&xml)
-        .map_err(|e| not_fmu(format!("{e:#}")))?;
-    Ok(())
 }
 
 /// A ratio as "2.4×", or in exponent form when it would print as 0.0× or as a long number.
@@ -823,9 +808,8 @@ fn run_sweep(
         }
     }
     for c in coldspray::sweep::critical_diameters(axes, &points) {
-        // "at 500.0 m/s, 293 K": the condition's swept values with their units, or the
-        // scene's velocity when the diameter is the only axis
-        // the scene's velocity when it is not swept
+        // "at 500.0 m/s, 293.0 K": the condition's swept values with their units, the
+        // scene's velocity first when it is not swept
         let swept_v = c.condition.iter().any(|(k, _)| k == "particle.velocity");
         let at = (!swept_v)
             .then(|| format!("{:.1} m/s (the scene's)", scene.particle.velocity))

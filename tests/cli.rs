@@ -6,6 +6,18 @@ fn coldspray() -> Command {
     Command::new(env!("CARGO_BIN_EXE_coldspray"))
 }
 
+/// Runs `cmd`, asserts it was refused as a bad argument (exit code 2, the message naming
+/// `what` so a failure says which case), and returns (stdout, stderr).
+fn refused(cmd: &mut Command, what: &str) -> (String, String) {
+    let out = cmd.output().unwrap();
+    let (o, e) = (
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    );
+    assert_eq!(out.status.code(), Some(2), "{what}: {e}");
+    (o, e)
+}
+
 /// `coldspray impact` on the rigid-wall example at resolution 6 (a fraction of a second).
 fn tiny_impact() -> Command {
     let mut c = coldspray();
@@ -1145,9 +1157,7 @@ fn an_endless_file_is_refused_not_read_into_memory() {
         ],
     ];
     for args in runs {
-        let out = coldspray().args(args).output().unwrap();
-        let e = String::from_utf8_lossy(&out.stderr);
-        assert_eq!(out.status.code(), Some(2), "{args:?}: {e}");
+        let (_, e) = refused(coldspray().args(args), &format!("{args:?}"));
         assert!(
             e.contains("/dev/zero") && e.contains("larger than 64 MiB"),
             "{args:?}: {e}"
@@ -1176,18 +1186,12 @@ fn a_file_where_a_directory_or_an_fmu_belongs_is_an_argument_error() {
         (vec!["cosim", f], "not an FMU"),
         (vec!["cosim", "no-such-file.fmu"], "no such file"),
     ] {
-        let out = coldspray().args(&args).output().unwrap();
-        let e = String::from_utf8_lossy(&out.stderr);
-        assert_eq!(out.status.code(), Some(2), "{args:?}: {e}");
+        let (o, e) = refused(coldspray().args(&args), &format!("{args:?}"));
         // each message is the pre-run check's (`bench-fmu`'s "not an FMU" comes from the
         // check before its direct run; the late failure said "is not a zip archive" only)
         assert!(e.contains(says), "{args:?}: {e}");
         // nothing ran: no result printed
-        assert!(
-            out.stdout.is_empty(),
-            "{args:?}: {}",
-            String::from_utf8_lossy(&out.stdout)
-        );
+        assert!(o.is_empty(), "{args:?}: {o}");
     }
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -127,6 +127,24 @@ impl OutputReader {
     }
 }
 
+/// Unpacks `fmu` and reads its modelDescription.xml. A missing file, one that is not a zip
+/// archive, or an archive without a readable, valid modelDescription.xml is not an FMU: an
+/// argument error named `FMU` (the CLI's exit code 2). The directory holds the unpacked files.
+pub fn read_model_description(fmu: &Path) -> Result<(archive::TempDir, ModelDescription)> {
+    let dir = archive::unpack(fmu)?;
+    let not_fmu = |what: String| arg_err("FMU", format!("{}: not an FMU: {what}", fmu.display()));
+    let bytes = std::fs::read(dir.path().join("modelDescription.xml"))
+        .map_err(|e| not_fmu(format!("no modelDescription.xml at its root ({e})")))?;
+    let xml = String::from_utf8(bytes).map_err(|e| {
+        not_fmu(format!(
+            "its modelDescription.xml is not UTF-8, which FMI 2.0 requires: {e}"
+        ))
+    })?;
+    let md = ModelDescription::parse(&xml)
+        .map_err(|e| not_fmu(format!("its modelDescription.xml: {e:#}")))?;
+    Ok((dir, md))
+}
+
 /// An argument error naming the flag (the CLI's exit code 2).
 fn arg_err(flag: &str, reason: impl Into<String>) -> anyhow::Error {
     crate::Error::InvalidArgument {
@@ -268,33 +286,7 @@ pub fn run_cosim(
         .map(|p| InputTable::read(p).map_err(|e| arg_err("--input", format!("{e:#}"))))
         .transpose()?;
 
-    let dir = archive::unpack(fmu)?;
-    let md_path = dir.path().join("modelDescription.xml");
-    // an archive without a readable modelDescription.xml is not an FMU: the user's argument
-    let bytes = std::fs::read(&md_path).map_err(|e| {
-        arg_err(
-            "FMU",
-            format!(
-                "{}: no modelDescription.xml at its root ({e})",
-                fmu.display()
-            ),
-        )
-    })?;
-    let xml = String::from_utf8(bytes).map_err(|e| {
-        arg_err(
-            "FMU",
-            format!(
-                "the modelDescription.xml of {} is not UTF-8, which FMI 2.0 requires: {e}",
-                fmu.display()
-            ),
-        )
-    })?;
-    let md = ModelDescription::parse(&xml).map_err(|e| {
-        arg_err(
-            "FMU",
-            format!("the modelDescription.xml of {}: {e:#}", fmu.display()),
-        )
-    })?;
+    let (dir, md) = read_model_description(fmu)?;
     let de = md.default_experiment.unwrap_or_default();
     let t0 = de.start_time.unwrap_or(0.0);
     let step = opts.step.or(de.step_size).ok_or_else(|| {
