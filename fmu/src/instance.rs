@@ -334,6 +334,9 @@ pub struct Instance {
 const TIME_TOL: f64 = 1e-9;
 /// Rounding slack of communication points, in ulps of the time.
 const TIME_ULPS: f64 = 8.0;
+/// fmpy's `math.isclose` default, relative to the larger time: how far past the stop time a
+/// master's last step may end (it counts that point as the stop time).
+const FMPY_REL_TOL: f64 = 1e-9;
 
 /// Whether variable `v` holds its start value in `d` (a variable without one never does).
 fn is_start_value(v: &Variable, d: &Data) -> bool {
@@ -510,12 +513,22 @@ impl Instance {
                  time that is not finite (beyond the largest double)"
             ));
         }
+        let mut past_stop = None;
         if let Some(stop) = self.stop_time {
-            if t + h > stop + self.stop_slack(stop) {
-                return Err(format!(
-                    "{f}: step to {} s passes the stop time {stop} s",
-                    t + h
-                ));
+            let over = t + h - stop;
+            if over > self.stop_slack(stop) {
+                // fmpy takes a grid point within its `isclose` (relative 1e-9 of the time) of
+                // the stop time for the stop time and steps to it unclipped: from a start time
+                // far from 0 that lands past the stop by more than the slack. A step that starts
+                // before the stop time and ends within that of it is the master's last step.
+                let starts_before = t + self.stop_slack(stop) < stop;
+                if !(starts_before && over <= FMPY_REL_TOL * (t + h).abs().max(stop.abs())) {
+                    return Err(format!(
+                        "{f}: step to {} s passes the stop time {stop} s",
+                        t + h
+                    ));
+                }
+                past_stop = Some((stop, over));
             }
         }
         let inputs = self.data.inputs;
@@ -527,6 +540,13 @@ impl Instance {
             .step(h, inputs)
             .map_err(|e| format!("{f} at t = {t} s: {}", describe(&e)))?;
         self.time = t + h;
+        if let Some((stop, over)) = past_stop {
+            self.warn(&format!(
+                "{f}: the step ends at {} s, {over:.3e} s past the stop time {stop} s (within \
+                 1e-9 of the time, as fmpy's isclose: taken as the last step)",
+                t + h
+            ));
+        }
         if let Some(k) = report.started {
             self.event(&format!(
                 "impact {k} starts at t = {} s: velocity {} m/s, diameter {} m, temperature {} K",

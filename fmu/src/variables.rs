@@ -258,9 +258,11 @@ pub static VARIABLES: &[Variable] = &[
         "Time from first to last contact of the current impact, s",
         Access::Real { get: |d| out(d, |o| o.contact_time), set: None }),
     var!(18, "impact_count", OUTPUT_INT, None, None, None,
-        "Number of impacts started so far (1 after initialization); the current impact's number",
+        "Number of impacts started so far, 1 from initialization mode on (the impact fmi2ExitInitializationMode starts at the start time); the current impact's number",
         Access::Integer {
-            get: |d| d.stream.as_ref().map(|s| s.count() as i32).unwrap_or(0),
+            // in initialization mode, the value at the start time (FMI 2.0: a calculated
+            // initial unknown): the first impact, which fmi2ExitInitializationMode starts there
+            get: |d| d.stream.as_ref().map(|s| s.count() as i32).unwrap_or(1),
             set: None,
         }),
     // ---- parameters (fixed): the scene ----

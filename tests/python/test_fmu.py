@@ -181,7 +181,7 @@ def test_outputs_in_initialization_mode_are_the_t0_values(slave):
     """The outputs are calculated InitialUnknowns (FMI 2.0 3.2): read in initialization mode
     they already hold the values at t = 0 that they have right after
     fmi2ExitInitializationMode (undecided, zeros, and the particle's own temperature as the
-    highest temperature reached), except impact_count, which counts started impacts."""
+    highest temperature reached; impact_count 1: the impact the exit starts at t = 0)."""
     s = slave()
     s.fmu.setupExperiment(startTime=0.0)
     s.set(scene=TINY_SCENE, particle_temperature=400.0)
@@ -189,8 +189,8 @@ def test_outputs_in_initialization_mode_are_the_t0_values(slave):
     during = s.outputs()
     s.fmu.exitInitializationMode()
     after = s.outputs()
-    assert during.pop("impact_count") == 0 and after.pop("impact_count") == 1
     assert during == after, (during, after)
+    assert after["impact_count"] == 1
     assert after["max_temperature"] == 400.0
 
 
@@ -623,6 +623,31 @@ def test_do_step_time_rules_and_status(slave):
     with pytest.raises(FMICallException):
         s.step(H)
     assert "stop time" in s.messages()
+
+
+def test_fmpy_last_step_from_a_late_start_time(fmu_path):
+    """From a start time far from 0, fmpy takes a grid point within its isclose (relative 1e-9
+    of the time) of the stop time for the stop time and steps to it unclipped, past the stop by
+    more than the experiment's 1e-9: the FMU takes that last step (fmi2Warning, logged) instead
+    of failing it; a step that starts at the stop time is still refused (the test above)."""
+    stop = 1.0 + 11.5e-9
+    messages = []
+    result = simulate_fmu(
+        fmu_path,
+        start_time=1.0,
+        stop_time=stop,
+        output_interval=3e-9,
+        start_values={"scene": TINY_SCENE},
+        output=["impact_count"],
+        debug_logging=True,
+        logger=lambda *args: messages.append(args[-1].decode()
+                                             if isinstance(args[-1], bytes) else str(args[-1])),
+    )
+    # fmpy's grid: 1, 1 + 3, 6, 9 ns, then 1 + 12 ns (0.5 ns past the stop, within 1e-9 of 1 s)
+    assert len(result["time"]) == 5
+    assert result["time"][-1] == pytest.approx(stop, rel=1e-9)
+    assert result["time"][-1] > stop
+    assert any("past the stop time" in m for m in messages), messages
 
 
 def test_unavailable_status_is_discard_and_the_run_goes_on(slave):
