@@ -161,6 +161,38 @@ pub struct Links {
 /// No link: an entry of [`Links::match_rows`]'s row list for a row without an unbroken link.
 pub const NO_LINK: usize = usize::MAX;
 
+/// The relative motion of a contact row's pair at the start of the step: what an implicit
+/// link's pull can take from it ([`Links::bound`]) and what it did take
+/// ([`Links::book_implicit`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct RowMotion {
+    /// Opening speed n·(v_a − v_b) of the two nodes at the full step, before the step's first
+    /// half kick and its impulses, m/s (positive: separating; the rows' normal points from b
+    /// to a). The work of an impulse is booked on this speed, as the energy ledger books the
+    /// contact's: an impulse that only cancels what the step's own forces added (a pair held
+    /// against a steady pull below σ_adh·S) does no work on it.
+    pub speed: f64,
+    /// The pair's reduced mass 1/(1/m_a + 1/m_b), kg (a wall or a held node counts as
+    /// infinitely heavy; 0 when neither node can move).
+    pub reduced_mass: f64,
+}
+
+impl RowMotion {
+    /// The motion of `row`'s pair from the full-step velocities `v(i)` (m/s) and the inverse
+    /// masses (1/kg).
+    pub fn of(row: &ContactRow, v: impl Fn(usize) -> Vector3<f64>, inv_mass: &[f64]) -> RowMotion {
+        let a = row.a as usize;
+        let (vb, ib) = row.b.map_or((Vector3::zeros(), 0.0), |b| {
+            (v(b as usize), inv_mass[b as usize])
+        });
+        let inv = inv_mass[a] + ib;
+        RowMotion {
+            speed: row.normal.dot(&(v(a) - vb)),
+            reduced_mass: if inv > 0.0 { 1.0 / inv } else { 0.0 },
+        }
+    }
+}
+
 #[derive(Serialize, Deserialize)]
 struct LinksRepr {
     links: Vec<Link>,
@@ -410,7 +442,14 @@ impl Links {
 
     /// Implicit links, step 2: the bounds of link `li`'s row in the multiplier solve
     /// ([`RowBound`]): it may pull down to the impulse −σ_adh·S·Δt (S from the current `radii`,
-    /// m, as in [`Links::forces`]) and is held at its envelope h = max(0, peak gap) (m). A link
+    /// m, as in [`Links::forces`]) and is held at its envelope h = max(0, peak gap) (m).
+    /// The pull takes energy from the pair's motion whether the pair opens or is caught and
+    /// held (the work [`Self::book_implicit`] books against G_adh·S), so it is also capped by
+    /// what the link has left, E = G_adh·S − dissipated: when the pair separating at
+    /// `motion`'s speed s with reduced mass m* carries more than E (½ m* s² > E), the pull
+    /// impulse P is at most the one whose work on the isolated pair, P (s − P/(2 m*)), is E:
+    /// P = 2E / (s + √(s² − 2E/m*)). Without the cap a link whose pull σ_adh·S·Δt could
+    /// stop its pair within one step caught any pair, whatever its energy. A link
     /// that has opened (h > 0) only pulls (`pull_only`): closing below its envelope the pair
     /// feels nothing from it, as the seed's law has no force while the gap closes, and its
     /// contact at gap 0 needs a plain row of its own beside it (`RowBound::pull_only`).
@@ -418,16 +457,29 @@ impl Links {
     /// nothing left of G_adh·S to dissipate (G_adh = 0, or radii shrunk below what it has
     /// spent: it breaks in [`Self::book_implicit`] as soon as its pair opens), or `li` =
     /// [`NO_LINK`], gives a plain contact row (0, 0): a spent link holds nothing.
-    pub fn bound(&self, law: &DugdaleLaw, li: usize, radii: &[f64], dt: f64) -> RowBound {
+    pub fn bound(
+        &self,
+        law: &DugdaleLaw,
+        li: usize,
+        radii: &[f64],
+        dt: f64,
+        motion: RowMotion,
+    ) -> RowBound {
         match self.links.get(li) {
             Some(l) if !l.broken => {
                 let surface = self.surface_of(l, radii);
-                if law.energy * surface - l.dissipated <= 0.0 {
+                let left = law.energy * surface - l.dissipated;
+                if left <= 0.0 {
                     return RowBound::default();
                 }
                 let level = l.peak_gap.max(0.0);
+                let mut pull = law.stress * surface * dt;
+                let (s, m) = (motion.speed, motion.reduced_mass);
+                if s > 0.0 && m > 0.0 && 0.5 * m * s * s > left {
+                    pull = pull.min(2.0 * left / (s + (s * s - 2.0 * left / m).max(0.0).sqrt()));
+                }
                 RowBound {
-                    lower: -law.stress * surface * dt,
+                    lower: -pull,
                     level,
                     pull_only: level > 0.0,
                 }
@@ -446,37 +498,64 @@ impl Links {
         }
     }
 
-    /// Implicit links, step 3: after the multiplier solve, each linked row whose gap `gaps[k]`
-    /// (m, after the impulses) passed its envelope `bounds[k].level` opened by
-    /// Δu = `gaps[k] − level` under the full pull σ_adh·S: the envelope moves to the gap, the
-    /// opening grows by Δu, and the link dissipates σ_adh·S·Δu, capped at what it has left of
-    /// G_adh·S; it breaks once that is spent or the opening reaches u_c. Returns the energy
-    /// dissipated (J). (The pull acted over the whole step: in the step a link breaks it takes
-    /// up to one step's σ_adh·S·Δu more from the motion than the capped figure booked here;
-    /// the energy ledger, which books the impulses' work, has the exact figure.)
+    /// Implicit links, step 3: after the multiplier solve, books what each linked row's pull
+    /// took from its pair's motion. Row k's pull impulse P = −p_k > 0 changed the pair's
+    /// opening speed by Δs = (w_k − g_k)/Δt (w_k = `gaps[k]`, after the impulses; g_k =
+    /// `rows[k].gap`, predicted without them; both linearized, m); its work on the motion is
+    /// P (s + Δs/2) with s = `motions[k].speed`, the opening speed at the full step (the
+    /// energy ledger's measure of the contact's work), and the link dissipates that, capped at
+    /// what it has left of G_adh·S. It holds for a pair the link catches (stops within the
+    /// step, no opening: ½ m* s²; before, such a catch dissipated nothing, so a link whose
+    /// σ_adh·S·Δt could stop its pair caught any pair whatever its energy) as for one that
+    /// opens under the full pull (σ_adh·S times the distance); a pair held against a steady
+    /// pull, whose impulse only cancels what the step's forces added, does none. A row whose gap passed
+    /// its envelope `bounds[k].level` opened by Δu = w_k − level: the envelope moves to the
+    /// gap and the opening grows by Δu. The link breaks once G_adh·S is spent or the opening
+    /// reaches u_c. Returns the energy dissipated (J). (In the step a link's energy runs out
+    /// the pull takes about what it had left: exactly for an isolated pair, by
+    /// [`Self::bound`]'s cap; the energy ledger, which books the impulses' work, has the
+    /// exact figure.)
+    #[allow(clippy::too_many_arguments)]
     pub fn book_implicit(
         &mut self,
         law: &DugdaleLaw,
+        rows: &[ContactRow],
         row_link: &[usize],
         bounds: &[RowBound],
+        motions: &[RowMotion],
+        impulses: &[f64],
         gaps: &[f64],
+        radii: &[f64],
         dt: f64,
     ) -> f64 {
         let u_c = law.critical_opening();
         let mut total = 0.0;
-        for ((&li, b), &w) in row_link.iter().zip(bounds).zip(gaps) {
-            let Some(link) = self.links.get_mut(li) else {
+        let n = row_link.len().min(gaps.len()).min(impulses.len());
+        for k in 0..n {
+            let li = row_link[k];
+            let Some(l) = self.links.get(li) else {
                 continue;
             };
-            let du = w - b.level;
-            if link.broken || du.is_nan() || du <= 0.0 {
+            let w = gaps[k];
+            if l.broken || w.is_nan() {
                 continue;
             }
-            let s = -b.lower / (law.stress * dt);
-            link.peak_gap = w;
-            link.opening += du;
-            let remaining = (law.energy * s - link.dissipated).max(0.0);
-            let work = (law.stress * s * du).min(remaining);
+            let surface = self.surface_of(l, radii);
+            let du = w - bounds[k].level;
+            let pull = (-impulses[k]).max(0.0);
+            if pull == 0.0 && du <= 0.0 {
+                continue;
+            }
+            let speed = motions.get(k).map_or(0.0, |m| m.speed);
+            let change = (w - rows[k].gap) / dt;
+            let taken = (pull * (speed + 0.5 * change)).max(0.0);
+            let link = &mut self.links[li];
+            if du > 0.0 {
+                link.peak_gap = w;
+                link.opening += du;
+            }
+            let remaining = (law.energy * surface - link.dissipated).max(0.0);
+            let work = taken.min(remaining);
             link.dissipated += work;
             total += work;
             if work >= remaining || link.opening >= u_c {
@@ -1076,15 +1155,30 @@ mod tests {
             }];
             links.match_rows(&rows, &mut row_link, &mut missing);
             assert!(missing.is_empty());
+            let motions: Vec<RowMotion> = rows
+                .iter()
+                .map(|r| RowMotion::of(r, |i| vel[i], &inv_mass))
+                .collect();
             let bounds: Vec<RowBound> = row_link
                 .iter()
-                .map(|&li| links.bound(&law(), li, &radii, dt))
+                .zip(&motions)
+                .map(|(&li, &m)| links.bound(&law(), li, &radii, dt, m))
                 .collect();
             solver
                 .solve_bounded(&rows, &bounds, &inv_mass, dt, &mut impulses)
                 .unwrap();
             apply_impulses(&rows, &impulses, &inv_mass, &mut vel);
-            links.book_implicit(&law(), &row_link, &bounds, solver.last_gaps(), dt);
+            links.book_implicit(
+                &law(),
+                &rows,
+                &row_link,
+                &bounds,
+                &motions,
+                &impulses,
+                solver.last_gaps(),
+                &radii,
+                dt,
+            );
             x[0] += vel[0] * dt;
             x[1] += vel[1] * dt;
             if pair_done(&links, (vel[0] - vel[1]).x, 1e-9 * v, &mut after_break) {
@@ -1099,49 +1193,52 @@ mod tests {
     }
 
     /// Physics §4 oracle for the implicit links: a free pair separating with reduced mass m*
-    /// and speed v stays glued iff ½ m* v² < G_adh·S. At 0.9 of the threshold the link holds
-    /// (the pair ends at rest relative to each other, having dissipated 0.9·G·S), at 1.1 it
-    /// breaks having dissipated G·S and the pair leaves with 0.1·G·S. The booked opening is
-    /// the end-of-step gap's, so the booked energy is off by ½ σ S v₀ Δt, a relative
-    /// v₀ Δt / (2 u_c) = 3.3e-5 at Δt = 1e-14 s and 3.3e-4 at 1e-13 s: tolerances 1e-4 and
-    /// 1e-3 of G·S; and the two steps agree on the outcome.
+    /// and speed v stays glued iff ½ m* v² < G_adh·S, at any step, from Δt = 1e-14 s (7000
+    /// steps to stop the pair at 0.9 of the threshold) to 1e-9 s (the pull σ_adh·S·Δt could
+    /// stop a pair of 50 times the threshold's kinetic energy within one step; impacts step at
+    /// 1e-11 to 1e-10 s). At 0.9 of the threshold the link holds (the pair ends at rest
+    /// relative to each other, having dissipated 0.9·G·S); at 1.1 and at 4 it breaks having
+    /// dissipated G·S, and the pair leaves with 0.1·G·S / 3·G·S. The booked work of each
+    /// step is the pull's exact work on the isolated pair (the trapezoid of a velocity that
+    /// changes linearly over the step) and the last step's pull is capped at what the link
+    /// has left, so the figures hold to rounding: tolerance 1e-9 of G·S (1e-6 for the
+    /// leaving pair's kinetic energy, a difference of two numbers up to 4·G·S, squared speeds).
     #[test]
     fn implicit_free_pair_sticks_iff_kinetic_energy_below_adhesion_energy() {
         let gs = G * glued_surface(R, R);
-        for (dt, tol) in [(1e-14, 1e-4), (1e-13, 1e-3)] {
+        for dt in [1e-14, 1e-13, 1e-11, 1e-10, 1e-9] {
             let (links, rel, _) = free_pair_implicit(0.9, dt);
             assert_eq!(links.alive(), 1, "dt {dt:e}: stuck below the threshold");
             assert!(rel.abs() <= 1e-6 * 65.0, "dt {dt:e}: rel {rel:e} m/s");
             let d = links.total_dissipated();
-            println!(
-                "dt {dt:e}: held, dissipated {:.3e} G·S off",
-                (d - 0.9 * gs) / gs
-            );
             assert!(
-                (d - 0.9 * gs).abs() <= tol * gs,
-                "dt {dt:e}: dissipated {:.6} G·S",
+                (d - 0.9 * gs).abs() <= 1e-9 * gs,
+                "dt {dt:e}: dissipated {:.12} G·S",
                 d / gs
             );
-            let (links, rel, ke_end) = free_pair_implicit(1.1, dt);
-            assert_eq!(links.alive(), 0, "dt {dt:e}: rebounds above the threshold");
-            assert!(rel > 0.0);
-            assert!((links.total_dissipated() - gs).abs() <= 1e-9 * gs);
-            // the step that breaks the link pulls for the whole step: ≤ σ S v Δt more
-            println!(
-                "dt {dt:e}: broken, KE_end {:.3e} G·S off",
-                (ke_end - 0.1 * gs) / gs
-            );
-            assert!(
-                (ke_end - 0.1 * gs).abs() <= tol * gs + SIGMA * glued_surface(R, R) * 70.0 * dt,
-                "dt {dt:e}: KE_end {:.6} G·S",
-                ke_end / gs
-            );
+            for (ratio, left) in [(1.1, 0.1), (4.0, 3.0)] {
+                let (links, rel, ke_end) = free_pair_implicit(ratio, dt);
+                assert_eq!(links.alive(), 0, "dt {dt:e}, {ratio} G·S: rebounds");
+                assert!(rel > 0.0);
+                assert!(
+                    (links.total_dissipated() - gs).abs() <= 1e-9 * gs,
+                    "dt {dt:e}, {ratio} G·S: dissipated {:.12} G·S",
+                    links.total_dissipated() / gs
+                );
+                assert!(
+                    (ke_end - left * gs).abs() <= 1e-6 * gs,
+                    "dt {dt:e}, {ratio} G·S: KE_end {:.9} G·S",
+                    ke_end / gs
+                );
+            }
         }
     }
 
     /// An implicit link holds its pair closed while the pull needed is below σ_adh·S: a pair
-    /// at rest at its envelope, pulled apart by less than σ·S, gets a negative impulse that
-    /// keeps the gap (no opening, nothing dissipated); a row without a link gets none.
+    /// at its envelope, separating so that less than σ·S stops it within the step, gets a
+    /// negative impulse that keeps the gap (no opening) and the link dissipates the pair's
+    /// relative kinetic energy ½ m* v², the pull's work (to 1e-9: rounding of the linearized
+    /// gaps); a row without a link gets none.
     #[test]
     fn implicit_link_holds_below_its_strength() {
         use crate::contact::LagrangeSolver;
@@ -1164,7 +1261,11 @@ mod tests {
         let (mut row_link, mut missing) = (Vec::new(), Vec::new());
         links.match_rows(&rows, &mut row_link, &mut missing);
         assert_eq!(row_link, vec![0]);
-        let bounds = vec![links.bound(&law(), 0, &[R, R], dt)];
+        let motion = RowMotion {
+            speed: v,
+            reduced_mass: m_red,
+        };
+        let bounds = vec![links.bound(&law(), 0, &[R, R], dt, motion)];
         assert!((bounds[0].lower + SIGMA * s * dt).abs() <= 1e-12 * SIGMA * s * dt);
         assert_eq!(bounds[0].level, 0.0);
         let mut solver = LagrangeSolver::new();
@@ -1174,14 +1275,27 @@ mod tests {
             .unwrap();
         assert!((p[0] + m_red * v).abs() <= 1e-9 * m_red * v, "{:e}", p[0]);
         assert!(solver.last_gaps()[0].abs() <= 1e-9 * v * dt);
-        assert_eq!(
-            links.book_implicit(&law(), &row_link, &bounds, solver.last_gaps(), dt),
-            0.0
+        let ke = 0.5 * m_red * v * v;
+        let booked = links.book_implicit(
+            &law(),
+            &rows,
+            &row_link,
+            &bounds,
+            &[motion],
+            &p,
+            solver.last_gaps(),
+            &[R, R],
+            dt,
+        );
+        assert!(
+            (booked - ke).abs() <= 1e-9 * ke,
+            "{booked:e} J against {ke:e} J"
         );
         assert_eq!(links.get(0, 1).unwrap().opening, 0.0);
+        assert_eq!(links.alive(), 1);
         // the same row without the link: no pull
         let plain = Links::new();
-        let b = plain.bound(&law(), NO_LINK, &[R, R], dt);
+        let b = plain.bound(&law(), NO_LINK, &[R, R], dt, motion);
         assert_eq!(b, RowBound::default());
         solver
             .solve_bounded(&rows, &[b], &[1.0 / m1, 1.0 / m2], dt, &mut p)
@@ -1191,14 +1305,24 @@ mod tests {
         // plain row, and the pair's opening breaks it with nothing booked (it held the pair
         // for ever, a tensile strength σ_adh at no energy)
         let spent = DugdaleLaw::new(0.0, SIGMA).unwrap();
-        let b = links.bound(&spent, 0, &[R, R], dt);
+        let b = links.bound(&spent, 0, &[R, R], dt, motion);
         assert_eq!(b, RowBound::default());
         solver
             .solve_bounded(&rows, &[b], &[1.0 / m1, 1.0 / m2], dt, &mut p)
             .unwrap();
         assert_eq!(p[0], 0.0);
         assert_eq!(
-            links.book_implicit(&spent, &row_link, &[b], solver.last_gaps(), dt),
+            links.book_implicit(
+                &spent,
+                &rows,
+                &row_link,
+                &[b],
+                &[motion],
+                &p,
+                solver.last_gaps(),
+                &[R, R],
+                dt
+            ),
             0.0
         );
         assert_eq!(links.alive(), 0, "broken once its pair opened");
@@ -1234,18 +1358,32 @@ mod tests {
         let v = 3.0 * SIGMA * s * dt / m_red;
         let rows = [row(v * dt)];
         links.match_rows(&rows, &mut row_link, &mut missing);
-        let bounds = vec![links.bound(&law(), 0, &[R, R], dt)];
+        let motion = RowMotion {
+            speed: v,
+            reduced_mass: m_red,
+        };
+        let bounds = vec![links.bound(&law(), 0, &[R, R], dt, motion)];
         assert!(!bounds[0].pull_only, "a link at h = 0 pushes too");
         solver
             .solve_bounded(&rows, &bounds, &inv, dt, &mut p)
             .unwrap();
         assert!((p[0] - bounds[0].lower).abs() <= 1e-12 * bounds[0].lower.abs());
-        links.book_implicit(&law(), &row_link, &bounds, solver.last_gaps(), dt);
+        links.book_implicit(
+            &law(),
+            &rows,
+            &row_link,
+            &bounds,
+            &[motion],
+            &p,
+            solver.last_gaps(),
+            &[R, R],
+            dt,
+        );
         let h = links.get(0, 1).unwrap().peak_gap;
         assert!(h > 0.0 && !links.get(0, 1).unwrap().broken);
         // the rows as the solver builds them: the link's pull-only row and a contact row
         let solve = |gap: f64, solver: &mut LagrangeSolver, p: &mut Vec<f64>| {
-            let b = links.bound(&law(), 0, &[R, R], dt);
+            let b = links.bound(&law(), 0, &[R, R], dt, RowMotion::default());
             assert!(b.pull_only && b.level == h);
             let rows = [row(gap), row(gap)];
             solver
@@ -1265,7 +1403,13 @@ mod tests {
         // 4. pulled beyond h again, weakly: the link holds at h with a pull inside its bound
         let over = 0.5 * SIGMA * s * dt * dt / m_red;
         let w = solve(h + over, &mut solver, &mut p);
-        assert!(p[0] < 0.0 && p[0] > links.bound(&law(), 0, &[R, R], dt).lower);
+        assert!(
+            p[0] < 0.0
+                && p[0]
+                    > links
+                        .bound(&law(), 0, &[R, R], dt, RowMotion::default())
+                        .lower
+        );
         assert_eq!(p[1], 0.0);
         assert!(
             (w - h).abs() <= 1e-9 * h,

@@ -40,8 +40,8 @@ enum Command {
         /// longer run there are removed.
         #[arg(long, value_name = "DIR")]
         vtk: Option<PathBuf>,
-        /// Number of VTK snapshots over the run (with --vtk), 1 to 10000.
-        #[arg(long, default_value_t = 40)]
+        /// Number of VTK snapshots over the run (needs --vtk), 1 to 10000.
+        #[arg(long, default_value_t = 40, requires = "vtk")]
         vtk_frames: usize,
     },
     /// Run many impacts in parallel over a grid of scene keys: CSV, PNG sticking map and the

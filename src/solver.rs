@@ -316,6 +316,9 @@ pub struct Solver {
     row_link: Vec<usize>,
     #[serde(skip)]
     row_bounds: Vec<crate::contact::lagrange::RowBound>,
+    /// Each row's pair motion before the impulses (implicit adhesion's scratch of the step).
+    #[serde(skip)]
+    row_motion: Vec<crate::adhesion::RowMotion>,
     #[serde(skip)]
     missing_links: Vec<(u32, u32, usize)>,
     /// Current time, s.
@@ -676,6 +679,7 @@ impl Solver {
             ext_scratch: Vec::new(),
             row_link: Vec::new(),
             row_bounds: Vec::new(),
+            row_motion: Vec::new(),
             missing_links: Vec::new(),
             time: 0.0,
             dt: dt0,
@@ -1388,10 +1392,22 @@ impl Solver {
                     }
                 }
                 let links = self.links.as_ref().expect("implicit links, checked above");
+                let p = &self.particles;
+                let (f_int, f_other) = (&self.f_int_prev, &self.f_other_prev);
+                // the full-step velocities: before this step's first half kick (the forces it
+                // used are the previous pass's, swapped into the `_prev` arrays)
+                let full = |i: usize| p.v[i] - 0.5 * dt * (f_int[i] + f_other[i]) * p.inv_mass[i];
+                self.row_motion.clear();
+                self.row_motion.extend(
+                    self.rows
+                        .iter()
+                        .map(|r| crate::adhesion::RowMotion::of(r, full, &p.inv_mass)),
+                );
                 self.row_bounds.extend(
                     self.row_link
                         .iter()
-                        .map(|&li| links.bound(&self.law, li, &self.radii, dt)),
+                        .zip(&self.row_motion)
+                        .map(|(&li, &m)| links.bound(&self.law, li, &self.radii, dt, m)),
                 );
                 // a link that has opened only pulls: its pair's contact is a plain row beside it
                 for k in 0..self.rows.len() {
@@ -1400,6 +1416,7 @@ impl Solver {
                         self.row_link.push(crate::adhesion::NO_LINK);
                         self.row_bounds
                             .push(crate::contact::lagrange::RowBound::default());
+                        self.row_motion.push(self.row_motion[k]);
                     }
                 }
             }
@@ -1484,9 +1501,13 @@ impl Solver {
                 if let Some(links) = self.links.as_mut().filter(|l| l.implicit) {
                     self.ledger.adhesion_dissipated += links.book_implicit(
                         &self.law,
+                        &self.rows,
                         &self.row_link,
                         &self.row_bounds,
+                        &self.row_motion,
+                        &self.impulses,
                         self.lagrange.last_gaps(),
+                        &self.radii,
                         dt,
                     );
                 }

@@ -1195,3 +1195,14 @@ fn a_file_where_a_directory_or_an_fmu_belongs_is_an_argument_error() {
     }
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// `--vtk-frames` without `--vtk` would write nothing: an argument error (exit 2) naming the
+/// missing flag, not a flag silently ignored.
+#[test]
+fn vtk_frames_without_vtk_is_an_argument_error() {
+    let (_, e) = refused(
+        coldspray().args(["impact", "--vtk-frames", "3"]),
+        "--vtk-frames without --vtk",
+    );
+    assert!(e.contains("--vtk <DIR>"), "{e}");
+}

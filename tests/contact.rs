@@ -228,8 +228,13 @@ fn projectile_momentum_changes_by_the_contact_impulse() {
 /// Dugdale links inside the multiplier solve (`adhesion.integration = "implicit"`, the
 /// default) give the same impact whatever the step: the default scene with adhesion at
 /// resolution 8, Courant numbers 0.15 and 0.9 (6× the step), rebounds at speeds within 3 %
-/// and dissipates adhesion energies within 2 % (measured 15.75 / 15.63 m/s, 0.8 %; 9.82 / 9.88
-/// nJ, 0.6 %; 15.85 m/s and 9.84 nJ at 0.45). The explicit links (forces of the next force
+/// and dissipates adhesion energies within 2 % (measured 17.23 / 16.96 m/s, 1.5 %; 9.74 / 9.87
+/// nJ, 1.3 %; 17.23 m/s and 9.78 nJ at 0.45; since the links book the work of every pull on
+/// the full-step motion, catches included: 15.75 / 15.63 m/s and 9.82 / 9.88 nJ before, when a
+/// catch cost the link nothing). Booked on the post-kick speed instead (the trapezoid of
+/// the step's two speeds), a pull that only cancels what the step's forces added would be
+/// charged too, ½ (F Δt)²/m* a step: first order in the step (17.44 / 18.37 m/s, 5.3 %).
+/// The explicit links (forces of the next force
 /// pass) moved by 6.9 % and 3.4 % (20.81 / 22.24 m/s, 8.67 / 8.37 nJ), which at resolution 16
 /// moved the critical diameter from 26.8–27.6 to 21.3–21.9 µm. The projectile, touched only
 /// by the rows, changes momentum by exactly their impulses, pulls included

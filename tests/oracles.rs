@@ -215,11 +215,14 @@ fn bar_wave_speed() {
 
 /// A 20 µm copper sphere at 500 m/s on a rigid wall (issue: energy error ≤ 2 %, no NaN,
 /// outcome "rebounded"). Restitution against Thornton's estimate for a rigid flat
-/// ([`thornton_bracket`]: 0.030–0.064): between half its lower end and its upper end. The
-/// estimate is for a non-hardening sphere, and the solver's e falls with resolution (it is
-/// the small difference of what unloading gives back and the plastic work then: docs/
-/// accuracy.md, "The rebound velocity beyond resolution 28"); measured 0.019 at resolution 10,
-/// below the estimate, as the converged model's e on a copper substrate is too.
+/// ([`thornton_bracket`]: 0.030–0.064). The solver does NOT agree with it: measured 0.019 at
+/// resolution 10, 36 % below its lower end. Hardening cannot explain that (Thornton's e grows
+/// as p_y^{5/8}, so a hardening sphere's would be higher, not lower); the rebound is the small
+/// difference of what unloading gives back and the plastic work meanwhile, set to first order
+/// by the hourglass control, and falls with resolution (docs/accuracy.md, "The rebound
+/// velocity beyond resolution 28"). So the bound below, half the lower end to the upper end,
+/// is a regression bound on the order of magnitude with no published source, not a tolerance
+/// of agreement (README "Verification" says so).
 #[test]
 fn copper_sphere_500_on_rigid_wall() {
     let o = Impact::new(&rigid(10)).unwrap().run().unwrap();
@@ -259,9 +262,14 @@ fn thermal_off_has_no_temperature_state() {
         "T_max {}",
         o.max_temperature
     );
-    // by exactly the Taylor-Quinney share of the plastic work (physics.md §2: ρ c_p Ṫ = β σ_y
-    // ε̇_p, β = 0.9 after Taylor & Quinney 1934; adiabatic, so the heat stays where it is made):
-    // Σ m c_p (T − T0) = β W_p, to round-off (1e-9 relative) with no particle eroded
+    // A bookkeeping check, not a test of the heating law: the temperature field holds exactly
+    // the Taylor-Quinney share of the plastic work that the ledger booked, Σ m c_p (T − T0) =
+    // β W_p to round-off (1e-9 relative) with no particle eroded. Both sides come from the same
+    // per-particle plastic work of the stress pass (tlsph.rs), so this catches heat lost or
+    // double counted between the two (a wrong density in the update, an eroded or skipped
+    // particle), not a wrong law: the law itself, ρ c_p Ṫ = β σ_y ε̇_p (physics.md §2, β = 0.9
+    // after Taylor & Quinney 1934), is tested against its formula in tests/tlsph.rs
+    // (`johnson_cook_flow_stress_and_heating_in_the_stress_pass`).
     let sv = imp.solver();
     let mat = &sv.bodies[0].material;
     assert_eq!(mat.taylor_quinney, 0.9);
@@ -391,19 +399,19 @@ fn stuck_hold_sets_when_sticking_is_decided() {
 }
 
 /// Free flight is not stuck (physics: only the contact and the links act on the projectile, so
-/// with neither its centre of mass keeps its velocity). A 13.2 µm particle at the draft preset
-/// (critical diameter 12.88–13.14 µm) loses its last link while it moves away at 3.7 m/s, below
-/// the stuck rule's 1 % of the impact speed, within 0.1 dx of the substrate: the rule before
-/// called such a particle stuck (13.0 µm at 67 ns, the case until the stable step held the
-/// hourglass springs and the block's corner dashpots were summed per face: the critical
-/// diameter moved up from 12.62–12.88 µm). It rebounds, and from the step the last link let go with no
+/// with neither its centre of mass keeps its velocity). A 12.0 µm particle at the draft preset
+/// (critical diameter 11.75–11.86 µm since the implicit links book the work of every pull,
+/// catches included; 12.88–13.14 µm before) loses its last link while it moves away at 3.4
+/// m/s, below the stuck rule's 1 % of the impact speed, within 0.1 dx of the substrate: the
+/// free-flight rule's case (before it, such a particle was called stuck: 13.0 µm at 67 ns with
+/// the physics of then). It rebounds, and from the step the last link let go with no
 /// contact acting its centre-of-mass velocity stays what it was, to 1e-9 relative (momentum
 /// is conserved in flight: the internal forces cancel pairwise).
 #[test]
 fn a_projectile_in_free_flight_is_not_stuck() {
     let mut s = Scene::default_scene();
     s.set("numerics.accuracy", "draft").unwrap();
-    s.particle.diameter = 13.2e-6;
+    s.particle.diameter = 12.0e-6;
     let mut imp = Impact::new(&s).unwrap();
     let mut free_since: Option<(f64, f64)> = None;
     while !imp.is_finished() {
@@ -461,9 +469,11 @@ fn a_projectile_in_free_flight_is_not_stuck() {
 /// A projectile that leaves with more kinetic energy than its links can still dissipate is not
 /// stuck (energy: only the links pull it back, the contact only pushes, so once ½ M v_z²
 /// exceeds Σ (G_adh·S − dissipated) over its unbroken links they cannot stop it). At
-/// resolution 12 a 14.7 µm particle moves away below the stuck rule's 1 % of the impact speed
-/// with links left; the rule without the energy test called it stuck at 81 ns. It rebounds
-/// (≈ 2.4 m/s), every link broken. A 14.2 µm particle, which its links do stop, still sticks.
+/// resolution 12 (critical diameter 13.33–13.71 µm) a 13.7 µm particle moves away below the
+/// stuck rule's 1 % of the impact speed with links left; the rule without the energy test
+/// called such a particle stuck (14.7 µm at 81 ns, with the links before they booked their
+/// catches). It rebounds (≈ 2.1 m/s), every link broken. A 13.3 µm particle, which its links
+/// do stop, still sticks.
 #[test]
 fn a_projectile_its_links_cannot_stop_is_not_stuck() {
     let run = |d: f64| {
@@ -490,7 +500,7 @@ fn a_projectile_its_links_cannot_stop_is_not_stuck() {
         }
         (imp.outputs(), imp.solver().alive_links(), escaping)
     };
-    let (o, links, escaping) = run(14.7e-6);
+    let (o, links, escaping) = run(13.7e-6);
     assert_eq!(o.outcome, Outcome::Rebounded, "{o:?}");
     assert!(
         o.rebound_velocity > 0.0 && o.rebound_velocity < 5.0,
@@ -501,21 +511,21 @@ fn a_projectile_its_links_cannot_stop_is_not_stuck() {
         escaping > 0,
         "the case must leave slowly with links its energy outruns"
     );
-    let (o, links, _) = run(14.2e-6);
+    let (o, links, _) = run(13.3e-6);
     assert_eq!(o.outcome, Outcome::Stuck, "{o:?}");
     assert!(links > 0, "stuck by its links");
 }
 
-/// The stuck criterion's drift test (`numerics.stuck_drift`): a 12.5 µm particle at the draft
-/// preset sticks (the draft critical diameter is 12.62–12.88 µm); its hold window under the
-/// plain rule ends at ≈ 63 ns while it still settles (mean speed above 0.1 % of the impact
+/// The stuck criterion's drift test (`numerics.stuck_drift`): an 11.5 µm particle at the draft
+/// preset sticks (the draft critical diameter is 11.75–11.86 µm); its hold window under the
+/// plain rule ends at ≈ 58 ns while it still settles (mean speed above 0.1 % of the impact
 /// speed over the window), so with the drift test the window starts again and the decision
-/// comes at least one hold later (≈ 160 ns). A rebound (13.6 µm) is untouched by the test.
+/// comes at least one hold later (≈ 238 ns). A rebound (13.6 µm) is untouched by the test.
 #[test]
 fn stuck_drift_waits_until_the_particle_is_held() {
     let mut s = Scene::default_scene();
     s.set("numerics.accuracy", "draft").unwrap();
-    s.particle.diameter = 12.5e-6;
+    s.particle.diameter = 11.5e-6;
     let mut imp = Impact::new(&s).unwrap();
     let hold = s.numerics.stuck_hold * s.particle.diameter / imp.solver().bodies[0].wave_speed;
     let plain = imp.run().unwrap();
@@ -539,10 +549,12 @@ fn stuck_drift_waits_until_the_particle_is_held() {
 }
 
 /// Default scene without adhesion: Cu on an SPH Cu substrate rebounds with a coefficient of
-/// restitution within Thornton's estimate for Cu/Cu at 500 m/s ([`thornton_bracket`]: 0.043–
-/// 0.090; physics.md §5), down to half its lower end: measured 0.048 at this resolution (8),
-/// inside it; finer lattices lower it (0.034 at 16, 0.027 at 40: README, "What accuracy
-/// costs"), so the converged model's e lies below the non-hardening estimate. Lagrange contact
+/// restitution of the order of Thornton's estimate for Cu/Cu at 500 m/s ([`thornton_bracket`]:
+/// 0.043–0.090; physics.md §5): measured 0.048 at this resolution (8), inside it, but finer
+/// lattices lower it (0.034 at 16, 0.027 at 40: README, "What accuracy costs"), below the
+/// band, and hardening would raise Thornton's e, not lower it (e ∝ p_y^{5/8}): the converged
+/// e is not known to agree. The lower bound, half the band's lower end, is a regression bound
+/// with no published source (as in [`copper_sphere_500_on_rigid_wall`]). Lagrange contact
 /// keeps the pinball interpenetration below 1 % of the pinball radius.
 #[test]
 fn default_scene_without_adhesion_rebounds_with_thornton_restitution() {

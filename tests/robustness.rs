@@ -73,7 +73,8 @@ const KEYS: &[&str] = &[
 ];
 
 /// 3000 random scene edits (valid and invalid keys, values of every type, NaN, ±∞): `set` and
-/// `validate` return Ok or an error that names a field — never panic; a valid result parses back.
+/// `validate` return Ok or an error that names a field and a reason (a scene too large to
+/// build: the keys that size it) — never panic; a valid result parses back.
 #[test]
 fn scene_edits_never_panic() {
     let mut rng = Rng(7);
@@ -91,15 +92,32 @@ fn scene_edits_never_panic() {
                 rng.pick(&words).to_string()
             };
             let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                let _ = s.set(key, &value);
-                s.validate()
+                (s.set(key, &value), s.validate())
             }));
-            match r {
-                Ok(Ok(())) => {
-                    let text = s.to_toml_string().unwrap();
-                    assert_eq!(Scene::from_toml_str(&text).unwrap(), s);
+            // an error names a field of the scene and says why (a scene too large to build
+            // names the keys that size it)
+            let names_a_field = |e: &coldspray::Error| match e {
+                coldspray::Error::InvalidScene { field, reason } => {
+                    !field.trim().is_empty() && !reason.trim().is_empty()
                 }
-                Ok(Err(e)) => assert!(!e.to_string().is_empty()),
+                coldspray::Error::TooLarge(why) => why.contains("numerics.resolution"),
+                _ => false,
+            };
+            match r {
+                Ok((set, validated)) => {
+                    if let Err(e) = &set {
+                        assert!(names_a_field(e), "{key} = {value}: set gave {e:?}");
+                    }
+                    match validated {
+                        Ok(()) => {
+                            let text = s.to_toml_string().unwrap();
+                            assert_eq!(Scene::from_toml_str(&text).unwrap(), s);
+                        }
+                        Err(e) => {
+                            assert!(names_a_field(&e), "{key} = {value}: validate gave {e:?}")
+                        }
+                    }
+                }
                 Err(_) => panic!("panic on {key} = {value}"),
             }
         }

@@ -203,7 +203,7 @@ pub struct MaterialSpec {
     /// Reference density ρ0, kg/m³.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub density: Option<f64>,
-    /// Young's modulus E, Pa.
+    /// Young's modulus E, Pa, in [1e6, 2e12].
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub youngs_modulus: Option<f64>,
     /// Poisson's ratio ν (dimensionless).
@@ -215,16 +215,16 @@ pub struct MaterialSpec {
     /// Taylor-Quinney coefficient β (dimensionless).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub taylor_quinney: Option<f64>,
-    /// Johnson-Cook A, Pa.
+    /// Johnson-Cook A, Pa, in [0, 1e11].
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub jc_a: Option<f64>,
-    /// Johnson-Cook B, Pa.
+    /// Johnson-Cook B, Pa, in [0, 1e11].
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub jc_b: Option<f64>,
     /// Johnson-Cook n (dimensionless).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub jc_n: Option<f64>,
-    /// Johnson-Cook C (dimensionless).
+    /// Johnson-Cook C (dimensionless), in [0, 1].
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub jc_c: Option<f64>,
     /// Johnson-Cook m (dimensionless).
@@ -242,10 +242,10 @@ pub struct MaterialSpec {
     /// Mie-Grüneisen bulk sound speed c0, m/s.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub eos_c0: Option<f64>,
-    /// Mie-Grüneisen Hugoniot slope s (dimensionless).
+    /// Mie-Grüneisen Hugoniot slope s (dimensionless), in [0, 5].
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub eos_s: Option<f64>,
-    /// Mie-Grüneisen coefficient Γ0 (dimensionless).
+    /// Mie-Grüneisen coefficient Γ0 (dimensionless), in [0, 5].
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub eos_gamma0: Option<f64>,
     /// Johnson-Cook damage D1 (dimensionless).
@@ -306,6 +306,18 @@ enum Range {
     /// A specific heat of a solid, J/(kg·K): in [10, 1e5] (metals and ceramics are 100–2000;
     /// 1e-300 heated a particle to 1e301 K without a complaint).
     SpecificHeat,
+    /// A Young's modulus of a solid, Pa: in [1e6, 2e12] (rubbers to beyond diamond's 1.05e12;
+    /// 1e25 took the step so small that a run did not end, 1e300 gave NaN normals).
+    Modulus,
+    /// A Johnson-Cook stress (A, B), Pa: in [0, 1e11] (metals are 1e7–3e9; 1e300 gave a NaN
+    /// energy).
+    Stress,
+    /// The Johnson-Cook strain-rate coefficient C: in [0, 1] (metals 0.001–0.1; 1e300 gave
+    /// a NaN energy).
+    RateCoefficient,
+    /// The Hugoniot slope s or the Grüneisen Γ0 of a solid: in [0, 5] (metals 1.0–2.5;
+    /// s = 1489, a ×1000 slip of copper's 1.489, lost the energy balance).
+    Hugoniot,
 }
 
 impl Range {
@@ -320,6 +332,10 @@ impl Range {
                 Range::Poisson => v > -1.0 && v <= 0.49,
                 Range::Density => (100.0..=1e5).contains(&v),
                 Range::SpecificHeat => (10.0..=1e5).contains(&v),
+                Range::Modulus => (1e6..=2e12).contains(&v),
+                Range::Stress => (0.0..=1e11).contains(&v),
+                Range::RateCoefficient => (0.0..=1.0).contains(&v),
+                Range::Hugoniot => (0.0..=5.0).contains(&v),
             }
     }
     fn describe(self) -> &'static str {
@@ -332,6 +348,10 @@ impl Range {
             Range::Poisson => "in (-1, 0.49] (nearer 0.5 the step count diverges)",
             Range::Density => "in [100, 1e5]",
             Range::SpecificHeat => "in [10, 1e5]",
+            Range::Modulus => "in [1e6, 2e12]",
+            Range::Stress => "in [0, 1e11]",
+            Range::RateCoefficient => "in [0, 1]",
+            Range::Hugoniot => "in [0, 5]",
         }
     }
 }
@@ -370,7 +390,7 @@ macro_rules! key {
 /// Every flat key of [`MaterialSpec`] with its target field of [`Material`].
 const KEYS: [Key; 27] = [
     key!(density, "kg/m^3", Density, Required, density),
-    key!(youngs_modulus, "Pa", Positive, Required, youngs_modulus),
+    key!(youngs_modulus, "Pa", Modulus, Required, youngs_modulus),
     key!(poisson_ratio, "", Poisson, Required, poisson_ratio),
     key!(
         specific_heat,
@@ -380,17 +400,17 @@ const KEYS: [Key; 27] = [
         specific_heat
     ),
     key!(taylor_quinney, "", Fraction, Optional, taylor_quinney),
-    key!(jc_a, "Pa", NonNegative, Required, jc.a),
-    key!(jc_b, "Pa", NonNegative, Required, jc.b),
+    key!(jc_a, "Pa", Stress, Required, jc.a),
+    key!(jc_b, "Pa", Stress, Required, jc.b),
     key!(jc_n, "", Positive, Required, jc.n),
-    key!(jc_c, "", NonNegative, Required, jc.c),
+    key!(jc_c, "", RateCoefficient, Required, jc.c),
     key!(jc_m, "", Positive, Required, jc.m),
     key!(jc_eps_dot0, "1/s", Positive, Optional, jc.eps_dot0),
     key!(jc_t_ref, "K", Positive, Required, jc.t_ref),
     key!(jc_t_melt, "K", Positive, Required, jc.t_melt),
     key!(eos_c0, "m/s", Positive, Required, eos.c0),
-    key!(eos_s, "", NonNegative, Required, eos.s),
-    key!(eos_gamma0, "", NonNegative, Required, eos.gamma0),
+    key!(eos_s, "", Hugoniot, Required, eos.s),
+    key!(eos_gamma0, "", Hugoniot, Required, eos.gamma0),
     key!(damage_d1, "", Any, Required, jc_damage.d1),
     key!(damage_d2, "", Any, Required, jc_damage.d2),
     key!(damage_d3, "", Any, Required, jc_damage.d3),
@@ -774,6 +794,42 @@ mod tests {
                     ..Default::default()
                 },
                 "lemaitre_critical",
+            ),
+            // finite slips that used to reach the solver and fail there (or never end)
+            (
+                MaterialSpec {
+                    youngs_modulus: Some(1e25),
+                    ..Default::default()
+                },
+                "youngs_modulus",
+            ),
+            (
+                MaterialSpec {
+                    jc_b: Some(1e300),
+                    ..Default::default()
+                },
+                "jc_b",
+            ),
+            (
+                MaterialSpec {
+                    jc_c: Some(1e300),
+                    ..Default::default()
+                },
+                "jc_c",
+            ),
+            (
+                MaterialSpec {
+                    eos_s: Some(1489.0),
+                    ..Default::default()
+                },
+                "eos_s",
+            ),
+            (
+                MaterialSpec {
+                    eos_gamma0: Some(2020.0),
+                    ..Default::default()
+                },
+                "eos_gamma0",
             ),
             // E lowered alone: the equation of state's pressure waves (c0 = 4650 m/s) would
             // outrun the elastic speed the time step follows by ≈ 12×
