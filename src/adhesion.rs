@@ -558,7 +558,9 @@ impl Links {
             let work = taken.min(remaining);
             link.dissipated += work;
             total += work;
-            if work >= remaining || link.opening >= u_c {
+            // (at the cap the work is what was left up to the rounding of the gaps: a link
+            // left with 1e-12 of its G_adh·S is spent)
+            if work >= remaining - 1e-12 * law.energy * surface || link.opening >= u_c {
                 link.broken = true;
             }
         }
@@ -1326,6 +1328,73 @@ mod tests {
             0.0
         );
         assert_eq!(links.alive(), 0, "broken once its pair opened");
+    }
+
+    /// A link that holds its pair against a steady pull below σ_adh·S spends nothing: each
+    /// step the pull impulse only cancels what the step's own force added (the opening speed
+    /// at the full step is a Δt/2, the impulse's change −a Δt: work P (a Δt/2 − a Δt/2) = 0),
+    /// as a rigid-plastic cohesive zone that does not open does no work. Leapfrog as the
+    /// solver steps (half kick, rows, impulses, drift, half kick), 1000 steps of 1e-11 s at
+    /// half the link's strength: booked below 1e-9 of G·S (rounding), the pair held at its
+    /// gap. Booked on the post-kick speed instead, each step would cost ½ (F Δt)²/m*: 0.29 G·S
+    /// over the run.
+    #[test]
+    fn implicit_link_held_against_a_steady_pull_books_nothing() {
+        use crate::contact::{apply_impulses, LagrangeSolver};
+        let (m1, m2) = (1.12e-15, 3.36e-15);
+        let inv = [1.0 / m1, 1.0 / m2];
+        let f = 0.5 * SIGMA * glued_surface(R, R);
+        let force = [Vector3::new(f, 0.0, 0.0), Vector3::new(-f, 0.0, 0.0)];
+        let dt = 1e-11;
+        let mut x = [Vector3::new(2.0 * R, 0.0, 0.0), Vector3::zeros()];
+        let mut v = [Vector3::zeros(); 2];
+        let mut links = Links::new();
+        links.implicit = true;
+        links.envelope = true;
+        links.touch(0, 1);
+        let mut solver = LagrangeSolver::new();
+        let (mut row_link, mut missing, mut p) = (Vec::new(), Vec::new(), Vec::new());
+        let mut booked = 0.0;
+        for _ in 0..1000 {
+            let full = v;
+            for i in 0..2 {
+                v[i] += 0.5 * dt * force[i] * inv[i];
+            }
+            let d = (x[0] + dt * v[0]) - (x[1] + dt * v[1]);
+            let rows = [ContactRow {
+                a: 0,
+                b: Some(1),
+                normal: d / d.norm(),
+                gap: d.norm() - 2.0 * R,
+            }];
+            links.match_rows(&rows, &mut row_link, &mut missing);
+            let motions = [RowMotion::of(&rows[0], |i| full[i], &inv)];
+            let bounds = [links.bound(&law(), row_link[0], &[R, R], dt, motions[0])];
+            solver
+                .solve_bounded(&rows, &bounds, &inv, dt, &mut p)
+                .unwrap();
+            apply_impulses(&rows, &p, &inv, &mut v);
+            booked += links.book_implicit(
+                &law(),
+                &rows,
+                &row_link,
+                &bounds,
+                &motions,
+                &p,
+                solver.last_gaps(),
+                &[R, R],
+                dt,
+            );
+            for i in 0..2 {
+                x[i] += dt * v[i];
+                v[i] += 0.5 * dt * force[i] * inv[i];
+            }
+        }
+        let gs = G * glued_surface(R, R);
+        assert_eq!(links.alive(), 1);
+        assert!(booked <= 1e-9 * gs, "booked {:e} G·S", booked / gs);
+        let gap = (x[0] - x[1]).norm() - 2.0 * R;
+        assert!(gap.abs() <= 1e-12 * R, "gap {gap:e} m");
     }
 
     /// A link that has opened to its envelope h > 0 only pulls: a pair closing from h back

@@ -87,17 +87,25 @@ fn hot_particle_near_melting() {
     );
 }
 
-/// Hard into soft: Ti-6Al-4V into Al-6061-T6 at 800 m/s (the substrate deforms more).
+/// Hard into soft: Ti-6Al-4V into Al-6061-T6 at 800 m/s: the substrate takes the
+/// deformation, the particle keeps most of its height (final length above 0.7 d; measured
+/// 0.79 d, where the soft particle of the next test pancakes to 0.29 d).
 #[test]
 fn hard_particle_into_soft_substrate() {
-    hard(&[
+    let o = hard(&[
         ("particle.material", "Ti-6Al-4V"),
         ("substrate.material", "Al-6061-T6"),
         ("particle.velocity", "800"),
     ]);
+    assert!(
+        o.final_length > 0.7 * 20e-6,
+        "final length {} m",
+        o.final_length
+    );
 }
 
-/// Soft onto hard: aluminium onto a 4340 steel SPH substrate at 900 m/s (pancaking).
+/// Soft onto hard: aluminium onto a 4340 steel SPH substrate at 900 m/s pancakes: final
+/// length below 0.4 d (measured 0.29 d, face diameter 0.90 d), plastic strain above 1.
 #[test]
 fn soft_particle_onto_hard_substrate() {
     let o = hard(&[
@@ -106,6 +114,11 @@ fn soft_particle_onto_hard_substrate() {
         ("particle.velocity", "900"),
     ]);
     assert!(o.max_plastic_strain > 1.0);
+    assert!(
+        o.final_length < 0.4 * 20e-6,
+        "final length {} m",
+        o.final_length
+    );
 }
 
 /// A tiny particle (1 µm) with strong adhesion sticks; a large one (100 µm) at coarse
@@ -265,17 +278,15 @@ fn bit_identical_across_thread_counts() {
 }
 
 /// Lemaitre damage at 1000 m/s used to end in a numerical failure; since failed particles are
-/// eroded the run returns, and soundly: energy error ≤ 5 %, finite temperatures.
+/// eroded the run returns, and soundly: the hard cases' checks (decided, every output and the
+/// particle state finite, energy error ≤ 5 %, no step collapse).
 #[test]
 fn lemaitre_at_1000_m_s_returns_a_sound_run() {
-    let mut s = Scene::default_scene();
-    s.numerics.resolution = 8;
-    s.effects.damage = true;
-    s.damage.model = coldspray::scene::DamageModel::Lemaitre;
-    s.particle.velocity = 1000.0;
-    let o = Impact::new(&s).unwrap().run().unwrap();
-    assert!(o.energy_error <= 0.05, "energy error {}", o.energy_error);
-    assert!(o.max_temperature.is_finite());
+    hard(&[
+        ("effects.damage", "true"),
+        ("damage.model", "lemaitre"),
+        ("particle.velocity", "1000"),
+    ]);
 }
 
 /// A run that cannot be sound stops with a clear numerical failure naming the time and the

@@ -111,6 +111,44 @@ fn hertz_elastic_sphere_on_rigid_wall_penalty() {
     hertz_on_rigid_wall(ContactMethod::Penalty, 0.10, 0.10);
 }
 
+/// Hertz's speed scaling (physics.md §5: t_c ∝ v^(−1/5), and F_max ∝ v^(6/5) from δ_max ∝
+/// v^(4/5)): the elastic sphere of the tests above with penalty contact at resolution 16, at
+/// 60 and 120 m/s (δ_max 0.48 and 0.84 spacings, below 0.11 R). The ratios of the two runs
+/// against 2^(−1/5) = 0.871 and 2^(6/5) = 2.297, within 5 %: each run is within 5 % of Hertz
+/// at this resolution (the penalty test above: +3.1 / −0.8 % at 100 m/s) and a ratio carries
+/// their difference; measured 0.849 (−2.5 %) and 2.375 (+3.4 %).
+#[test]
+fn hertz_contact_time_and_force_scale_with_speed() {
+    let run = |v: f64| {
+        let mut s = Scene::from_path(std::path::Path::new("examples/hertz.toml")).unwrap();
+        s.numerics.resolution = 16;
+        s.numerics.hourglass = 1.0;
+        s.contact.method = ContactMethod::Penalty;
+        s.particle.velocity = v;
+        let o = Impact::new(&s).unwrap().run().unwrap();
+        assert_eq!(o.outcome, Outcome::Rebounded);
+        assert!(
+            o.energy_error <= 0.01,
+            "{v} m/s: energy error {}",
+            o.energy_error
+        );
+        o
+    };
+    let (slow, fast) = (run(60.0), run(120.0));
+    let tc = fast.contact_time / slow.contact_time;
+    let f = fast.max_contact_force / slow.max_contact_force;
+    assert!(
+        (tc / 2f64.powf(-0.2) - 1.0).abs() < 0.05,
+        "t_c(120) / t_c(60) = {tc} against Hertz {}",
+        2f64.powf(-0.2)
+    );
+    assert!(
+        (f / 2f64.powf(1.2) - 1.0).abs() < 0.05,
+        "F_max(120) / F_max(60) = {f} against Hertz {}",
+        2f64.powf(1.2)
+    );
+}
+
 /// The ledger's stress work is a path integral, Σ V0 ½(Pₙ + Pₙ₊₁):ΔF, booked with the stress
 /// the forces use, so the energy balance it closes would close for any stress law. This checks
 /// it against the stored energy of the material instead, a state function computed from the
@@ -647,4 +685,69 @@ fn taylor_bar_with_reference_updates() {
         "{} steps with updates, {steps_off} without",
         o.steps
     );
+}
+
+/// Splat and crater sizes scale linearly with the diameter (physics.md §5, from dimensional
+/// analysis): without the two effects that carry a scale of their own — adhesion (its energy
+/// grows as d², the particle's as d³: the reason small particles stick) and the strain-rate
+/// term (ε̇ ∝ v/d) — the equations have no length, the block is sized by d (2d × d) and the
+/// hold time counts transits d/c_L, so a 10 µm and a 40 µm particle at the same speed and
+/// resolution give the same rebound velocity, restitution, plastic strain and temperature,
+/// and lengths and times in proportion to d. The 4× lattice is the 1× lattice scaled by a
+/// power of 2, exact in binary: the runs agree to rounding (measured bit-identical; tolerance
+/// 1e-9 relative). With adhesion on, the seed's observation: a 5 µm particle sticks and the
+/// 40 µm one rebounds (the 10 µm one rebounds too without the strain-rate term).
+#[test]
+fn splat_and_crater_scale_with_the_diameter() {
+    let run = |d: f64, adhesion: bool| {
+        let mut s = Scene::default_scene();
+        s.numerics.resolution = 8;
+        s.effects.strain_rate = false;
+        s.effects.adhesion = adhesion;
+        s.particle.diameter = d;
+        Impact::new(&s).unwrap().run().unwrap()
+    };
+    let (small, large) = (run(10e-6, false), run(40e-6, false));
+    assert_eq!(small.outcome, Outcome::Rebounded);
+    assert_eq!(large.outcome, Outcome::Rebounded);
+    let same = |what: &str, a: f64, b: f64| {
+        assert!(
+            (a - b).abs() <= 1e-9 * a.abs().max(b.abs()),
+            "{what}: {a} at 10 µm against {b} at 40 µm"
+        );
+    };
+    same(
+        "rebound velocity, m/s",
+        small.rebound_velocity,
+        large.rebound_velocity,
+    );
+    same("restitution", small.restitution, large.restitution);
+    same(
+        "max plastic strain",
+        small.max_plastic_strain,
+        large.max_plastic_strain,
+    );
+    same(
+        "max temperature, K",
+        small.max_temperature,
+        large.max_temperature,
+    );
+    same(
+        "face diameter / d",
+        small.face_diameter / 10e-6,
+        large.face_diameter / 40e-6,
+    );
+    same(
+        "final length / d",
+        small.final_length / 10e-6,
+        large.final_length / 40e-6,
+    );
+    same(
+        "contact time / d",
+        small.contact_time / 10e-6,
+        large.contact_time / 40e-6,
+    );
+    assert_eq!(small.steps, large.steps);
+    assert_eq!(run(5e-6, true).outcome, Outcome::Stuck);
+    assert_eq!(run(40e-6, true).outcome, Outcome::Rebounded);
 }
