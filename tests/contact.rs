@@ -229,7 +229,7 @@ fn projectile_momentum_changes_by_the_contact_impulse() {
 /// default) give the same impact whatever the step: the default scene with adhesion at
 /// resolution 8, Courant numbers 0.15 and 0.9 (6× the step), rebounds at speeds within 3 %
 /// and dissipates adhesion energies within 2 % (measured 17.23 / 16.96 m/s, 1.5 %; 9.74 / 9.87
-/// nJ, 1.3 %; 17.23 m/s and 9.78 nJ at 0.45; since the links book the work of every pull on
+/// nJ, 1.3 %; 17.30 m/s and 9.75 nJ at 0.45; since the links book the work of every pull on
 /// the full-step motion, catches included: 15.75 / 15.63 m/s and 9.82 / 9.88 nJ before, when a
 /// catch cost the link nothing). Booked on the post-kick speed instead (the trapezoid of
 /// the step's two speeds), a pull that only cancels what the step's forces added would be
