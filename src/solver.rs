@@ -219,6 +219,12 @@ pub fn kernel_self_weight(dx: f64) -> f64 {
     Wendland::new(SUPPORT_FACTOR * dx).value(0.0)
 }
 
+/// Particle `i`'s velocity at the full step, m/s: its current (mid-step) velocity without the
+/// step's first half kick, whose forces (`f_int`, `f_other`, N) are the previous pass's.
+fn full_step_velocity(p: &Particles, f_int: &[V3], f_other: &[V3], dt: f64, i: usize) -> V3 {
+    p.v[i] - 0.5 * dt * (f_int[i] + f_other[i]) * p.inv_mass[i]
+}
+
 /// The state of one simulation.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Solver {
@@ -1396,7 +1402,7 @@ impl Solver {
                 let (f_int, f_other) = (&self.f_int_prev, &self.f_other_prev);
                 // the full-step velocities: before this step's first half kick (the forces it
                 // used are the previous pass's, swapped into the `_prev` arrays)
-                let full = |i: usize| p.v[i] - 0.5 * dt * (f_int[i] + f_other[i]) * p.inv_mass[i];
+                let full = |i: usize| full_step_velocity(p, f_int, f_other, dt, i);
                 self.row_motion.clear();
                 self.row_motion.extend(
                     self.rows
@@ -1478,18 +1484,14 @@ impl Solver {
                     }
                     let a = r.a as usize;
                     let dva = r.normal * (imp * p.inv_mass[a]);
-                    let vn_a = p.v[a]
-                        - 0.5 * dt * (self.f_int_prev[a] + self.f_other_prev[a]) * p.inv_mass[a];
+                    let vn_a = full_step_velocity(p, &self.f_int_prev, &self.f_other_prev, dt, a);
                     w += p.mass[a] * dva.dot(&(vn_a + 0.5 * dva));
                     p.v[a] += dva;
                     if let Some(b) = r.b {
                         let b = b as usize;
                         let dvb = -r.normal * (imp * p.inv_mass[b]);
-                        let vn_b = p.v[b]
-                            - 0.5
-                                * dt
-                                * (self.f_int_prev[b] + self.f_other_prev[b])
-                                * p.inv_mass[b];
+                        let vn_b =
+                            full_step_velocity(p, &self.f_int_prev, &self.f_other_prev, dt, b);
                         w += p.mass[b] * dvb.dot(&(vn_b + 0.5 * dvb));
                         p.v[b] += dvb;
                         if let Some(links) = self.links.as_mut().filter(|_| imp > 0.0) {

@@ -18,6 +18,16 @@ fn refused(cmd: &mut Command, what: &str) -> (String, String) {
     (o, e)
 }
 
+/// Asserts that a run succeeded (exit code 0), showing its stderr when it did not.
+fn assert_success(out: &std::process::Output) {
+    assert!(
+        out.status.success(),
+        "exit {:?}: {}",
+        out.status.code(),
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
 /// `coldspray impact` on the rigid-wall example at resolution 6 (a fraction of a second).
 fn tiny_impact() -> Command {
     let mut c = coldspray();
@@ -34,11 +44,7 @@ fn tiny_impact() -> Command {
 #[test]
 fn impact_json_has_the_contract_fields() {
     let out = tiny_impact().arg("--json").output().unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_success(&out);
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     for k in [
         "outcome",
@@ -79,7 +85,7 @@ fn setting_without_effect_is_a_warning() {
         ];
         args.extend_from_slice(extra);
         let out = coldspray().args(&args).output().unwrap();
-        assert!(out.status.success());
+        assert_success(&out);
         String::from_utf8_lossy(&out.stderr).into_owned()
     };
     let warned = run(&["--set", "substrate.kind=rigid"]);
@@ -161,11 +167,7 @@ fn sweep_writes_csv_png_and_finds_the_critical_diameter() {
             .args(extra)
             .output()
             .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
+        assert_success(&out);
         String::from_utf8_lossy(&out.stdout).into_owned()
     };
     let stdout = sweep(
@@ -216,7 +218,7 @@ fn critical_bisects_and_reports_every_impact() {
     };
     let out = critical("5e-6", "45e-6", &["--tol", "0.5", "--json"]);
     let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "{stderr}");
+    assert_success(&out);
     assert!(
         stderr.contains("d = 5.0000 µm: stuck (adhesion ")
             && stderr.contains("d = 45.0000 µm: rebounded at "),
@@ -377,7 +379,7 @@ fn critical_ladder_writes_table_csv_and_png() {
         png.to_str().unwrap(),
     ]);
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "{err}");
+    assert_success(&out);
     assert!(
         err.contains("res 6: d = 5.0000 µm: stuck") && err.contains("res 8: d = "),
         "{err}"
@@ -424,7 +426,7 @@ fn critical_ladder_writes_table_csv_and_png() {
     assert!(std::fs::metadata(&png).unwrap().len() > 1000);
     // the second rung started from 1.25 around the first's estimate (its first two impacts)
     let out = run(&["--resolutions", "6,8", "--json"]);
-    assert!(out.status.success());
+    assert_success(&out);
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let est6 = v[0]["critical"]["estimate"].as_f64().unwrap();
     let d8 = v[1]["critical"]["runs"][0]["diameter"].as_f64().unwrap();
@@ -457,11 +459,7 @@ fn impact_reports_fragmentation_and_erosion_causes() {
         "numerics.resolution=8",
     ];
     let out = coldspray().args(args).output().unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_success(&out);
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains("outcome               fragmented"), "{text}");
     let eroded = text
@@ -492,11 +490,7 @@ fn wide_and_generic_kernels_agree_to_the_bit() {
             .env("COLDSPRAY_KERNELS", kernels)
             .output()
             .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
+        assert_success(&out);
         serde_json::from_slice(&out.stdout).unwrap()
     };
     let kernels = |env: &str| {
@@ -749,7 +743,7 @@ fn sweep_over_an_integer_key_runs_every_point() {
         .output()
         .unwrap();
     let e = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "{e}");
+    assert_success(&out);
     assert!(!e.contains("failed"), "{e}");
     let text = std::fs::read_to_string(&csv).unwrap();
     let rows: Vec<&str> = text.lines().skip(1).collect();
@@ -847,11 +841,7 @@ fn vtk_of_a_failing_run_keeps_its_series_and_drops_the_earlier_run() {
             .unwrap()
     };
     let out = run(&[]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_success(&out);
     let frames = |dir: &std::path::Path| {
         let mut v: Vec<String> = std::fs::read_dir(dir)
             .unwrap()
@@ -918,7 +908,7 @@ fn vtk_snapshots_come_with_a_series_and_replace_a_longer_run() {
         .output()
         .unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "{err}");
+    assert_success(&out);
     let series: serde_json::Value =
         serde_json::from_slice(&std::fs::read(dir.join("particles.vtk.series")).unwrap()).unwrap();
     assert_eq!(series["file-series-version"], "1.0");
@@ -1114,7 +1104,7 @@ fn sweep_of_one_key_warns_that_png_needs_two() {
     };
     let out = sweep(true);
     let e = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "{e}");
+    assert_success(&out);
     assert!(
         e.contains("warning: --png") && e.contains("two swept keys") && e.contains("x.png"),
         "{e}"
@@ -1122,7 +1112,7 @@ fn sweep_of_one_key_warns_that_png_needs_two() {
     assert!(!png.exists());
     let out = sweep(false);
     let e = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "{e}");
+    assert_success(&out);
     assert!(!e.contains("--png"), "{e}");
     assert!(!dir.join("sweep.png").exists());
     std::fs::remove_dir_all(&dir).ok();
