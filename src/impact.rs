@@ -277,16 +277,15 @@ impl Impact {
             });
         }
         let t0 = std::time::Instant::now();
-        let mut result = Ok(());
-        while self.decision.outcome.is_none()
-            && self.next_step_fits()
-            && self.solver.time + self.solver.dt <= target * (1.0 + 1e-12)
-        {
-            if let Err(e) = self.advance() {
-                result = Err(e);
-                break;
+        let result = on_pool_worker(|| {
+            while self.decision.outcome.is_none()
+                && self.next_step_fits()
+                && self.solver.time + self.solver.dt <= target * (1.0 + 1e-12)
+            {
+                self.advance()?;
             }
-        }
+            Ok(())
+        });
         self.comm_time = target;
         self.wall_time += t0.elapsed().as_secs_f64();
         result
@@ -298,20 +297,22 @@ impl Impact {
     }
 
     /// As [`Impact::run`], calling `progress(fraction of end_time)` every few steps.
-    pub fn run_with_progress(&mut self, mut progress: impl FnMut(f64)) -> Result<Outputs, Error> {
+    pub fn run_with_progress(
+        &mut self,
+        mut progress: impl FnMut(f64) + Send,
+    ) -> Result<Outputs, Error> {
         let t0 = std::time::Instant::now();
         let end = self.scene.numerics.end_time;
-        let mut result = Ok(());
         // Every internal step that ends at or before end_time, as `step` does.
-        while self.decision.outcome.is_none() && self.next_step_fits() {
-            if let Err(e) = self.advance() {
-                result = Err(e);
-                break;
+        let result = on_pool_worker(|| {
+            while self.decision.outcome.is_none() && self.next_step_fits() {
+                self.advance()?;
+                if self.solver.steps.is_multiple_of(50) {
+                    progress(self.solver.time / end);
+                }
             }
-            if self.solver.steps.is_multiple_of(50) {
-                progress(self.solver.time / end);
-            }
-        }
+            Ok(())
+        });
         self.comm_time = self.comm_time.max(self.solver.time);
         self.wall_time += t0.elapsed().as_secs_f64();
         result.map(|_| self.outputs())
@@ -575,6 +576,23 @@ impl Impact {
             hourglass_energy_peak: s.hourglass_peak.max(s.ledger.hourglass_dissipated),
             contact_work: s.ledger.contact_work,
         }
+    }
+}
+
+/// Runs `f` on a worker thread of the rayon pool: in place when the caller is one already (a
+/// parallel sweep's impact, the bench's pool), else on the global pool, the calling thread
+/// waiting. The steps' parallel passes then start from a worker: each pass hands its chunks
+/// to the other workers directly, where from an outside thread every pass would be queued to
+/// the pool and its end signalled back, two thread wake-ups per pass and per parallel loop.
+/// The default impact on 2 threads took 6.28 s instead of 7.14 s with it (medians of four
+/// rounds, together with the finer chunks of the passes; `coldspray impact --json`,
+/// `wall_time`). The result does not depend on where `f` runs (every reduction adds fixed
+/// chunks in order): the default impact is bit-identical.
+fn on_pool_worker<R: Send>(f: impl FnOnce() -> R + Send) -> R {
+    if rayon::current_thread_index().is_some() {
+        f()
+    } else {
+        rayon::scope(|_| f())
     }
 }
 

@@ -44,8 +44,14 @@ type WideLanes = super::lanes::Avx;
 #[cfg(not(target_arch = "x86_64"))]
 type WideLanes = Scalar;
 
-/// Particles per parallel work item.
-pub const CHUNK: usize = 256;
+/// Particles per parallel work item. Each chunk is a work item of its own
+/// (`with_max_len(1)`), so an idle thread can take any chunk not yet started: at 256
+/// particles, split by rayon's adaptive splitter, one of 2 threads finished its last chunk
+/// 150–300 µs before the other per stress pass of 7824 particles (a pass ≈ 1.3 ms on 2
+/// threads); at 64, one at a time, 20–40 µs, and the threads are busy 92–94 % of the stress
+/// pass instead of 79–86 %, 97–98 % of the force pass (a throwaway probe timing every chunk,
+/// not kept; the rest is mostly the other worker waking at the pass's start).
+pub const CHUNK: usize = 64;
 
 /// Per-body constants the passes need.
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
@@ -327,6 +333,7 @@ pub fn kernel_build() -> &'static str {
 fn chunks(n: usize) -> impl IndexedParallelIterator<Item = std::ops::Range<usize>> {
     (0..n.div_ceil(CHUNK))
         .into_par_iter()
+        .with_max_len(1)
         .map(move |c| c * CHUNK..((c + 1) * CHUNK).min(n))
 }
 
@@ -1605,6 +1612,7 @@ fn force_pass_impl<const PLAST: bool, const DMG: bool>(
     let damp: &[f32] = damp;
     let steps: Vec<ChunkStep> = f_other
         .par_chunks_mut(CHUNK)
+        .with_max_len(1)
         .enumerate()
         .map(|(c, out)| {
             if wide {
