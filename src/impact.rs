@@ -277,7 +277,7 @@ impl Impact {
             });
         }
         let t0 = std::time::Instant::now();
-        let result = on_pool_worker(|| {
+        let result = crate::solver::stepping(|| {
             while self.decision.outcome.is_none()
                 && self.next_step_fits()
                 && self.solver.time + self.solver.dt <= target * (1.0 + 1e-12)
@@ -304,7 +304,7 @@ impl Impact {
         let t0 = std::time::Instant::now();
         let end = self.scene.numerics.end_time;
         // Every internal step that ends at or before end_time, as `step` does.
-        let result = on_pool_worker(|| {
+        let result = crate::solver::stepping(|| {
             while self.decision.outcome.is_none() && self.next_step_fits() {
                 self.advance()?;
                 if self.solver.steps.is_multiple_of(50) {
@@ -576,23 +576,6 @@ impl Impact {
             hourglass_energy_peak: s.hourglass_peak.max(s.ledger.hourglass_dissipated),
             contact_work: s.ledger.contact_work,
         }
-    }
-}
-
-/// Runs `f` on a worker thread of the rayon pool: in place when the caller is one already (a
-/// parallel sweep's impact, the bench's pool), else on the global pool, the calling thread
-/// waiting. The steps' parallel passes then start from a worker: each pass hands its chunks
-/// to the other workers directly, where from an outside thread every pass would be queued to
-/// the pool and its end signalled back, two thread wake-ups per pass and per parallel loop.
-/// The default impact on 2 threads took 6.28 s instead of 7.14 s with it (medians of four
-/// rounds, together with the finer chunks of the passes; `coldspray impact --json`,
-/// `wall_time`). The result does not depend on where `f` runs (every reduction adds fixed
-/// chunks in order): the default impact is bit-identical.
-fn on_pool_worker<R: Send>(f: impl FnOnce() -> R + Send) -> R {
-    if rayon::current_thread_index().is_some() {
-        f()
-    } else {
-        rayon::scope(|_| f())
     }
 }
 

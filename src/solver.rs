@@ -1750,9 +1750,54 @@ fn kick_power(pk1: &M3, kinv_t: &M3, raw: &M3) -> f64 {
     s
 }
 
+/// Runs `f`, a stretch of steps, where the solver's parallel passes run best.
+///
+/// - Called from a thread outside any rayon pool (the CLI, the FMU, the C API), `f` runs on a
+///   worker of the global pool, the calling thread waiting. From an outside thread each pass
+///   and parallel loop would be queued to the pool and its end signalled back: two thread
+///   wake-ups each, 30–50 µs apiece on this VM.
+/// - Called from a pool's worker (a parallel sweep's impact, the bench's pool), `f` runs in
+///   place: the pool's other workers may be busy with other impacts.
+///
+/// The default impact on 2 threads took 6.28 s instead of 7.14 s from an outside thread
+/// (medians of four rounds, together with the 64-particle chunks of the passes; `coldspray
+/// impact --json`, `wall_time`). The results do not depend on where `f` runs (every reduction
+/// adds fixed chunks in order): the default impact is bit-identical.
+pub fn stepping<R: Send>(f: impl FnOnce() -> R + Send) -> R {
+    if rayon::current_thread_index().is_some() {
+        f()
+    } else {
+        rayon::scope(|_| f())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// [`stepping`] from a thread outside any pool runs its closure on a worker of the global
+    /// pool and hands back its result; a panic inside comes back to the caller as a panic
+    /// (which the C API's and the FMU's `catch_unwind` turn into an error status), and the
+    /// pool takes the next call as before. From a worker it runs in place.
+    #[test]
+    fn stepping_runs_on_a_pool_worker_and_passes_panics_back() {
+        std::thread::spawn(|| {
+            assert!(rayon::current_thread_index().is_none());
+            assert!(stepping(|| rayon::current_thread_index().is_some()));
+            let r = std::panic::catch_unwind(|| stepping(|| panic!("inside the steps")));
+            let msg = r.unwrap_err();
+            assert_eq!(msg.downcast_ref::<&str>(), Some(&"inside the steps"));
+            assert_eq!(stepping(|| 6 * 7), 42);
+        })
+        .join()
+        .unwrap();
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+        let (outer, inner) = pool.install(|| {
+            let outer = std::thread::current().id();
+            (outer, stepping(|| std::thread::current().id()))
+        });
+        assert_eq!(outer, inner, "in place on the caller's worker");
+    }
 
     /// The smallest contact gap is ∞ when no pair is a candidate; JSON has no ∞ (serde_json
     /// writes null), and a state holding it must still restore (FMU state serialization).
