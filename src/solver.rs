@@ -1791,7 +1791,10 @@ mod tests {
         })
         .join()
         .unwrap();
-        let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap();
         let (outer, inner) = pool.install(|| {
             let outer = std::thread::current().id();
             (outer, stepping(|| std::thread::current().id()))

@@ -91,10 +91,17 @@ fn hertz_on_elastic_sph_half_space() {
     assert!(o.energy_error < 0.02);
 }
 
-/// Flat on flat: a cylinder's end face (lattice face on lattice face, many linearly dependent
-/// constraint rows) lands on the SPH substrate. The multiplier solve must not fail, and the
-/// pinball interpenetration must stay below 1 % of the pinball radius over the whole contact
-/// (no progressive penetration; physics.md §3, the EUROPLEXUS pathologies).
+/// Flat on flat: a cylinder's end face lands on the SPH substrate's top face, its lattice
+/// shifted by half a spacing in x and y against the block's, so that each face node sits
+/// above four of the other face's and is pressed by up to four rows at once: a coupled system
+/// with many rows per node, the setting of the EUROPLEXUS pathologies (physics.md §3). (With
+/// the two lattices aligned, as the scene builds them, every row joins a node to the one
+/// straight below it and the system is diagonal: a read-only review measured 0 dependent
+/// steps and a worst λ_min/λ_max of 0.48 there.) Asserted: up to four active rows per
+/// projectile node, the solve never fails, and the pinball interpenetration stays below 1 %
+/// of the pinball radius over the whole contact, with no growth in its second half (no
+/// progressive penetration). Measured: 208 active rows at most, 4 on one node, the worst
+/// penetration 1.0e-9 m (0.08 % of the pinball radius).
 #[test]
 fn flat_end_face_on_substrate() {
     let mut s = Scene::default_scene();
@@ -105,17 +112,38 @@ fn flat_end_face_on_substrate() {
     s.effects.adhesion = false;
     s.numerics.end_time = 60e-9;
     let mut sol = Solver::new(&s).unwrap();
+    // a rigid shift of the projectile (current and reference positions alike: its kernel
+    // data and deformation gradient are unchanged), half a spacing in x and y
+    let dx = sol.particles.spacing;
+    let shift = Vector3::new(0.5 * dx, 0.5 * dx, 0.0);
+    for i in 0..sol.n_projectile {
+        sol.particles.x[i] += shift;
+        sol.particles.x0[i] += shift;
+    }
     let pinball = 0.5 * s.particle.diameter / 8.0;
     let mut max_active = 0;
+    let mut most_rows_on_a_node = 0;
     let mut half = 0.0;
     while sol.time < s.numerics.end_time {
         sol.advance().unwrap();
         max_active = max_active.max(sol.contact.active);
+        let mut per_node = std::collections::HashMap::<u32, usize>::new();
+        for (row, impulse) in sol.contact_rows() {
+            if impulse > 0.0 {
+                *per_node.entry(row.a).or_default() += 1;
+            }
+        }
+        most_rows_on_a_node =
+            most_rows_on_a_node.max(per_node.values().copied().max().unwrap_or(0));
         if sol.time < 0.5 * s.numerics.end_time {
             half = sol.contact.max_penetration;
         }
     }
     assert!(max_active >= 30, "contact rows active at most {max_active}");
+    assert!(
+        most_rows_on_a_node >= 4,
+        "at most {most_rows_on_a_node} active rows on one projectile node: the faces are not staggered"
+    );
     assert!(
         sol.contact.max_penetration < 0.01 * pinball,
         "penetration {:e}",

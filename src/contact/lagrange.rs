@@ -97,7 +97,9 @@ pub struct SolveStats {
     pub gauss_seidel_sweeps: usize,
     /// Largest remaining penetration max(0, −w_k) over the non-inert rows (m).
     pub max_penetration: f64,
-    /// Largest complementarity product |p_k · w_k| (N·s·m).
+    /// Largest complementarity product of the shifted (box) problem, N·s·m: |q_k z_k| at a row's
+    /// lower bound, |(c_k − q_k) z_k| at its upper one, with q = p − l the impulse above its lower
+    /// bound and z = w − h the gap above its level (the plain |p_k w_k| without bounds).
     pub max_complementarity: f64,
 }
 
@@ -618,7 +620,6 @@ impl LagrangeSolver {
             residual(&p, &mut du, &mut w);
         }
         stats.max_penetration = penetration(&p, &w);
-        stats.active = p.iter().filter(|&&v| v > 0.0).count();
         // q z on the lower side, (c − q)(−z) on the upper (0 at a solution)
         stats.max_complementarity = (0..m).filter(|&k| !inert[k]).fold(0.0_f64, |acc, k| {
             let c = cap_of(k);
@@ -630,6 +631,9 @@ impl LagrangeSolver {
             acc.max((p[k] * w[k]).abs().max(upper.abs()))
         });
         finish(&p, &w, impulses, &mut self.last_gaps);
+        // counted on the impulses, not on the shifted unknowns: a pull-only row that does not
+        // pull has q = c > 0 but no impulse, a cohesive row at its full pull q = 0
+        stats.active = impulses[..m].iter().filter(|&&v| v > 0.0).count();
         if stats.max_penetration.is_nan() || stats.max_penetration > tol_w {
             let worst = (0..m)
                 .filter(|&k| !inert[k])
@@ -959,6 +963,53 @@ pub fn apply_impulses(
 mod tests {
     use super::*;
     use crate::contact::ContactGrid;
+
+    /// `SolveStats::active` counts the rows with a positive impulse (its doc), not the shifted
+    /// unknowns: a closing pair with its contact row and a pull-only link row beside it (the
+    /// link does not pull while the pair closes) has one active row, and a cohesive row at
+    /// its full pull none. (Counted on q = p − l, a read-only review found 2 for the first.)
+    #[test]
+    fn active_rows_are_those_with_a_positive_impulse() {
+        let (m, dt) = (1e-15, 1e-10);
+        let inv_mass = [1.0 / m, 1.0 / m];
+        let row = ContactRow {
+            a: 1,
+            b: Some(0),
+            normal: Vector3::x(),
+            gap: -2e-9,
+        };
+        let link = RowBound {
+            lower: -1e-20,
+            level: 1e-9,
+            pull_only: true,
+        };
+        let mut p = Vec::new();
+        let st = LagrangeSolver::new()
+            .solve_bounded(
+                &[row, row],
+                &[link, RowBound::default()],
+                &inv_mass,
+                dt,
+                &mut p,
+            )
+            .unwrap();
+        let positive = p.iter().filter(|&&v| v > 0.0).count();
+        assert_eq!(positive, 1, "impulses {p:?}");
+        assert_eq!(st.active, positive, "impulses {p:?}");
+        // an opening pair held by a cohesive row (not pull-only) too weak to hold it: the row
+        // pulls at its bound, no positive impulse
+        let opening = ContactRow { gap: 4e-9, ..row };
+        let weak = RowBound {
+            lower: -1e-20,
+            level: 1e-9,
+            pull_only: false,
+        };
+        let st = LagrangeSolver::new()
+            .solve_bounded(&[opening], &[weak], &inv_mass, dt, &mut p)
+            .unwrap();
+        assert!(p[0] < 0.0, "impulse {p:?}");
+        assert_eq!(st.active, 0, "impulse {p:?}");
+    }
 
     /// Gaps after the impulses, computed independently of the solver internals: velocity changes
     /// from [`apply_impulses`], then w_k = g_k + dt·n_k·(Δv_a − Δv_b).
