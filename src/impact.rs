@@ -277,15 +277,17 @@ impl Impact {
             });
         }
         let t0 = std::time::Instant::now();
-        let result = crate::solver::stepping(|| {
-            while self.decision.outcome.is_none()
-                && self.next_step_fits()
-                && self.solver.time + self.solver.dt <= target * (1.0 + 1e-12)
-            {
-                self.advance()?;
+        let mut result = Ok(());
+        while self.decision.outcome.is_none()
+            && self.next_step_fits()
+            && self.solver.time + self.solver.dt <= target * (1.0 + 1e-12)
+        {
+            // each step on a pool worker, one at a time (`solver::stepping`)
+            if let Err(e) = crate::solver::stepping(|| self.advance()) {
+                result = Err(e);
+                break;
             }
-            Ok(())
-        });
+        }
         self.comm_time = target;
         self.wall_time += t0.elapsed().as_secs_f64();
         result
@@ -297,22 +299,20 @@ impl Impact {
     }
 
     /// As [`Impact::run`], calling `progress(fraction of end_time)` every few steps.
-    pub fn run_with_progress(
-        &mut self,
-        mut progress: impl FnMut(f64) + Send,
-    ) -> Result<Outputs, Error> {
+    pub fn run_with_progress(&mut self, mut progress: impl FnMut(f64)) -> Result<Outputs, Error> {
         let t0 = std::time::Instant::now();
         let end = self.scene.numerics.end_time;
         // Every internal step that ends at or before end_time, as `step` does.
-        let result = crate::solver::stepping(|| {
-            while self.decision.outcome.is_none() && self.next_step_fits() {
-                self.advance()?;
-                if self.solver.steps.is_multiple_of(50) {
-                    progress(self.solver.time / end);
-                }
+        let mut result = Ok(());
+        while self.decision.outcome.is_none() && self.next_step_fits() {
+            if let Err(e) = crate::solver::stepping(|| self.advance()) {
+                result = Err(e);
+                break;
             }
-            Ok(())
-        });
+            if self.solver.steps.is_multiple_of(50) {
+                progress(self.solver.time / end);
+            }
+        }
         self.comm_time = self.comm_time.max(self.solver.time);
         self.wall_time += t0.elapsed().as_secs_f64();
         result.map(|_| self.outputs())

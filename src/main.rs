@@ -882,7 +882,21 @@ fn compare_contact(scene: &Scene) -> Result<()> {
 }
 
 fn bench_fmu(fmu: &std::path::Path, scene: &Scene, step: f64) -> Result<()> {
-    use coldspray::master::{run_cosim, CosimOptions};
+    use coldspray::master::{run_cosim, CosimOptions, MAX_STEPS};
+    // refused before the direct impact runs: the held run is the scene's end time plus
+    // 100 000 steps, and the master takes at most MAX_STEPS
+    let most = (scene.numerics.end_time / step).ceil() + 100_000.0;
+    if !(step.is_finite() && step > 0.0) || most > MAX_STEPS {
+        return Err(coldspray::Error::InvalidArgument {
+            name: "--step".into(),
+            reason: format!(
+                "must be finite and > 0 s, with numerics.end_time / step + 100 000 held steps at \
+                 most {MAX_STEPS:e} communication steps; got {} s, {most:.3e} steps",
+                coldspray::error::num(step)
+            ),
+        }
+        .into());
+    }
     eprintln!("the impact, direct …");
     let t0 = std::time::Instant::now();
     let direct = Impact::new(scene)?.run()?;

@@ -1282,12 +1282,15 @@ impl Scene {
         }
 
         let c = &self.contact;
+        // Below 0.01 the spring cannot stop a particle at cold-spray speeds: at 0.3 the
+        // default 500 m/s particle already sinks into the substrate at resolution 6 (pinballs
+        // interpenetrated by 1.8 radii, outcome undecided), at 1e-300 it passes through it.
         check(
             "contact.penalty_factor",
             c.penalty_factor,
             "",
-            "finite, > 0",
-            c.penalty_factor > 0.0,
+            "finite, >= 0.01 (a softer spring cannot stop the particle)",
+            c.penalty_factor >= 0.01,
         )?;
         // The penalty spring is stable at the SPH step only up to (4 / C)² (src/contact/penalty.rs;
         // less with several contacts per node); the step does not hold it beyond. A Courant
@@ -1307,19 +1310,23 @@ impl Scene {
             )?;
         }
         let a = &self.adhesion;
+        // Surface energies of metals are 1–3 J/m², effective bonding energies with the
+        // interface's plastic work tens; σ_adh is a cohesive strength, below a metal's ideal
+        // strength ≈ E/10 (copper ≈ 13 GPa). Beyond these ranges a value is a unit slip: at
+        // σ_adh = 1e-300 Pa the critical opening G/σ is 1e301 m and the outcome undecided.
         check(
             "adhesion.energy",
             a.energy,
             "J/m^2",
-            "finite, >= 0 J/m^2",
-            a.energy >= 0.0,
+            "finite, in [0, 1e4] J/m^2",
+            (0.0..=1e4).contains(&a.energy),
         )?;
         check(
             "adhesion.stress",
             a.stress,
             "Pa",
-            "finite, > 0 Pa",
-            a.stress > 0.0,
+            "finite, in [1e5, 1e11] Pa",
+            (1e5..=1e11).contains(&a.stress),
         )?;
 
         let n = &self.numerics;
@@ -1622,6 +1629,37 @@ mod tests {
                 assert!(reason.contains("--v-ref"), "{reason}");
             }
             other => panic!("{other:?}"),
+        }
+    }
+
+    /// The contact and adhesion keys' ranges: their ends pass, values beyond them (a unit slip,
+    /// 1e-300) are refused naming the key (a read-only review found the latter silently giving
+    /// an undecided impact).
+    #[test]
+    fn contact_and_adhesion_keys_have_physical_ranges() {
+        let with = |key: &str, value: &str| {
+            let mut s = Scene::default_scene();
+            s.set("contact.method", "\"penalty\"").unwrap();
+            s.set(key, value).and_then(|()| s.validate())
+        };
+        for (key, ok, bad) in [
+            (
+                "contact.penalty_factor",
+                ["0.01", "1"],
+                ["0.0099", "1e-300"],
+            ),
+            ("adhesion.stress", ["1e5", "1e11"], ["99999", "1e-300"]),
+            ("adhesion.energy", ["0", "1e4"], ["10001", "-1e-12"]),
+        ] {
+            for v in ok {
+                assert!(with(key, v).is_ok(), "{key} = {v}: {:?}", with(key, v));
+            }
+            for v in bad {
+                match with(key, v) {
+                    Err(Error::InvalidScene { field, .. }) => assert_eq!(field, key),
+                    other => panic!("{key} = {v}: {other:?}"),
+                }
+            }
         }
     }
 

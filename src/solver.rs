@@ -268,6 +268,11 @@ pub struct Solver {
     /// positions with x + Δt·v (rigid-wall rows use R).
     #[serde(default)]
     radius_rate: Vec<f64>,
+    /// Nodes an erosion exposed (they join the contact surface), with the step count then:
+    /// the next stress pass gives each its area radius in place of the interior one, a jump
+    /// that is no rate, so that pass's rate of theirs is set to zero (with area radii only).
+    #[serde(default)]
+    exposed: Vec<(u32, u64)>,
     /// Projectile surface nodes (carry pinballs).
     pub projectile_surface: Vec<u32>,
     substrate: Substrate,
@@ -636,6 +641,7 @@ impl Solver {
             } else {
                 Vec::new()
             },
+            exposed: Vec::new(),
             particles,
             neighbors,
             j_avg: Vec::new(),
@@ -839,6 +845,14 @@ impl Solver {
             for (rate, &r) in self.radius_rate.iter_mut().zip(&self.radii) {
                 *rate = (r - *rate) * inv;
             }
+            // exposed in an earlier step: this pass gave them their surface radius
+            let now = self.steps;
+            for &(j, at) in &self.exposed {
+                if at < now {
+                    self.radius_rate[j as usize] = 0.0;
+                }
+            }
+            self.exposed.retain(|&(_, at)| at == now);
         }
         self.ledger.stress_energy += sums.stress_work;
         self.ledger.plastic_work += sums.plastic_work;
@@ -1226,6 +1240,9 @@ impl Solver {
                     // The erosion exposed j: it joins its body's contact surface (with a
                     // pinball), so that the other body cannot sink into the hole.
                     self.neighbors.expose(j);
+                    if !self.radius_rate.is_empty() {
+                        self.exposed.push((j as u32, self.steps));
+                    }
                     if let Some(r) = p.reference.as_mut() {
                         // the area stretch of its new patch up to the reference, by inverse
                         // Nanson: the reference normal n is F_ref⁻ᵀ N0 normalised, so
@@ -1750,19 +1767,24 @@ fn kick_power(pk1: &M3, kinv_t: &M3, raw: &M3) -> f64 {
     s
 }
 
-/// Runs `f`, a stretch of steps, where the solver's parallel passes run best.
+/// Runs `f`, one step, where the solver's parallel passes run best.
 ///
 /// - Called from a thread outside any rayon pool (the CLI, the FMU, the C API), `f` runs on a
 ///   worker of the global pool, the calling thread waiting. From an outside thread each pass
-///   and parallel loop would be queued to the pool and its end signalled back: two thread
-///   wake-ups each, 30–50 µs apiece on this VM.
+///   and parallel loop of the step would be queued to the pool and its end signalled back:
+///   two thread wake-ups each, 30–50 µs apiece on this VM; now one hand-off per step.
 /// - Called from a pool's worker (a parallel sweep's impact, the bench's pool), `f` runs in
 ///   place: the pool's other workers may be busy with other impacts.
 ///
-/// The default impact on 2 threads took 6.28 s instead of 7.14 s from an outside thread
-/// (medians of four rounds, together with the 64-particle chunks of the passes; `coldspray
-/// impact --json`, `wall_time`). The results do not depend on where `f` runs (every reduction
-/// adds fixed chunks in order): the default impact is bit-identical.
+/// One step, not a stretch of them: a worker waiting inside one caller's pass takes queued
+/// jobs meanwhile, so with several impacts stepped from several threads at once (C API
+/// handles, FMU instances) another caller's whole queued stretch would run on top of this
+/// one's pass and hold it for as long (with stretches, a read-only review measured
+/// `cs_impact_step` calls of 1e-10 s taking 2.3–3.3 s, the length of another handle's long
+/// call); one step bounds that to one step.
+///
+/// The results do not depend on where `f` runs (every reduction adds fixed chunks in order):
+/// the default impact is bit-identical.
 pub fn stepping<R: Send>(f: impl FnOnce() -> R + Send) -> R {
     if rayon::current_thread_index().is_some() {
         f()
@@ -1774,6 +1796,37 @@ pub fn stepping<R: Send>(f: impl FnOnce() -> R + Send) -> R {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A node an erosion exposes gets its area radius in the next stress pass, a jump from the
+    /// interior radius that is not a rate: its rate of that pass is zero, so the contact's
+    /// prediction R + Δt·Ṙ does not extrapolate the jump once more (a read-only review found
+    /// rates of ±600–1900 m/s there, ≈ 0.1 of the radius per step). The 1000 m/s damage
+    /// impact at resolution 8 exposes nodes from its first erosions on.
+    #[test]
+    fn an_exposed_node_jumps_to_its_surface_radius_without_a_rate() {
+        let mut scene = Scene::default_scene();
+        scene.effects.damage = true;
+        scene.particle.velocity = 1000.0;
+        scene.numerics.resolution = 8;
+        let mut s = Solver::new(&scene).unwrap();
+        assert!(!s.radius_rate.is_empty(), "area radii track their rate");
+        let mut checked = 0;
+        while checked < 10 && s.time < 1e-7 {
+            let exposed: Vec<u32> = s.exposed.iter().map(|&(j, _)| j).collect();
+            let before: Vec<f64> = exposed.iter().map(|&j| s.radii[j as usize]).collect();
+            s.advance().unwrap();
+            for (&j, &r0) in exposed.iter().zip(&before) {
+                let j = j as usize;
+                if s.particles.eroded[j] {
+                    continue;
+                }
+                assert_ne!(s.radii[j], r0, "node {j}: no surface radius");
+                assert_eq!(s.radius_rate[j], 0.0, "node {j}: the jump taken as a rate");
+                checked += 1;
+            }
+        }
+        assert!(checked >= 10, "{checked} exposed nodes checked");
+    }
 
     /// [`stepping`] from a thread outside any pool runs its closure on a worker of the global
     /// pool and hands back its result; a panic inside comes back to the caller as a panic

@@ -395,7 +395,8 @@ pub fn declared_range(name: &str) -> (Option<&'static str>, Option<&'static str>
         "particle_velocity" => (Some("1e-3"), Some("3000")),
         "particle_diameter" => (Some("1e-7"), Some("0.1")),
         "resolution" => (Some("4"), Some("200")),
-        "adhesion_energy_density" => (Some("0"), None),
+        "adhesion_energy_density" => (Some("0"), Some("1e4")),
+        "adhesion_stress" => (Some("1e5"), Some("1e11")),
         _ => (None, None),
     }
 }

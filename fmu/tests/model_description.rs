@@ -217,5 +217,5 @@ fn declared_ranges_are_the_enforced_ones() {
             checked += 1;
         }
     }
-    assert_eq!(checked, 7, "bounds checked");
+    assert_eq!(checked, 10, "bounds checked");
 }

@@ -323,9 +323,12 @@ pub fn run_cosim(
             "--step",
             "stepSize",
             format!(
-                "the communication step, {step} s, is longer than the run, {} s (start {t0} \
-                 s, stop {stop_time} s)",
-                stop_time - t0
+                "the communication step, {} s, is longer than the run, {} s (start {} s, \
+                 stop {} s)",
+                crate::error::num(step),
+                crate::error::num(stop_time - t0),
+                crate::error::num(t0),
+                crate::error::num(stop_time)
             ),
         ));
     }
@@ -335,9 +338,10 @@ pub fn run_cosim(
             "--step",
             "stepSize",
             format!(
-                "{:.3e} communication steps of {step} s to {stop_time} s: at most \
-                 {MAX_STEPS:e} per run",
-                n_steps.ceil()
+                "{:.3e} communication steps of {} s to {} s: at most {MAX_STEPS:e} per run",
+                n_steps.ceil(),
+                crate::error::num(step),
+                crate::error::num(stop_time)
             ),
         ));
     }

@@ -14,5 +14,5 @@ pub mod model_description;
 pub mod table;
 
 pub use cli::{run as cli_run, CosimArgs};
-pub use cosim::{run_cosim, CosimOptions, CosimReport};
+pub use cosim::{run_cosim, CosimOptions, CosimReport, MAX_STEPS};
 pub use model_description::ModelDescription;
