@@ -156,11 +156,12 @@ fn method_str(m: ContactMethod) -> &'static str {
     }
 }
 
-fn positive_or_zero(v: f64, unit: &str) -> SetResult {
-    if v.is_finite() && v >= 0.0 {
+/// `v` in [lo, hi]; `range` says so in the message, as the model description declares it.
+fn within(v: f64, (lo, hi): (f64, f64), range: &str) -> SetResult {
+    if v.is_finite() && (lo..=hi).contains(&v) {
         Ok(())
     } else {
-        Err(format!("must be finite and >= 0 {unit}, got {v}"))
+        Err(format!("must be finite, in {range}, got {v}"))
     }
 }
 
@@ -305,16 +306,16 @@ pub static VARIABLES: &[Variable] = &[
             }),
         }),
     var!(105, "adhesion_energy_density", PARAM, Some("J/m2"), Some(Start::Real(20.0)), Some("adhesion.energy"),
-        "Effective adhesion (bonding) energy G_adh, J/m2",
+        "Effective adhesion (bonding) energy G_adh, J/m2 (in [0, 1e4])",
         Access::Real {
             get: |d| d.scene.adhesion.energy,
-            set: Some(|d, v| { positive_or_zero(v, "J/m2")?; scene_mut(d).adhesion.energy = v; Ok(()) }),
+            set: Some(|d, v| { within(v, (0.0, 1e4), "[0, 1e4] J/m2")?; scene_mut(d).adhesion.energy = v; Ok(()) }),
         }),
     var!(106, "adhesion_stress", PARAM, Some("Pa"), Some(Start::Real(200e6)), Some("adhesion.stress"),
-        "Dugdale adhesion stress sigma_adh, Pa (critical opening G_adh / sigma_adh)",
+        "Dugdale adhesion stress sigma_adh, Pa (in [1e5, 1e11]; critical opening G_adh / sigma_adh)",
         Access::Real {
             get: |d| d.scene.adhesion.stress,
-            set: Some(|d, v| { positive(v, "Pa")?; scene_mut(d).adhesion.stress = v; Ok(()) }),
+            set: Some(|d, v| { within(v, (1e5, 1e11), "[1e5, 1e11] Pa")?; scene_mut(d).adhesion.stress = v; Ok(()) }),
         }),
     var!(107, "effect_plasticity", PARAM, None, Some(Start::Boolean(true)), Some("effects.plasticity"),
         "Johnson-Cook plasticity (false: elastic)",

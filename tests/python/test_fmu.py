@@ -136,7 +136,8 @@ def test_interface_is_as_specified(md):
         "particle_velocity": ("1e-3", "3000"),
         "particle_diameter": ("1e-7", "0.1"),
         "resolution": ("4", "200"),
-        "adhesion_energy_density": ("0", None),
+        "adhesion_energy_density": ("0", "1e4"),
+        "adhesion_stress": ("1e5", "1e11"),
     }
     cs = md.coSimulation
     assert cs.modelIdentifier == "ColdSprayImpact"
@@ -522,6 +523,27 @@ def test_resolution_out_of_range_is_an_error(slave):
         assert "[4, 200]" in s.messages()
         s.fmu.reset()
     s.init(scene=TINY_SCENE, resolution=6)
+    s.run_to(10e-9, H)
+    assert s.get("impact_count") == 1
+
+
+def test_adhesion_parameters_out_of_range_are_errors(slave):
+    """`adhesion_stress` outside [1e5, 1e11] Pa and `adhesion_energy_density` outside
+    [0, 1e4] J/m2 (their declared ranges) are refused by fmi2SetReal itself with fmi2Error,
+    the range logged; after fmi2Reset good values work."""
+    s = slave()
+    for name, bad, text in (
+        ("adhesion_stress", 1e-300, "[1e5, 1e11]"),
+        ("adhesion_stress", 2e11, "[1e5, 1e11]"),
+        ("adhesion_energy_density", -1.0, "[0, 1e4]"),
+        ("adhesion_energy_density", 2e4, "[0, 1e4]"),
+    ):
+        with pytest.raises(FMICallException) as e:
+            s.set(**{name: bad})
+        assert e.value.status == fmi2Error
+        assert text in s.messages(), s.messages()
+        s.fmu.reset()
+    s.init(scene=TINY_SCENE, adhesion_stress=1e5, adhesion_energy_density=1e4)
     s.run_to(10e-9, H)
     assert s.get("impact_count") == 1
 
