@@ -627,6 +627,12 @@ impl Instance {
         if let (Causality::Parameter, Some(k)) = (v.causality, v.scene_key) {
             if is_start_value(v, &self.data) {
                 self.data.explicit.remove(k);
+                // not set, so the active preset (or the default numerics) gives the value,
+                // as when the preset is set after it: the same in either order
+                if k.starts_with("numerics.") {
+                    let a = self.data.scene.numerics.accuracy;
+                    self.data.set_accuracy(a);
+                }
             } else {
                 self.data.explicit.insert(k.to_string());
             }

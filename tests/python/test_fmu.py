@@ -330,6 +330,24 @@ def test_explicit_resolution_wins_over_the_preset_in_either_order(slave, accurac
     assert (s.get("accuracy"), s.get("resolution")) == ("draft", 20)
 
 
+@pytest.mark.parametrize("accuracy_first", [True, False])
+def test_resolution_at_its_start_value_leaves_the_preset_in_either_order(slave, accuracy_first):
+    """A parameter set to its start value counts as not set (importers set them all), so
+    accuracy "draft" with resolution 12 (the start value) reads back as ("draft", 8), the
+    preset's, whichever is set first (a read-only review found 12 with the preset first)."""
+    s = slave()
+    values = [("accuracy", "draft"), ("resolution", 12)]
+    if not accuracy_first:
+        values.reverse()
+    for name, value in values:
+        s.set(**{name: value})
+    s.fmu.setupExperiment(startTime=0.0)
+    s.fmu.enterInitializationMode()
+    assert (s.get("accuracy"), s.get("resolution")) == ("draft", 8)
+    s.fmu.exitInitializationMode()
+    assert (s.get("accuracy"), s.get("resolution")) == ("draft", 8)
+
+
 def test_input_table_feeds_three_particles(fmu_path, cli, tiny_scene_file):
     """A step-wise input table with three particle velocities gives three decided impacts
     (impact_count 3), each equal to the CLI run of that particle."""
