@@ -302,8 +302,8 @@ impl Impact {
     pub fn run_with_progress(&mut self, mut progress: impl FnMut(f64)) -> Result<Outputs, Error> {
         let t0 = std::time::Instant::now();
         let end = self.scene.numerics.end_time;
-        // Every internal step that ends at or before end_time, as `step` does.
         let mut result = Ok(());
+        // Every internal step that ends at or before end_time, as `step` does.
         while self.decision.outcome.is_none() && self.next_step_fits() {
             if let Err(e) = crate::solver::stepping(|| self.advance()) {
                 result = Err(e);

@@ -629,7 +629,7 @@ impl Instance {
                 self.data.explicit.remove(k);
                 // not set, so the active preset (or the default numerics) gives the value,
                 // as when the preset is set after it: the same in either order
-                if k.starts_with("numerics.") {
+                if k == "numerics.resolution" || k == "numerics.cfl" {
                     let a = self.data.scene.numerics.accuracy;
                     self.data.set_accuracy(a);
                 }

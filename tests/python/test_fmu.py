@@ -312,12 +312,16 @@ def test_unknown_accuracy_preset_is_an_error(slave):
 
 
 @pytest.mark.parametrize("accuracy_first", [True, False])
-def test_explicit_resolution_wins_over_the_preset_in_either_order(slave, accuracy_first):
+@pytest.mark.parametrize("resolution, expected", [(20, 20), (12, 8)])
+def test_resolution_beside_the_preset_in_either_order(slave, accuracy_first, resolution, expected):
     """FMI gives the order of fmi2Set calls no meaning: accuracy "draft" and resolution 20 read
     back as ("draft", 20) whichever is set first, in initialization mode and after it (the
-    explicit resolution wins over the preset's 8, as beside accuracy in a scene file)."""
+    explicit resolution wins over the preset's 8, as beside accuracy in a scene file). A
+    parameter set to its start value counts as not set (importers set them all), so with
+    resolution 12 (the start value) it reads back as ("draft", 8), the preset's, in either
+    order (a read-only review found 12 with the preset set first)."""
     s = slave()
-    values = [("accuracy", "draft"), ("resolution", 20)]
+    values = [("accuracy", "draft"), ("resolution", resolution)]
     if not accuracy_first:
         values.reverse()
     s.set(scene='[substrate]\nkind = "rigid"\n[numerics]\nend_time = 150e-9\n')
@@ -325,27 +329,9 @@ def test_explicit_resolution_wins_over_the_preset_in_either_order(slave, accurac
         s.set(**{name: value})
     s.fmu.setupExperiment(startTime=0.0)
     s.fmu.enterInitializationMode()
-    assert (s.get("accuracy"), s.get("resolution")) == ("draft", 20)
+    assert (s.get("accuracy"), s.get("resolution")) == ("draft", expected)
     s.fmu.exitInitializationMode()
-    assert (s.get("accuracy"), s.get("resolution")) == ("draft", 20)
-
-
-@pytest.mark.parametrize("accuracy_first", [True, False])
-def test_resolution_at_its_start_value_leaves_the_preset_in_either_order(slave, accuracy_first):
-    """A parameter set to its start value counts as not set (importers set them all), so
-    accuracy "draft" with resolution 12 (the start value) reads back as ("draft", 8), the
-    preset's, whichever is set first (a read-only review found 12 with the preset first)."""
-    s = slave()
-    values = [("accuracy", "draft"), ("resolution", 12)]
-    if not accuracy_first:
-        values.reverse()
-    for name, value in values:
-        s.set(**{name: value})
-    s.fmu.setupExperiment(startTime=0.0)
-    s.fmu.enterInitializationMode()
-    assert (s.get("accuracy"), s.get("resolution")) == ("draft", 8)
-    s.fmu.exitInitializationMode()
-    assert (s.get("accuracy"), s.get("resolution")) == ("draft", 8)
+    assert (s.get("accuracy"), s.get("resolution")) == ("draft", expected)
 
 
 def test_input_table_feeds_three_particles(fmu_path, cli, tiny_scene_file):
