@@ -257,7 +257,8 @@ impl Impact {
     /// Advances the communication time by exactly `dt` seconds, running every internal step that
     /// ends at or before it. Once the outcome is decided, time advances and the outputs hold.
     /// `dt` must be finite and > 0 s, and the new time finite ([`Error::InvalidArgument`]
-    /// otherwise, nothing changed).
+    /// otherwise, nothing changed). When an internal step fails, the communication time stops
+    /// at the solver's time (where the failure happened), not at the requested end.
     pub fn step(&mut self, dt: f64) -> Result<(), Error> {
         if !(dt.is_finite() && dt > 0.0) {
             return Err(Error::InvalidArgument {
@@ -288,7 +289,12 @@ impl Impact {
                 break;
             }
         }
-        self.comm_time = target;
+        // a failed step ends the interval where the solver stopped, not at the target: the
+        // time says how far the state is valid
+        self.comm_time = match result {
+            Ok(()) => target,
+            Err(_) => self.comm_time.max(self.solver.time),
+        };
         self.wall_time += t0.elapsed().as_secs_f64();
         result
     }
@@ -595,5 +601,28 @@ mod tests {
         assert!(e.contains("dt") && e.contains("not finite"), "{e}");
         assert_eq!(impact.time(), f64::MAX);
         assert_eq!(impact.solver.steps, steps);
+    }
+
+    /// A step that fails part-way leaves the communication time where the solver stopped, not at
+    /// the requested end: the run of `tests/hard_cases.rs::unsound_run_stops_with_a_named_failure`
+    /// (copper at 1000 m/s onto a rigid wall, sphere pinballs; it fails with "energy balance
+    /// lost" at ≈ 92 ns) asked to step the whole end time in one call.
+    #[test]
+    fn a_failed_step_stops_the_time_where_the_solver_stopped() {
+        let mut s = Scene::default_scene();
+        s.numerics.resolution = 8;
+        s.substrate.kind = crate::scene::SubstrateKind::Rigid;
+        s.effects.adhesion = false;
+        s.particle.velocity = 1000.0;
+        let mut impact = Impact::new(&s).unwrap();
+        let end = s.numerics.end_time;
+        match impact.step(end) {
+            Err(Error::Numerical { time, .. }) => {
+                assert!(time < end, "failed at {time} s");
+                assert_eq!(impact.time(), impact.solver.time);
+                assert!(impact.time() < end, "time {} s", impact.time());
+            }
+            other => panic!("expected a numerical failure, got {other:?}"),
+        }
     }
 }
