@@ -32,8 +32,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 .min(1.0);
             n5 += usize::from(lam < 0.5);
             n7 += usize::from(lam < 0.7);
-            let c0 = sv.bodies[p.body[i] as usize].wave_speed;
-            let c = signal_speed(c0, p.det_f[i]);
+            let c = signal_speed(&sv.bodies[p.body[i] as usize], p.det_f[i]);
             let dt = lam / (c + p.v[i].norm());
             if dt < best.0 {
                 best = (dt, i, lam);

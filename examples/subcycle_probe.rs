@@ -43,7 +43,7 @@ fn own_limits(imp: &Impact) -> Vec<f64> {
                 lam2 = lam2.min(r / r0);
             }
             let lam = lam2.sqrt().min(1.0);
-            let c = signal_speed(sv.bodies[p.body[i] as usize].wave_speed, p.det_f[i]);
+            let c = signal_speed(&sv.bodies[p.body[i] as usize], p.det_f[i]);
             lam / (c + p.v[i].norm())
         })
         .collect()

@@ -606,7 +606,7 @@ mod tests {
     /// A step that fails part-way leaves the communication time where the solver stopped, not at
     /// the requested end: the run of `tests/hard_cases.rs::unsound_run_stops_with_a_named_failure`
     /// (copper at 1000 m/s onto a rigid wall, sphere pinballs; it fails with "energy balance
-    /// lost" at ≈ 92 ns) asked to step the whole end time in one call.
+    /// lost" at ≈ 89 ns) asked to step the whole end time in one call.
     #[test]
     fn a_failed_step_stops_the_time_where_the_solver_stopped() {
         let mut s = Scene::default_scene();

@@ -400,8 +400,12 @@ pub const MIN_INTACT_PAIRS: usize = 6;
 pub const MIN_K_CONDITION: f64 = 0.1;
 
 /// The run stops with a numerical failure when the energy ledger is off by more than this
-/// fraction of the initial energy (or is not finite): the solution is no longer physics.
-pub const MAX_ENERGY_ERROR: f64 = 0.5;
+/// fraction of the initial energy (or is not finite): the solution is no longer physics. Sound
+/// runs stay below 5e-3 (the hard cases assert ≤ 5 %); copper onto a rigid wall at 1000 m/s
+/// with sphere pinballs, the known limit, drifts past 10 % and would otherwise return a
+/// rebound at 235 m/s with a 13.5 % error (it was 0.5 until the equation of state's cold curve
+/// became the Hugoniot, with which that run no longer ran away to 2 × the initial energy).
+pub const MAX_ENERGY_ERROR: f64 = 0.1;
 
 /// Steps over which the reported contact force is averaged.
 pub const FORCE_WINDOW: usize = 8;
@@ -625,7 +629,13 @@ impl Solver {
             .map(|i| {
                 let bp = &bodies[particles.body[i] as usize];
                 let hg = neighbors.hg_weight[i];
-                tlsph::with_hourglass_springs(bp.wave_speed, pass.hourglass, bp, hg, dx)
+                tlsph::with_hourglass_springs(
+                    tlsph::signal_speed(bp, 1.0),
+                    pass.hourglass,
+                    bp,
+                    hg,
+                    dx,
+                )
             })
             .fold(0.0, f64::max);
         let dt0 = pass.cfl * dx / (cmax + vmax);

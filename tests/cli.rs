@@ -787,7 +787,8 @@ fn thin_bodies_are_refused_and_a_blow_up_is_numerical() {
         .output()
         .unwrap();
     let e = String::from_utf8_lossy(&out.stderr);
-    // measured: "numerical failure at t = 9.2e-8 s, particle 10: energy balance lost"
+    // measured: "numerical failure at t = 8.9e-8 s, particle 108: energy balance lost (error
+    // 1.55e-1 of the initial energy)"
     assert_eq!(out.status.code(), Some(1), "{e}");
     assert!(e.contains("numerical failure at t ="), "{e}");
 }
@@ -816,8 +817,10 @@ fn critical_bracket_sliding_out_of_range_names_the_flag() {
     );
 }
 
-/// A run that fails part way (here "energy balance lost": 3000 m/s with reference updates at
-/// 0.99 and Courant number 0.6 at resolution 6) into a directory holding an earlier, longer
+/// A run that fails part way (here "energy balance lost": copper onto a rigid wall at 1000 m/s
+/// with sphere pinballs at resolution 8, the README's known limit; 3000 m/s with reference
+/// updates at 0.99 served until the Hugoniot cold curve made that run sound, 1.2 % energy
+/// error) into a directory holding an earlier, longer
 /// run's snapshots: it exits non-zero with the failure, and the directory holds this run's
 /// snapshots, the last of the state at the failure, their series, and none of the earlier
 /// run's (they used to stay, mixed with the new ones, with no series at all).
@@ -827,20 +830,15 @@ fn vtk_of_a_failing_run_keeps_its_series_and_drops_the_earlier_run() {
     let _ = std::fs::remove_dir_all(&dir);
     let run = |extra: &[&str]| {
         coldspray()
-            .args([
-                "impact",
-                "--set",
-                "numerics.resolution=6",
-                "--vtk-frames",
-                "10",
-            ])
+            .args(["impact", "--set", "numerics.resolution=6"])
             .args(extra)
             .arg("--vtk")
             .arg(&dir)
             .output()
             .unwrap()
     };
-    let out = run(&[]);
+    // the earlier run: more snapshots than the failing one writes before it fails
+    let out = run(&["--vtk-frames", "40"]);
     assert_success(&out);
     let frames = |dir: &std::path::Path| {
         let mut v: Vec<String> = std::fs::read_dir(dir)
@@ -853,12 +851,16 @@ fn vtk_of_a_failing_run_keeps_its_series_and_drops_the_earlier_run() {
     };
     let before = frames(&dir);
     let out = run(&[
+        "--vtk-frames",
+        "10",
         "--set",
-        "numerics.reference_update=0.99",
+        "numerics.resolution=8",
         "--set",
-        "particle.velocity=3000",
+        "substrate.kind=rigid",
         "--set",
-        "numerics.cfl=0.6",
+        "effects.adhesion=false",
+        "--set",
+        "particle.velocity=1000",
     ]);
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success(), "{err}");

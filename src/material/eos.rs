@@ -1,7 +1,13 @@
 //! Mie-Grüneisen equation of state (physics.md §2).
 //!
-//! Hugoniot-referenced form used by LS-DYNA `*EOS_GRUNEISEN` and LAMMPS MACHDYN
-//! (Meyers, "Dynamic Behavior of Materials", 1994, §5), with Γ·ρ0 E written as Γ0 e.
+//! Hugoniot-referenced (Meyers, "Dynamic Behavior of Materials", 1994, §5): p = p_H(η) +
+//! Γ0 (E − E_H(η)), E the internal energy per reference volume, E_H = ½ p_H η its value on the
+//! Hugoniot. LS-DYNA's `*EOS_GRUNEISEN` writes the same law as p_H (1 − Γ0 η/2) + Γ0 E, which
+//! needs E to hold the compression work. Here the energy the pressure sees is the heat the
+//! plastic work leaves (`e`, J/m³): the compression part of E is the Hugoniot's, so the cold
+//! curve is p_H itself (within 0.1 % of the isentrope at η = 0.06, 1 % at 0.1 for copper) and
+//! the plastic heat adds Γ0 e. Shock heating is not modelled: the artificial viscosity's and the
+//! hourglass control's dissipation does not enter e.
 
 use serde::{Deserialize, Serialize};
 
@@ -28,27 +34,36 @@ impl MieGruneisen {
         rho0 * self.c0 * self.c0
     }
 
-    /// Largest compression η = 1 − J evaluated with the full Hugoniot formula. Two caps:
-    /// 1 − s η ≥ [`DENOMINATOR_FLOOR`] (keeps the pole away), and, when Γ0 > s, η ≤ 0.9/(Γ0 − s)
-    /// (the Hugoniot term η(1 − Γ0 η/2)/(1 − s η)² has slope (1 + (s − Γ0) η)/(1 − s η)³,
-    /// which turns negative beyond 1/(Γ0 − s)); and η ≤ 1 (J ≥ 0).
+    /// Largest compression η = 1 − J evaluated with the full Hugoniot formula:
+    /// 1 − s η ≥ [`DENOMINATOR_FLOOR`] (keeps the pole away), and η ≤ 1 (J ≥ 0).
     #[inline]
     pub fn compression_cap(&self) -> f64 {
         let mut cap: f64 = 1.0;
         if self.s > 0.0 {
             cap = cap.min((1.0 - DENOMINATOR_FLOOR) / self.s);
         }
-        if self.gamma0 > self.s {
-            cap = cap.min(0.9 / (self.gamma0 - self.s));
-        }
         cap
+    }
+
+    /// The Hugoniot's stiffness over its value at J = 1, dp_H/dη / (ρ0 c0²) =
+    /// (1 + s η)/(1 − s η)³ for compression `eta` = 1 − J ≤ the cap (held at the cap beyond,
+    /// where the curve continues linearly), 1 in tension (dimensionless, ≥ 1).
+    #[inline]
+    pub fn stiffening(&self, eta: f64) -> f64 {
+        if eta > 0.0 {
+            let x = eta.min(self.compression_cap());
+            let den = 1.0 - self.s * x;
+            (1.0 + self.s * x) / (den * den * den)
+        } else {
+            1.0
+        }
     }
 
     /// Pressure, Pa, positive in compression, for reference density `rho0` (kg/m³), volume
     /// ratio `j` = det F = V/V0 (dimensionless) and thermal energy per reference volume
     /// `thermal_energy_density` e (J/m³):
     ///
-    /// - compression (η = 1 − J > 0): p = ρ0 c0² η (1 − Γ0 η/2)/(1 − s η)² + Γ0 e;
+    /// - compression (η = 1 − J > 0): p = p_H + Γ0 e, the Hugoniot p_H = ρ0 c0² η/(1 − s η)²;
     /// - tension (η ≤ 0): p = ρ0 c0² η + Γ0 e.
     ///
     /// Both branches meet at J = 1 with equal value (Γ0 e) and slope (−ρ0 c0²). Beyond
@@ -65,15 +80,13 @@ impl MieGruneisen {
         }
         let hug = |x: f64| {
             let den = 1.0 - self.s * x;
-            x * (1.0 - 0.5 * self.gamma0 * x) / (den * den)
+            x / (den * den)
         };
         let cap = self.compression_cap();
         if eta <= cap {
             k0 * hug(eta) + thermal
         } else {
-            let den = 1.0 - self.s * cap;
-            let slope = (1.0 + (self.s - self.gamma0) * cap) / (den * den * den);
-            k0 * (hug(cap) + slope * (eta - cap)) + thermal
+            k0 * (hug(cap) + self.stiffening(cap) * (eta - cap)) + thermal
         }
     }
 }
@@ -85,11 +98,20 @@ mod tests {
     #[test]
     fn pressure_matches_hugoniot_formula_for_copper() {
         // Mie-Grüneisen pressure of OFHC Cu (c0 = 3940 m/s, s = 1.489, Γ0 = 2.02, ρ0 = 8960,
-        // physics.md §2) at η = 0.1: ρ0 c0² η (1 − Γ0 η/2)/(1 − s η)² = 17.2623120877 GPa
-        // (evaluated independently in double precision), plus Γ0 e. Tolerance 1e-12.
+        // physics.md §2) at η = 0.1 without heat: the shock Hugoniot itself, p_H = ρ0 c0² η/(1 −
+        // s η)² = 19.20168197 GPa (evaluated independently in double precision; equal to
+        // ρ0 u_s u_p with u_p = η u_s, u_s = c0/(1 − s η), the Rankine-Hugoniot momentum jump),
+        // plus Γ0 e with heat. Tolerance 1e-12. (The reduced value p_H (1 − Γ0 η/2) = 17.26 GPa,
+        // right only with the compression work in e, was here before.)
         let m = library_material("Cu-OFHC").unwrap();
         let p = m.eos.pressure(8960.0, 0.9, 0.0);
-        assert!((p - 17262312087.74849).abs() <= 1e-12 * p, "{p}");
+        let us = 3940.0 / (1.0 - 1.489 * 0.1);
+        let rankine_hugoniot = 8960.0 * us * (0.1 * us);
+        assert!(
+            (p - rankine_hugoniot).abs() <= 1e-12 * p,
+            "{p} {rankine_hugoniot}"
+        );
+        assert!((p - 19201681966.35).abs() <= 1e-9 * p, "{p}");
         let p_hot = m.eos.pressure(8960.0, 0.9, 1e9);
         assert!((p_hot - p - 2.02e9).abs() <= 1e-12 * p);
         // Tension branch is linear in η with the bulk modulus ρ0 c0².

@@ -26,15 +26,23 @@ pub const J_MIN: f64 = 0.2;
 /// Upper end of the admissible det F range.
 pub const J_MAX: f64 = 5.0;
 
-/// Wave speed of the stable-step limit, m/s: c0 (the body's longitudinal wave speed, m/s)
-/// × max(1, 1/J), J clamped at [`J_MIN`] (compression stiffens); the step adds |v| to it.
-/// The Hugoniot's tangent longitudinal speed, c² = J (J K0 f(η) + 4G/3)/ρ0 with
-/// f = (1 + (s − Γ0)η)/(1 − sη)³, stays below it up to η ≈ 0.33 (copper: ≈ 120 GPa; at
-/// η = 0.06, a 500 m/s impact's peak, it is 0.97 × c0/J); beyond, in a crushed outlier, the
-/// step is too long for that particle by up to 3.6× at the compression cap.
+/// Wave speed of the stable-step limit, m/s, for a particle of body `bp` at volume ratio
+/// `det_f` (J, clamped at [`J_MIN`]); the step adds |v| to it. The larger of
+/// - the body's longitudinal wave speed c0 (from E and ν) × max(1, 1/J), and
+/// - the equation of state's tangent longitudinal speed, c² = J (J K0 k(η) + 4G/3)/ρ0 with
+///   K0 = ρ0 c0,eos² and the Hugoniot's stiffening k = (1 + s η)/(1 − s η)³ in compression
+///   (η = 1 − J; `MieGruneisen::stiffening`), 1 in tension.
+///
+/// For copper the second is 1.03 × c0 at J = 1 (the EOS's K0 139 GPa against E/(3(1 − 2ν)) =
+/// 129 GPa), 1.08 × c0 at η = 0.06 (a 500 m/s impact's peak; c0/J is 1.064 × c0 there),
+/// 1.34 × c0/J at η = 0.3: it sets the step wherever the material is compressed.
 #[inline]
-pub fn signal_speed(c0: f64, det_f: f64) -> f64 {
-    c0 * (1.0f64).max(1.0 / det_f.max(J_MIN))
+pub fn signal_speed(bp: &BodyParams, det_f: f64) -> f64 {
+    let j = det_f.max(J_MIN);
+    let geometric = bp.wave_speed * (1.0f64).max(1.0 / j);
+    let k = bp.material.eos.stiffening(1.0 - j);
+    let tangent = (j * (j * bp.eos_bulk * k + 4.0 / 3.0 * bp.shear) / bp.material.density).sqrt();
+    geometric.max(tangent)
 }
 
 /// The lanes of the wide kernels' pair loop: AVX registers on x86-64 (the wide kernels run
@@ -62,6 +70,8 @@ pub struct BodyParams {
     pub shear: f64,
     /// Longitudinal wave speed, m/s.
     pub wave_speed: f64,
+    /// The equation of state's bulk modulus at J = 1, ρ0 c0², Pa.
+    pub eos_bulk: f64,
     /// Initial temperature, K (reference of the thermal energy in the equation of state).
     pub initial_temperature: f64,
 }
@@ -72,6 +82,7 @@ impl BodyParams {
         BodyParams {
             shear: material.shear_modulus(),
             wave_speed: material.wave_speed(),
+            eos_bulk: material.eos.bulk_modulus(material.density),
             material,
             initial_temperature,
         }
@@ -1419,7 +1430,7 @@ fn step_chunk<T: F4>(
         let stretch_sq = least.to_array()[3];
         least_sq = least_sq.min(stretch_sq as f32);
         let bp = &bodies[p.body[i] as usize];
-        let c = signal_speed(bp.wave_speed, p.det_f[i]);
+        let c = signal_speed(bp, p.det_f[i]);
         let lam = if stretch_sq.is_finite() {
             stretch_sq.sqrt().min(1.0)
         } else {
