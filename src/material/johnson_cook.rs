@@ -446,7 +446,16 @@ fn newton_in_z(
     (
         ReturnMap {
             delta_eps_p: x,
-            flow_stress: sig.max(0.0),
+            // not above q − 3GΔε_p = sig + fx beyond the iteration's tolerance: with a tiny n
+            // the root Δε_p ≈ δ^(1/n) can be below the smallest double, and σ_y at the x that
+            // stands for it exceeds q_trial (A = 1 MPa, B = 2 GPa, n = 0.01, q = 2 MPa gave
+            // 1.16 q): the return must not raise the stress
+            flow_stress: if fx < -1e-6 * (sig + fx).abs() {
+                sig + fx
+            } else {
+                sig
+            }
+            .max(0.0),
         },
         iters,
     )
@@ -459,6 +468,35 @@ mod tests {
 
     fn cu() -> JohnsonCook {
         library_material("Cu-OFHC").unwrap().jc
+    }
+
+    /// The return never raises the stress: at ε_p = 0 with a tiny hardening exponent (A = 1 MPa,
+    /// B = 2 GPa, n = 0.01, 0.03, 0.05; q_trial 1.001–10 × A) the root Δε_p ≈ ((q − A)/B)^(1/n)
+    /// underflows, and the flow stress came back up to 2.9 × q_trial (a review's fuzz: 2141 of
+    /// 300 000 cases at n ≤ 0.03). Bound: flow stress ≤ q_trial − 3GΔε_p (exact, no tolerance).
+    #[test]
+    fn return_never_raises_the_stress_at_tiny_hardening_exponents() {
+        let g = 46e9;
+        for n in [0.01, 0.03, 0.05] {
+            let jc = JohnsonCook {
+                a: 1e6,
+                b: 2e9,
+                n,
+                ..cu()
+            };
+            for q in [1.001e6, 1.1e6, 2e6, 5e6, 1e7] {
+                let r = jc.radial_return::<false, false>(q, g, 0.0, 1e-12, 300.0);
+                assert!(
+                    r.delta_eps_p >= 0.0 && r.flow_stress.is_finite(),
+                    "{n} {q} {r:?}"
+                );
+                assert!(
+                    r.flow_stress <= q - 3.0 * g * r.delta_eps_p,
+                    "n {n}, q {q} Pa: flow stress {} Pa",
+                    r.flow_stress
+                );
+            }
+        }
     }
 
     #[test]
