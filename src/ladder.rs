@@ -10,8 +10,8 @@
 //! Under the table, [`trend`] says what the three finest rungs show: a Richardson
 //! extrapolation ([`crate::study::richardson`]) with its observed order when they converge
 //! monotonically, or why none is given (their brackets overlap, the differences change sign,
-//! they do not shrink, they shrink so fast the finest rung has settled, or the extrapolation
-//! is not a positive diameter). Resolutions must increase down the ladder. The caller gets every rung as it finishes (`on_rung`), so a long
+//! they do not shrink, or the extrapolation is not a positive diameter); differences that
+//! shrink faster than the formal order 2 are extrapolated at order 2 and said so. Resolutions must increase down the ladder. The caller gets every rung as it finishes (`on_rung`), so a long
 //! ladder's files can be written rung by rung and an interrupted run loses only its last rung.
 
 use crate::scene::Scene;
@@ -142,9 +142,9 @@ pub enum Trend {
     /// Monotone, but the differences do not shrink with the spacing, or shrink slower than
     /// order 0.1 in h (the trend line says which).
     NotShrinking,
-    /// Monotone with differences shrinking faster than order 8 in h: the finest rung is the
-    /// converged value to within its last difference (no extrapolation needed).
-    Settled,
+    /// Monotone with differences shrinking faster than [`crate::study::FORMAL_ORDER`] in h:
+    /// extrapolated at that order (`observed`: the observed order, infinite beyond 8).
+    FasterThanFormal { extrapolated: f64, observed: f64 },
     /// Monotone and shrinking, but the extrapolation is not a positive diameter (the rungs
     /// are too far from the asymptotic range): none given.
     NotAsymptotic,
@@ -177,7 +177,13 @@ pub fn trend(rungs: &[Rung]) -> Option<Trend> {
             order: x.order,
         }),
         Ok(x) if x.observed() => Some(Trend::NotAsymptotic),
-        Ok(x) if x.fallback == Some(Fallback::Settled) => Some(Trend::Settled),
+        Ok(x) if x.fallback == Some(Fallback::AboveFormalOrder) && x.value > 0.0 => {
+            Some(Trend::FasterThanFormal {
+                extrapolated: x.value,
+                observed: x.observed_order,
+            })
+        }
+        Ok(x) if x.fallback == Some(Fallback::AboveFormalOrder) => Some(Trend::NotAsymptotic),
         Ok(x) if x.fallback == Some(Fallback::NotShrinking) => Some(Trend::NotShrinking),
         // (monotone: checked above; the spacings and values are finite and decreasing)
         _ => Some(Trend::NotMonotone),
@@ -237,11 +243,24 @@ pub fn trend_line(rungs: &[Rung]) -> String {
                 steps()
             )
         }
-        Some(Trend::Settled) => format!(
-            "Trend of resolutions {}: the differences shrink faster than order 8 ({}): \
-             settled at the finest rung.\n",
+        Some(Trend::FasterThanFormal {
+            extrapolated,
+            observed,
+        }) => format!(
+            "Trend of resolutions {}: the differences shrink faster than the method's order {} \
+             ({}; observed order {}): extrapolated at order {}, {:.2} µm (finest rung {:+.1} % \
+             from it), unreliable.\n",
             names(),
-            steps()
+            crate::study::FORMAL_ORDER,
+            steps(),
+            if observed.is_finite() {
+                format!("{observed:.2}")
+            } else {
+                "> 8".into()
+            },
+            crate::study::FORMAL_ORDER,
+            extrapolated * 1e6,
+            100.0 * (rungs[n - 1].critical.estimate - extrapolated) / extrapolated
         ),
         Some(Trend::NotAsymptotic) => format!(
             "Trend of resolutions {}: shrinking ({}), but the extrapolation is not a positive \
@@ -488,12 +507,25 @@ mod tests {
         let coarsening: Vec<Rung> = [24, 16, 12].map(|r| rung(r, d(r, 2.0, 2e-3), 1e-3)).into();
         assert_eq!(trend(&coarsening), None);
         // a fast settle (−5 then −0.4 µm at 12 / 16 / 24: beyond order 8) is not "not
-        // shrinking", and an extrapolation below zero is not given
+        // shrinking": it is extrapolated at order 2 (24.6 − 0.4/1.25 = 24.28 µm) and flagged
         let settle: Vec<Rung> = [(12, 30e-6), (16, 25e-6), (24, 24.6e-6)]
             .map(|(r, x)| rung(r, x, 0.005))
             .into();
-        assert_eq!(trend(&settle), Some(Trend::Settled));
-        assert!(trend_line(&settle).contains("settled at the finest rung"));
+        match trend(&settle) {
+            Some(Trend::FasterThanFormal {
+                extrapolated,
+                observed,
+            }) => {
+                assert!((extrapolated - 24.28e-6).abs() < 1e-12, "{extrapolated}");
+                assert!(observed.is_infinite());
+            }
+            other => panic!("{other:?}"),
+        }
+        let line = trend_line(&settle);
+        assert!(
+            line.contains("order 2") && line.contains("24.28 µm"),
+            "{line}"
+        );
         // a ladder that does not refine is refused before any impact runs
         let e = critical_ladder(
             &Scene::default_scene(),

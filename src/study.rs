@@ -26,9 +26,13 @@
 //! (h = 1/resolution) with values f1, f2, f3, the observed order p solves
 //! (f1 − f2)/(f2 − f3) = (h1^p − h2^p)/(h2^p − h3^p); then f∞ = f3 + (f3 − f2)/((h2/h3)^p − 1).
 //! When the sequence is not monotone (the differences change sign) or the differences shrink
-//! slower than order 0.1, order 1 is used instead; when they shrink faster than order 8 the
-//! sequence has settled and the finest value is the reference. Both are flagged with the
-//! reason ([`Fallback`]). "Slower than order 0.1" is the observed order's own scale, not the
+//! slower than order 0.1, order 1 is used instead; when they shrink faster than the method's
+//! formal order [`FORMAL_ORDER`] (2: corrected-kernel SPH is second-order consistent; the
+//! contact and the plastic front converge at first order, docs/accuracy.md) the observed order
+//! is no measure of the error but of the ladder's luck, and the extrapolation uses the formal
+//! order instead (Roache's safeguard in the grid convergence index, J. Fluids Eng. 116, 1994):
+//! a three-run sequence stepping 7.5 m/s after 28 m/s had been called "settled" and its finest
+//! run taken as the exact value, 0 % off. All are flagged with the reason ([`Fallback`]). "Slower than order 0.1" is the observed order's own scale, not the
 //! differences' ratio: on a ladder whose last two steps are equal in h (12, 16, 24) an order
 //! below 1 means growing differences, and differences that grow by up to g(0.1) = 1/0.7345 =
 //! 1.36× still give an observed order in 0.1..1, whose extrapolation amplifies the last
@@ -239,11 +243,16 @@ pub struct Run {
 /// Result of a Richardson extrapolation.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Richardson {
-    /// Extrapolated value at h → 0 (the finest value when the sequence has settled).
+    /// Extrapolated value at h → 0 (the finest value for three equal values or when the
+    /// extrapolation is not a positive speed).
     pub value: f64,
-    /// Order used (in h): the observed one, 1 for the order-1 fallbacks, infinite for three
-    /// equal values or a settled sequence.
+    /// Order used (in h): the observed one, 1 for the order-1 fallbacks, [`FORMAL_ORDER`] above
+    /// it, infinite for three equal values (or no extrapolation).
     pub order: f64,
+    /// The observed order (in h) where one was found (also when it was not used: above
+    /// [`FORMAL_ORDER`], infinite beyond order 8), NaN where none was (not monotone, not
+    /// shrinking, equal values).
+    pub observed_order: f64,
     /// Why the observed order was not used (None: it was).
     pub fallback: Option<Fallback>,
 }
@@ -272,9 +281,16 @@ impl Richardson {
                  unreliable"
                     .into()
             }
-            Some(Fallback::Settled) => {
-                "the differences shrink faster than order 8: settled, the finest run is the reference"
-                    .into()
+            Some(Fallback::AboveFormalOrder) => {
+                let p = if self.observed_order.is_finite() {
+                    format!("p = {:.2}", self.observed_order)
+                } else {
+                    "p > 8".into()
+                };
+                format!(
+                    "the differences shrink faster than the method's order {FORMAL_ORDER} \
+                     (observed {p}): extrapolated at order {FORMAL_ORDER}, unreliable"
+                )
             }
         }
     }
@@ -288,13 +304,16 @@ pub enum Fallback {
     /// Monotone, but the differences shrink slower than order 0.1 in h (or grow by more than
     /// that order allows): order 1 assumed.
     NotShrinking,
-    /// Monotone with the differences shrinking faster than order 8 in h: the finest value is
-    /// the reference (no extrapolation).
-    Settled,
+    /// Monotone with the differences shrinking faster than [`FORMAL_ORDER`] in h: extrapolated
+    /// at that order, not at the observed one.
+    AboveFormalOrder,
     /// The extrapolation of a magnitude (the rebound velocity) is ≤ 0: the finest value is
     /// the reference. Set by the study, not by [`richardson`], which extrapolates any value.
     NotPositive,
 }
+
+/// The highest order in the spacing a Richardson extrapolation uses (see the module docs).
+pub const FORMAL_ORDER: f64 = 2.0;
 
 /// Richardson extrapolation from three runs, coarse to fine: spacings `h` (h1 > h2 > h3 > 0,
 /// any ratios) and values `f` (see the module docs for the formulas and the fallback).
@@ -315,6 +334,7 @@ pub fn richardson(h: [f64; 3], f: [f64; 3]) -> Result<Richardson, Error> {
         return Ok(Richardson {
             value: f[2],
             order: f64::INFINITY,
+            observed_order: f64::NAN,
             fallback: None,
         });
     }
@@ -322,6 +342,7 @@ pub fn richardson(h: [f64; 3], f: [f64; 3]) -> Result<Richardson, Error> {
         Ok(Richardson {
             value: extrapolate(1.0),
             order: 1.0,
+            observed_order: f64::NAN,
             fallback: Some(why),
         })
     };
@@ -332,15 +353,19 @@ pub fn richardson(h: [f64; 3], f: [f64; 3]) -> Result<Richardson, Error> {
     // g(p) = (h1^p − h2^p)/(h2^p − h3^p) increases with p: bisection in ln p-free form.
     let g = |p: f64| (h[0].powf(p) - h[1].powf(p)) / (h[1].powf(p) - h[2].powf(p));
     let (mut lo, mut hi) = (0.1_f64, 8.0_f64);
-    if ratio > g(hi) {
-        return Ok(Richardson {
-            value: f[2],
-            order: f64::INFINITY,
-            fallback: Some(Fallback::Settled),
-        });
-    }
     if ratio < g(lo) {
         return order_one(Fallback::NotShrinking);
+    }
+    let above_formal = |observed_order: f64| {
+        Ok(Richardson {
+            value: extrapolate(FORMAL_ORDER),
+            order: FORMAL_ORDER,
+            observed_order,
+            fallback: Some(Fallback::AboveFormalOrder),
+        })
+    };
+    if ratio > g(hi) {
+        return above_formal(f64::INFINITY);
     }
     for _ in 0..200 {
         let mid = 0.5 * (lo + hi);
@@ -354,9 +379,14 @@ pub fn richardson(h: [f64; 3], f: [f64; 3]) -> Result<Richardson, Error> {
         }
     }
     let p = 0.5 * (lo + hi);
+    if p > FORMAL_ORDER * (1.0 + 1e-9) {
+        // (beyond the bisection's rounding: an exact order 2 comes out 2 + 1e-15)
+        return above_formal(p);
+    }
     Ok(Richardson {
         value: extrapolate(p),
         order: p,
+        observed_order: p,
         fallback: None,
     })
 }
@@ -612,8 +642,9 @@ impl CaseStudy {
             } else {
                 Richardson {
                     value: f[2],
-                    order: f64::INFINITY, // as for a settled sequence: no extrapolation
+                    order: f64::INFINITY, // no extrapolation
                     fallback: Some(Fallback::NotPositive),
+                    ..r
                 }
             }
         });
@@ -1137,6 +1168,37 @@ pub struct StudyOptions {
 /// The scene of a case: `default` from the SCENE file (adhesion switched off before the
 /// overrides), `hertz` and `taylor` from the embedded example scenes; then the overrides.
 pub fn case_scene(case: Case, opts: &StudyOptions) -> Result<Scene, Error> {
+    // The analytic cases' references hold for their scenes as shipped (Taylor: the published
+    // bar at 287 m/s; Hertz: recomputed from the scene, but elastic and without adhesion): an
+    // override that leaves them would be measured against a reference it no longer has.
+    let keeps_reference = |key: &str| match case {
+        Case::Default => true,
+        Case::Hertz => !(key.starts_with("effects.") || key.starts_with("adhesion.")),
+        Case::Taylor => key.starts_with("numerics.") || key.starts_with("contact."),
+    };
+    for set in &opts.sets {
+        let key = set.split_once('=').map_or(set.as_str(), |(k, _)| k).trim();
+        if !keeps_reference(key) {
+            let (what, allowed) = match case {
+                Case::Hertz => (
+                    "the Hertz case, whose reference is elastic contact without adhesion",
+                    "any key but effects.* and adhesion.*",
+                ),
+                _ => (
+                    "the Taylor bar case, whose reference (final length 26.54 mm, face \
+                     11.18 mm, physics.md §5) is for examples/taylor_bar.toml as shipped",
+                    "numerics.* and contact.* keys",
+                ),
+            };
+            return Err(Error::InvalidArgument {
+                name: "--set".into(),
+                reason: format!(
+                    "`{set}` changes {what}; allowed for this case: {allowed} (study another \
+                     scene as `--case default` with it as the SCENE file)"
+                ),
+            });
+        }
+    }
     match case {
         Case::Default => load_scene(
             opts.scene.as_deref(),
@@ -1296,9 +1358,11 @@ mod tests {
     }
 
     /// A non-monotone sequence and one whose differences do not shrink fall back to order 1
-    /// and say why; one that settled faster than order 8 (the study's multiplier default
-    /// case, 24.65 / 16.741 / 16.725 m/s at 12 / 16 / 24) takes its finest value; bad spacings
-    /// are errors.
+    /// and say why; one that shrinks faster than the formal order 2 is extrapolated at order 2
+    /// and flagged: beyond order 8 (the study's multiplier default case, 24.65 / 16.741 /
+    /// 16.725 m/s at 12 / 16 / 24, which took its finest value before) and at an observed
+    /// 4.44 (a review's quick study, 5 / 6 / 8 per diameter: reference 21.785 m/s at p = 4.44,
+    /// 9 % from the finest run, while resolution 40 gives 13.29 m/s); bad spacings are errors.
     #[test]
     fn richardson_fallback_and_errors() {
         let r = richardson([0.3, 0.2, 0.1], [1.0, 2.0, 1.5]).unwrap();
@@ -1313,9 +1377,28 @@ mod tests {
         assert!(r.describe().contains("slower than order 0.1"));
         let h = [1.0 / 12.0, 1.0 / 16.0, 1.0 / 24.0];
         let r = richardson(h, [24.65, 16.741, 16.725]).unwrap();
-        assert_eq!(r.fallback, Some(Fallback::Settled));
-        assert_eq!(r.value, 16.725);
-        assert!(r.describe().contains("settled"));
+        assert_eq!(r.fallback, Some(Fallback::AboveFormalOrder));
+        assert!(r.observed_order.is_infinite() && r.order == 2.0);
+        // f∞ = f3 + (f3 − f2)/((h2/h3)² − 1) = 16.725 − 0.016/1.25
+        assert!(
+            (r.value - (16.725 - 0.016 / 1.25)).abs() < 1e-12,
+            "{}",
+            r.value
+        );
+        assert!(r.describe().contains("p > 8") && r.describe().contains("unreliable"));
+        // order 4 exactly: f = 1 + h⁴ on 5 / 6 / 8
+        let h = [1.0 / 5.0, 1.0 / 6.0, 1.0 / 8.0];
+        let f = h.map(|h: f64| 1.0 + h.powi(4));
+        let r = richardson(h, f).unwrap();
+        assert_eq!(r.fallback, Some(Fallback::AboveFormalOrder));
+        assert!(
+            (r.observed_order - 4.0).abs() < 1e-9,
+            "{}",
+            r.observed_order
+        );
+        let at_two = f[2] + (f[2] - f[1]) / ((h[1] / h[2]).powi(2) - 1.0);
+        assert!((r.value - at_two).abs() < 1e-15 && r.value < 1.0 + h[2].powi(4));
+        assert!(r.describe().contains("p = 4.00"));
         assert!(richardson([0.1, 0.2, 0.3], [1.0, 2.0, 3.0]).is_err());
         assert!(richardson([0.3, 0.2, 0.1], [1.0, f64::NAN, 3.0]).is_err());
     }

@@ -338,6 +338,58 @@ fn bad_flags_are_named() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("--threads"));
 }
 
+/// An override that takes an analytic case away from its reference is refused before any run,
+/// naming `--set` and the key (the Taylor bar at 150 m/s was measured against the 287 m/s bar's
+/// 26.54 / 11.18 mm and reported 13.6 / 36 % errors; Hertz with plasticity against elastic
+/// Hertz); numerical and contact keys are accepted, and the default case takes any key.
+#[test]
+fn overrides_that_leave_a_reference_are_refused() {
+    for (case, set) in [
+        ("taylor", "particle.velocity=150"),
+        ("taylor", "materials.steel.jc_a=1e9"),
+        ("hertz", "effects.plasticity=true"),
+        ("hertz", "adhesion.energy=1"),
+        ("all", "effects.adhesion=true"),
+    ] {
+        let dir = std::env::temp_dir().join(format!("cs-study-refuse-{}", std::process::id()));
+        let out = coldspray()
+            .args([
+                "study",
+                "--quick",
+                "--case",
+                case,
+                "--set",
+                set,
+                "--output-dir",
+            ])
+            .arg(&dir)
+            .output()
+            .unwrap();
+        let e = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{case} {set}: {e}");
+        assert!(e.contains("--set") && e.contains(set), "{case} {set}: {e}");
+        assert!(
+            !dir.join("study.csv").exists(),
+            "{case} {set}: a run was written"
+        );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+    // accepted: a numerical key for the Taylor bar (one run at resolution 4, a few ms)
+    let dir = std::env::temp_dir().join(format!("cs-study-accept-{}", std::process::id()));
+    let out = coldspray()
+        .args(["study", "--case", "taylor", "--resolutions", "4"])
+        .args(["--set", "numerics.cfl=0.3", "--output-dir"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// An interrupted study keeps what it finished: `study --case hertz --resolutions 4,24` (8
 /// runs: res 4 takes ms, res 24 seconds) killed right after its first progress line has
 /// already written study.partial.csv with the header and that one run, and study.partial.md
