@@ -415,6 +415,9 @@ pub struct Deposition {
     pub classes: Vec<ClassResult>,
     /// Mass-weighted deposition efficiency Σ mass fraction × stuck (dimensionless, 0..1).
     pub efficiency: f64,
+    /// The range the efficiency can lie in given the classes' outcomes ([`efficiency_range`]),
+    /// (lowest, highest), dimensionless.
+    pub efficiency_range: (f64, f64),
 }
 
 /// Σ mass fraction over the stuck classes (in class order).
@@ -426,6 +429,47 @@ pub fn efficiency(classes: &[ClassResult]) -> f64 {
         }
     }
     de
+}
+
+/// The range of the deposition efficiency the class outcomes allow, (lowest, highest): a
+/// class's outcome holds at its representative diameter, so where neighbouring classes differ
+/// the transition lies anywhere between their diameters, and the half of each class that faces
+/// a neighbour with another outcome may go either way (half its mass: the class taken as
+/// uniform in ln d); a class without an outcome (undecided, failed) may go either way in
+/// whole. The efficiency itself, Σ mass × stuck, puts each transition at the class edge. With
+/// 15 classes of a σ_g = 1.3 powder a class near the median holds ≈ 16 % of the mass, so the
+/// range is ≈ ± 8 points wide at each transition: more classes narrow it.
+pub fn efficiency_range(classes: &[ClassResult]) -> (f64, f64) {
+    #[derive(PartialEq, Clone, Copy)]
+    enum Side {
+        Stuck,
+        Not,
+        Unknown,
+    }
+    let side = |c: &ClassResult| match &c.result {
+        Ok(o) if o.outcome == Outcome::Stuck => Side::Stuck,
+        Ok(o) if matches!(o.outcome, Outcome::Rebounded | Outcome::Fragmented) => Side::Not,
+        _ => Side::Unknown,
+    };
+    let (mut lo, mut hi) = (0.0, 0.0);
+    for (k, c) in classes.iter().enumerate() {
+        let m = c.class.mass_fraction;
+        let me = side(c);
+        let neighbours = [k.checked_sub(1), Some(k + 1)]
+            .into_iter()
+            .flatten()
+            .filter_map(|j| classes.get(j).map(side));
+        match me {
+            Side::Stuck => {
+                lo += m;
+                hi += m;
+                lo -= 0.5 * m * neighbours.filter(|&n| n != Side::Stuck).count() as f64;
+            }
+            Side::Not => hi += 0.5 * m * neighbours.filter(|&n| n != Side::Not).count() as f64,
+            Side::Unknown => hi += m,
+        }
+    }
+    (lo.max(0.0), hi.min(1.0))
 }
 
 /// Runs one impact per class (in parallel): `base` with the class's diameter and the velocity
@@ -483,9 +527,11 @@ pub fn run(
         })
         .collect();
     let efficiency = efficiency(&results);
+    let efficiency_range = efficiency_range(&results);
     Ok(Deposition {
         classes: results,
         efficiency,
+        efficiency_range,
     })
 }
 
@@ -543,6 +589,8 @@ pub fn to_json(dep: &Deposition) -> serde_json::Value {
         .collect();
     serde_json::json!({
         "deposition_efficiency": dep.efficiency,
+        "deposition_efficiency_min": dep.efficiency_range.0,
+        "deposition_efficiency_max": dep.efficiency_range.1,
         "mass_median_diameter": mass_median(&dep.classes.iter().map(|c| c.class).collect::<Vec<_>>()),
         "classes": classes,
     })
@@ -606,8 +654,8 @@ pub fn write_png(path: &Path, dep: &Deposition) -> Result<(), String> {
         if font {
             b.caption(
                 format!(
-                    "Deposition efficiency DE = {:.4} (green: stuck, red: rebounded, orange: fragmented, grey: undecided)",
-                    dep.efficiency
+                    "Deposition efficiency DE = {:.4} (range {:.3}-{:.3}; green: stuck, red: rebounded, orange: fragmented, grey: undecided)",
+                    dep.efficiency, dep.efficiency_range.0, dep.efficiency_range.1
                 ),
                 ("sans-serif", 18),
             )
@@ -878,8 +926,11 @@ pub fn run_cli(scene: &Scene, args: &DepositionArgs) -> anyhow::Result<()> {
             );
         }
         println!(
-            "deposition efficiency {:.4} ({} class{} in {:.1} s) → {}",
+            "deposition efficiency {:.4}, between {:.4} and {:.4} where the outcomes change \
+             between classes ({} class{} in {:.1} s) → {}",
             dep.efficiency,
+            dep.efficiency_range.0,
+            dep.efficiency_range.1,
             dep.classes.len(),
             if dep.classes.len() == 1 { "" } else { "es" },
             t0.elapsed().as_secs_f64(),
@@ -919,6 +970,66 @@ pub fn run_cli(scene: &Scene, args: &DepositionArgs) -> anyhow::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The efficiency's range from the class outcomes: the half of a class facing a neighbour
+    /// with another outcome may go either way, a class without an outcome wholly (exact sums).
+    #[test]
+    fn efficiency_range_spans_the_transitions() {
+        let mut scene = Scene::default_scene();
+        scene.numerics.resolution = 4;
+        let base = crate::impact::Impact::new(&scene).unwrap().outputs();
+        let classes = |cells: &[(f64, Option<Outcome>)]| -> Vec<ClassResult> {
+            cells
+                .iter()
+                .map(|&(m, outcome)| ClassResult {
+                    class: SizeClass {
+                        diameter: 1e-5,
+                        lower: 1e-5,
+                        upper: 1e-5,
+                        mass_fraction: m,
+                    },
+                    velocity: 500.0,
+                    temperature: 293.0,
+                    result: match outcome {
+                        Some(outcome) => Ok(Outputs {
+                            outcome,
+                            ..base.clone()
+                        }),
+                        None => Err(Error::InvalidArgument {
+                            name: "x".into(),
+                            reason: "failed".into(),
+                        }),
+                    },
+                })
+                .collect()
+        };
+        let (s, r, f, u) = (
+            Some(Outcome::Stuck),
+            Some(Outcome::Rebounded),
+            Some(Outcome::Fragmented),
+            Some(Outcome::Undecided),
+        );
+        let close = |(a, b): (f64, f64), (x, y): (f64, f64)| {
+            assert!((a - x).abs() < 1e-15 && (b - y).abs() < 1e-15, "({a}, {b})")
+        };
+        // stuck, stuck | rebounded, rebounded: DE 0.5, the transition's halves 0.2 each way
+        let c = classes(&[(0.1, s), (0.4, s), (0.4, r), (0.1, r)]);
+        assert!((efficiency(&c) - 0.5).abs() < 1e-15);
+        close(efficiency_range(&c), (0.3, 0.7));
+        // all stuck, or all rebounded/fragmented: no uncertainty
+        close(
+            efficiency_range(&classes(&[(0.5, s), (0.5, s)])),
+            (1.0, 1.0),
+        );
+        close(
+            efficiency_range(&classes(&[(0.5, r), (0.5, f)])),
+            (0.0, 0.0),
+        );
+        // an undecided class and a failed one between: wholly either way, and their neighbours'
+        // facing halves too
+        let c = classes(&[(0.3, s), (0.2, u), (0.2, None), (0.3, r)]);
+        close(efficiency_range(&c), (0.15, 0.3 + 0.2 + 0.2 + 0.15));
+    }
 
     /// The log-normal classes carry the whole mass (fractions sum to 1) and their mass-median
     /// diameter is d50 (the distribution is symmetric in ln d about ln d50), for odd and even

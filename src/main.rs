@@ -825,12 +825,29 @@ fn run_sweep(
             .collect::<Vec<_>>()
             .join(", ");
         match c.bracket {
-            Some((dc, ds, dr)) => println!(
-                "critical diameter at {at}: {:.2} µm (sticks at {:.2} µm, rebounds at {:.2} µm)",
-                dc * 1e6,
-                ds * 1e6,
-                dr * 1e6
-            ),
+            Some((dc, ds, dr)) => {
+                let mut caveats = String::new();
+                if c.transitions > 1 {
+                    caveats += &format!(
+                        "; not monotone in the diameter: the outcome changes {} times between \
+                         stuck and rebounded, this is one bracket of several",
+                        c.transitions
+                    );
+                }
+                if c.unsettled_inside > 0 {
+                    caveats += &format!(
+                        "; {} point(s) inside it without a stuck or rebounded outcome",
+                        c.unsettled_inside
+                    );
+                }
+                println!(
+                    "critical diameter at {at}: {:.2} µm (sticks at {:.2} µm, rebounds at {:.2} \
+                     µm{caveats})",
+                    dc * 1e6,
+                    ds * 1e6,
+                    dr * 1e6
+                )
+            }
             // diameters that do not bracket the critical one say so, rather than nothing
             None => println!(
                 "critical diameter at {at}: not bracketed by the swept diameters ({} stuck, {} \

@@ -496,10 +496,21 @@ pub struct CriticalAt {
     pub failed: usize,
     /// Points of the condition.
     pub points: usize,
+    /// Changes between stuck and rebounded along increasing diameter (points without either
+    /// outcome skipped): 1 for a monotone sweep with a bracket, more when the outcome flips
+    /// back (not monotone: the bracket is then one of several).
+    pub transitions: usize,
+    /// Points strictly inside the bracket with neither outcome (undecided, fragmented or
+    /// failed): the transition may lie on either side of them.
+    pub unsettled_inside: usize,
 }
 
 /// Critical diameter per condition: between the largest diameter that sticks and the
-/// smallest larger one that rebounds (their midpoint), for every combination of the other
+/// smallest larger one that rebounds (their midpoint); when no rebound lies above the largest
+/// stuck diameter, between the smallest diameter that is stuck with a rebound above it and
+/// that rebound (a sweep that sticks again at its large end). Counted with it: the changes
+/// between stuck and rebounded along the diameter, and the points without either outcome
+/// inside the bracket. For every combination of the other
 /// swept keys' values (velocity, temperature, any `--param`), so that one temperature's
 /// points never bracket another's. Empty without a `particle.diameter` axis.
 pub fn critical_diameters(axes: &[Axis], points: &[Point]) -> Vec<CriticalAt> {
@@ -528,10 +539,37 @@ pub fn critical_diameters(axes: &[Axis], points: &[Point]) -> Vec<CriticalAt> {
                     .filter(move |p| matches!(&p.result, Ok(r) if r.outcome == o))
                     .map(|p| p.values[id])
             };
-            let stick = of(Outcome::Stuck).fold(f64::NEG_INFINITY, f64::max);
-            let reb = of(Outcome::Rebounded)
+            // the decided outcomes along increasing diameter (true: stuck)
+            let mut decided: Vec<(f64, bool)> = at
+                .iter()
+                .filter_map(|p| match &p.result {
+                    Ok(r) if r.outcome == Outcome::Stuck => Some((p.values[id], true)),
+                    Ok(r) if r.outcome == Outcome::Rebounded => Some((p.values[id], false)),
+                    _ => None,
+                })
+                .collect();
+            decided.sort_by(|a, b| a.0.total_cmp(&b.0));
+            let transitions = decided.windows(2).filter(|w| w[0].1 != w[1].1).count();
+            let mut stick = of(Outcome::Stuck).fold(f64::NEG_INFINITY, f64::max);
+            let mut reb = of(Outcome::Rebounded)
                 .filter(|d| *d > stick)
                 .fold(f64::INFINITY, f64::min);
+            if !reb.is_finite() {
+                // the first stuck → rebounded change from the small end, if any
+                if let Some(w) = decided.windows(2).find(|w| w[0].1 && !w[1].1) {
+                    (stick, reb) = (w[0].0, w[1].0);
+                }
+            }
+            let unsettled_inside = if stick.is_finite() && reb.is_finite() {
+                at.iter()
+                    .filter(|p| p.values[id] > stick && p.values[id] < reb)
+                    .filter(|p| {
+                        !matches!(&p.result, Ok(r) if matches!(r.outcome, Outcome::Stuck | Outcome::Rebounded))
+                    })
+                    .count()
+            } else {
+                0
+            };
             CriticalAt {
                 condition: others
                     .iter()
@@ -547,6 +585,8 @@ pub fn critical_diameters(axes: &[Axis], points: &[Point]) -> Vec<CriticalAt> {
                 rebounded: of(Outcome::Rebounded).count(),
                 failed: at.iter().filter(|p| p.result.is_err()).count(),
                 points: at.len(),
+                transitions,
+                unsettled_inside,
             }
         })
         .collect()
@@ -766,6 +806,35 @@ mod tests {
         assert_eq!(c[0].bracket, Some((0.5 * (10e-6 + 20e-6), 10e-6, 20e-6)));
         // no diameter axis: nothing to bracket
         assert!(critical_diameters(&axes[..2], &[]).is_empty());
+        assert_eq!((c[0].transitions, c[0].unsettled_inside), (1, 0));
+
+        // not monotone, or undecided inside: said, and a bracket wherever one exists (a
+        // review's cases over 10 / 20 / 30 / 40 µm)
+        let (fr, un) = (Outcome::Fragmented, Outcome::Undecided);
+        let one = |outcomes: [Outcome; 4]| {
+            let points: Vec<Point> = [10e-6, 20e-6, 30e-6, 40e-6]
+                .iter()
+                .zip(outcomes)
+                .map(|(&d, o)| Point {
+                    values: vec![d],
+                    result: with(o),
+                })
+                .collect();
+            critical_diameters(&axes[2..], &points).remove(0)
+        };
+        let c = one([st, rb, st, rb]);
+        assert_eq!(c.bracket, Some((0.5 * (30e-6 + 40e-6), 30e-6, 40e-6)));
+        assert_eq!(c.transitions, 3);
+        let c = one([st, rb, rb, st]);
+        assert_eq!(
+            c.bracket,
+            Some((0.5 * (10e-6 + 20e-6), 10e-6, 20e-6)),
+            "was: not bracketed"
+        );
+        assert_eq!(c.transitions, 2);
+        let c = one([st, un, fr, rb]);
+        assert_eq!(c.bracket, Some((0.5 * (10e-6 + 40e-6), 10e-6, 40e-6)));
+        assert_eq!((c.transitions, c.unsettled_inside), (1, 2));
     }
 
     /// A key swept twice is refused also when spelt differently (`Scene::set` trims the
