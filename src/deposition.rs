@@ -654,10 +654,10 @@ pub fn write_png(path: &Path, dep: &Deposition) -> Result<(), String> {
         if font {
             b.caption(
                 format!(
-                    "Deposition efficiency DE = {:.4} (range {:.3}-{:.3}; green: stuck, red: rebounded, orange: fragmented, grey: undecided)",
+                    "Deposition efficiency {:.4} (range {:.3}-{:.3}) - green: stuck, red: rebounded, orange: fragmented, grey: undecided",
                     dep.efficiency, dep.efficiency_range.0, dep.efficiency_range.1
                 ),
-                ("sans-serif", 18),
+                ("sans-serif", 15),
             )
             .x_label_area_size(50)
             .y_label_area_size(70)
