@@ -696,6 +696,71 @@ fn johnson_cook_damage_fails_at_the_published_failure_strain() {
     }
 }
 
+/// The triaxiality's sign in the stress pass: under a stretch with a small dilatation,
+/// F = J^(1/3) diag(λ, λ^-½, λ^-½) with J = 1.0015, the pressure is tensile (negative) and the
+/// Johnson-Cook failure strain must fall: each step's damage increment of a flowing particle is
+/// Δε_p / ε_f with ε_f = (D1 + D2 exp(D3 σ*))(1 + D5 T*) at σ* = −p/q > 0 (Johnson & Cook 1985;
+/// OFHC copper D1 = 0.54, D2 = 4.89, D3 = −3.03, D5 = 1.12, physics.md §2; 293 K is below
+/// T_ref, T* = 0; the rate term is off, so D4's too), p the kernel-averaged pressure the pass
+/// reads (the previous pass's) and q the von Mises stress after the return. Tolerance 1e-9
+/// relative (rounding); measured: 16 048 increments, σ* up to 1.35. The damage tests above all
+/// run at σ* = 0, where a flipped sign passes: a review's mutation of `-s.pressure / s.q` to `+`
+/// left them green; this test fails on it at the first checked step (ΔD 1.0e-5 against 4.7e-3).
+#[test]
+fn johnson_cook_damage_reads_tension_as_positive_triaxiality() {
+    let mut s = free_sphere(6);
+    s.effects.plasticity = true;
+    s.effects.strain_rate = false;
+    s.effects.damage = true;
+    s.damage.model = coldspray::scene::DamageModel::JohnsonCook;
+    let mut solver = Solver::new(&s).unwrap();
+    let n = solver.len();
+    let eps_f = |triax: f64| 0.54 + 4.89 * (-3.03 * triax).exp();
+    let j_third = 1.0015f64.cbrt();
+    let (mut checked, mut largest_triax) = (0, 0.0f64);
+    for k in 1..=120 {
+        let l = (k as f64 * 0.003).exp();
+        let f = Matrix3::from_diagonal(&Vector3::new(l, 1.0 / l.sqrt(), 1.0 / l.sqrt())) * j_third;
+        let fx = &solver.particles.effects;
+        let ep0 = fx.plastic_strain.clone().unwrap();
+        let d0 = fx.damage.clone().unwrap();
+        let p0 = fx.damage_pressure.clone().unwrap();
+        for i in 0..n {
+            solver.particles.x[i] = f * solver.particles.x0[i];
+        }
+        solver.compute_forces(0.01).unwrap();
+        let p = &solver.particles;
+        let (ep, d) = (
+            p.effects.plastic_strain.as_ref().unwrap(),
+            p.effects.damage.as_ref().unwrap(),
+        );
+        for i in 0..n {
+            let dep = ep[i] - ep0[i];
+            // from the third step on the averaged pressure the pass reads is the stretch's
+            if k < 3 || dep <= 0.0 || d[i] >= 1.0 || p.eroded[i] {
+                continue;
+            }
+            let sd = &p.dev_stress[i];
+            let q = (1.5 * sd.component_mul(sd).sum()).sqrt();
+            let triax = -p0[i] / q;
+            assert!(
+                triax > 0.0,
+                "step {k}, particle {i}: σ* = {triax} under tension"
+            );
+            let expected = dep / eps_f(triax);
+            let got = d[i] - d0[i];
+            assert!(
+                (got / expected - 1.0).abs() < 1e-9,
+                "step {k}, particle {i}: ΔD = {got:e}, Δε_p/ε_f(σ* = {triax:.4}) = {expected:e}"
+            );
+            largest_triax = largest_triax.max(triax);
+            checked += 1;
+        }
+    }
+    assert!(checked > 1000, "{checked} increments checked");
+    assert!(largest_triax > 0.3, "σ* up to {largest_triax}");
+}
+
 /// Lemaitre damage in the solver: at triaxiality 0 ([`failure_strain_under_isochoric_stretch`])
 /// R_ν = (2/3)(1 + ν) and the effective stress is the flow stress A + B p^n, so with s = 1
 /// Ḋ = Y/S ṗ (physics.md §2) integrates in closed form: D(p) = (1 + ν)/(3 E S) [I(p) − I(p_D)],
