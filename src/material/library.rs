@@ -583,6 +583,24 @@ impl MaterialSpec {
             }
         };
         m.name = name.to_string();
+        // a base whose damage parameters are the model defaults of its own E, ν and A + B
+        // (every library material's are) gets them again from the overridden values below,
+        // as a material without base does: overriding A to 1 GPa must not keep copper's
+        // spall strength of 2(A + B) = 764 MPa, below the new yield stress
+        let defaults_of = |m: &Material| {
+            let sref = m.jc.a + m.jc.b;
+            (
+                LemaitreDamage::model_default(m.youngs_modulus, m.poisson_ratio, sref),
+                BrittleDamage::model_default(sref),
+            )
+        };
+        let rederive = match &self.base {
+            None => (true, true),
+            Some(_) => {
+                let (lem, brit) = defaults_of(&m);
+                (m.lemaitre == lem, m.brittle == brit)
+            }
+        };
         for k in keys() {
             if let Some(v) = (k.spec)(self) {
                 if !k.range.contains(v) {
@@ -600,14 +618,14 @@ impl MaterialSpec {
                 *(k.field)(&mut m) = v;
             }
         }
-        if self.base.is_none() {
-            let sref = m.jc.a + m.jc.b;
-            let lem = LemaitreDamage::model_default(m.youngs_modulus, m.poisson_ratio, sref);
-            let brit = BrittleDamage::model_default(sref);
+        let (lem, brit) = defaults_of(&m);
+        if rederive.0 {
             m.lemaitre.strength = self.lemaitre_strength.unwrap_or(lem.strength);
             m.lemaitre.exponent = self.lemaitre_exponent.unwrap_or(lem.exponent);
             m.lemaitre.threshold = self.lemaitre_threshold.unwrap_or(lem.threshold);
             m.lemaitre.critical = self.lemaitre_critical.unwrap_or(lem.critical);
+        }
+        if rederive.1 {
             m.brittle.tensile_strength = self
                 .brittle_tensile_strength
                 .unwrap_or(brit.tensile_strength);
@@ -622,6 +640,47 @@ impl MaterialSpec {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A material on a base with E or A, B overridden gets the damage model defaults of the new
+    /// values (as a material without base does), unless the damage keys are given: copper with
+    /// A = 1 GPa and E = 200 GPa kept copper's spall strength 764 MPa = 2(A + B) of the base's
+    /// A + B, below its own yield stress, and its Lemaitre S (a review). Exact (same formulas).
+    #[test]
+    fn base_overrides_rederive_the_damage_defaults() {
+        let spec = MaterialSpec {
+            base: Some("Cu-OFHC".into()),
+            jc_a: Some(1.0e9),
+            youngs_modulus: Some(2.0e11),
+            eos_c0: Some(5000.0),
+            ..Default::default()
+        };
+        let m = spec.resolve("hard-cu").unwrap();
+        let sref = 1.0e9 + 292e6;
+        assert_eq!(m.brittle, BrittleDamage::model_default(sref));
+        assert_eq!(
+            m.lemaitre,
+            LemaitreDamage::model_default(2.0e11, m.poisson_ratio, sref)
+        );
+        // given keys win over the defaults
+        let spec = MaterialSpec {
+            brittle_tensile_strength: Some(3e9),
+            lemaitre_critical: Some(0.3),
+            ..spec
+        };
+        let m = spec.resolve("hard-cu").unwrap();
+        assert_eq!(m.brittle.tensile_strength, 3e9);
+        assert_eq!(m.lemaitre.critical, 0.3);
+        // the unmodified base keeps its values
+        let m = MaterialSpec {
+            base: Some("Cu-OFHC".into()),
+            ..Default::default()
+        }
+        .resolve("cu")
+        .unwrap();
+        let mut base = library_material("Cu-OFHC").unwrap();
+        base.name = "cu".into();
+        assert_eq!(m, base);
+    }
 
     /// Every library material's equation of state agrees with its E and ν on the pressure-wave
     /// speed to within 0.98–1.04 (MAX_EOS_WAVE_SPEED_RATIO's doc), so each validates.
