@@ -752,7 +752,8 @@ mod tests {
 
     #[test]
     fn custom_material_from_base_and_from_scratch() {
-        // A `[materials.NAME]` table: base + overrides keeps every other base value; without base
+        // A `[materials.NAME]` table: base + overrides keeps every other base value (the damage
+        // model defaults derived from E, ν, A and B excepted); without base
         // every required key must be present (the error names the first missing key); out-of-range
         // values are rejected naming materials.NAME.key, the value and the range.
         let spec = MaterialSpec {
@@ -768,7 +769,11 @@ mod tests {
         assert_eq!(m.jc.a, 50e6);
         assert_eq!(m.jc.b, cu.jc.b);
         assert_eq!(m.eos, cu.eos);
-        assert_eq!(m.lemaitre, cu.lemaitre);
+        // the damage model defaults follow the new A (`base_overrides_rederive_the_damage_defaults`)
+        assert_eq!(
+            m.lemaitre,
+            LemaitreDamage::model_default(cu.youngs_modulus, cu.poisson_ratio, 50e6 + cu.jc.b)
+        );
 
         let err = MaterialSpec {
             density: Some(1000.0),
