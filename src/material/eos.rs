@@ -5,7 +5,7 @@
 //! Hugoniot. LS-DYNA's `*EOS_GRUNEISEN` writes the same law as p_H (1 − Γ0 η/2) + Γ0 E, which
 //! needs E to hold the compression work. Here the energy the pressure sees is the heat the
 //! plastic work leaves (`e`, J/m³): the compression part of E is the Hugoniot's, so the cold
-//! curve is p_H itself (within 0.1 % of the isentrope at η = 0.06, 1 % at 0.1 for copper) and
+//! curve is p_H itself (0.4 % above the isentrope at η = 0.06, 1.1 % at 0.1 for copper) and
 //! the plastic heat adds Γ0 e. Shock heating is not modelled: the artificial viscosity's and the
 //! hourglass control's dissipation does not enter e.
 

@@ -34,8 +34,8 @@ pub const J_MAX: f64 = 5.0;
 ///   (η = 1 − J; `MieGruneisen::stiffening`), 1 in tension.
 ///
 /// For copper the second is 1.03 × c0 at J = 1 (the EOS's K0 139 GPa against E/(3(1 − 2ν)) =
-/// 129 GPa), 1.08 × c0 at η = 0.06 (a 500 m/s impact's peak; c0/J is 1.064 × c0 there),
-/// 1.34 × c0/J at η = 0.3: it sets the step wherever the material is compressed.
+/// 129 GPa), 1.11 × c0 at η = 0.06 (a 500 m/s impact's peak; c0/J is 1.064 × c0 there),
+/// 1.27 × c0/J at η = 0.3: it sets the step wherever the material is compressed.
 #[inline]
 pub fn signal_speed(bp: &BodyParams, det_f: f64) -> f64 {
     let j = det_f.max(J_MIN);
