@@ -17,6 +17,15 @@ fn numbers(v: &serde_json::Value) -> Vec<f64> {
         .collect()
 }
 
+/// Asserts that a command succeeded, showing its stderr if not.
+fn assert_success(out: &std::process::Output) {
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
 fn tmpdir(name: &str) -> std::path::PathBuf {
     let d = std::env::temp_dir().join(format!("coldspray-{name}-{}", std::process::id()));
     std::fs::create_dir_all(&d).unwrap();
@@ -40,11 +49,7 @@ fn quick_hertz_study_writes_csv_png_and_markdown() {
         .arg(&dir)
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_success(&out);
     // the closing line names the files by their paths (it printed `study_<case>.png`)
     let err = String::from_utf8_lossy(&out.stderr);
     let png = dir.join("study_hertz.png");
@@ -157,11 +162,7 @@ fn bench_threads_json_has_both_entries() {
         ])
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_success(&out);
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     for k in [
         "particles",
@@ -219,11 +220,7 @@ fn bench_lammps_case_and_scaling() {
         ])
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_success(&out);
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["case"], "lammps");
     let nb = v["neighbors_per_particle"].as_f64().unwrap();
@@ -300,11 +297,7 @@ fn effects_table_has_all_rows() {
         .arg(&file)
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_success(&out);
     let stdout = String::from_utf8_lossy(&out.stdout).to_string();
     for row in [
         "| all as given (baseline) |",
@@ -375,18 +368,14 @@ fn overrides_that_leave_a_reference_are_refused() {
         let _ = std::fs::remove_dir_all(&dir);
     }
     // accepted: a numerical key for the Taylor bar (one run at resolution 4, a few ms)
-    let dir = std::env::temp_dir().join(format!("cs-study-accept-{}", std::process::id()));
+    let dir = tmpdir("study-accept");
     let out = coldspray()
         .args(["study", "--case", "taylor", "--resolutions", "4"])
         .args(["--set", "numerics.cfl=0.3", "--output-dir"])
         .arg(&dir)
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_success(&out);
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -501,11 +490,7 @@ fn effects_refused_variant_is_not_timed() {
         ])
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_success(&out);
     let stdout = String::from_utf8_lossy(&out.stdout);
     let row = stdout
         .lines()
