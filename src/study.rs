@@ -685,6 +685,7 @@ pub const CSV_COLUMNS: &[&str] = &[
     "face_diameter_m",
     "hourglass_energy_peak_J",
     "hourglass_released_J",
+    "contact_work_J",
     "err_rebound_velocity",
     "err_contact_time",
     "err_peak_force",
@@ -755,7 +756,7 @@ fn csv_of(cases: &[&CaseStudy]) -> String {
                     let o = &ro.outputs;
                     let e = &r.errors;
                     s.push_str(&format!(
-                            "{},{},{:e},{},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{},{},{},{},{},{},\n",
+                            "{},{},{:e},{},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{},{},{},{},{},{},\n",
                             o.particles,
                             o.steps,
                             o.wall_time,
@@ -771,6 +772,7 @@ fn csv_of(cases: &[&CaseStudy]) -> String {
                             o.face_diameter,
                             o.hourglass_energy_peak,
                             o.hourglass_given_back(),
+                            o.contact_work,
                             csv_opt(e.rebound_velocity),
                             csv_opt(e.contact_time),
                             csv_opt(e.peak_force),
@@ -842,7 +844,7 @@ impl CaseStudy {
                     }
                 }
                 s.push_str(
-                    "\n`hg back / E_reb`: the energy the hourglass springs gave back during unloading (peak − final hourglass energy) over the rebound's kinetic energy ½ m v²; well above 1, the rebound velocity is set by numerical (hourglass) energy rather than by the material's elastic spring-back.\n",
+                    "\n`hg back / E_reb`: the energy the hourglass springs gave back during unloading (peak − final hourglass energy) over the rebound's kinetic energy ½ m v²; well above 1, the rebound velocity is set by numerical (hourglass) energy rather than by the material's elastic spring-back. `W_c / E_reb`: the net work of the multipliers' contact impulses (the ledger books it as external work, so the energy error does not see it) over the same rebound energy; positive, the contact pushed more than it took (– for penalty contact, whose forces are in the ledger's other external work).\n",
                 );
                 s.push('\n');
             }
@@ -852,7 +854,10 @@ impl CaseStudy {
             None => s.push_str("Reference: none.\n\n"),
         }
         let (extra_head, extra_rule): (&str, &str) = match self.case {
-            Case::Default => (" hg back / E_reb | err v_reb |", "---|---|"),
+            Case::Default => (
+                " hg back / E_reb | W_c / E_reb | err v_reb |",
+                "---|---|---|",
+            ),
             Case::Hertz => (
                 " t_c (ns) | F_max (N) | err t_c | err F_max |",
                 "---|---|---|---|",
@@ -881,8 +886,11 @@ impl CaseStudy {
                     let e = &r.errors;
                     let extra = match self.case {
                         Case::Default => format!(
-                            " {} | {} |",
+                            " {} | {} | {} |",
                             o.hourglass_back_over_rebound()
+                                .map_or("–".to_string(), |r| format!("{r:.1}")),
+                            o.contact_work_over_rebound()
+                                .filter(|_| r.method == ContactMethod::Lagrange)
                                 .map_or("–".to_string(), |r| format!("{r:.1}")),
                             pct(e.rebound_velocity)
                         ),

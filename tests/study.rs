@@ -82,6 +82,7 @@ fn quick_hertz_study_writes_csv_png_and_markdown() {
         "err_peak_force",
         "hourglass_energy_peak_J",
         "hourglass_released_J",
+        "contact_work_J",
         "error",
     ] {
         assert!(head.contains(&col), "missing column {col}");
@@ -111,6 +112,9 @@ fn quick_hertz_study_writes_csv_png_and_markdown() {
         let peak: f64 = r[col("hourglass_energy_peak_J")].parse().unwrap();
         let back: f64 = r[col("hourglass_released_J")].parse().unwrap();
         assert!(peak >= back && back >= 0.0, "peak {peak} J, back {back} J");
+        // the contact's net work, beside the energy error that does not see it
+        let wc: f64 = r[col("contact_work_J")].parse().unwrap();
+        assert!(wc.is_finite(), "contact work {wc} J");
     }
     assert_eq!(methods.len(), 2, "both contact methods");
     let tc_err = |res: &str| -> f64 {
