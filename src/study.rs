@@ -1179,25 +1179,23 @@ pub fn case_scene(case: Case, opts: &StudyOptions) -> Result<Scene, Error> {
     // The analytic cases' references hold for their scenes as shipped (Taylor: the published
     // bar at 287 m/s; Hertz: recomputed from the scene, but elastic and without adhesion): an
     // override that leaves them would be measured against a reference it no longer has.
-    let keeps_reference = |key: &str| match case {
-        Case::Default => true,
-        Case::Hertz => !(key.starts_with("effects.") || key.starts_with("adhesion.")),
-        Case::Taylor => key.starts_with("numerics.") || key.starts_with("contact."),
+    // (what the reference is, which keys keep it) for a key that leaves it
+    let leaves = |key: &str| match case {
+        Case::Default => None,
+        Case::Hertz if key.starts_with("effects.") || key.starts_with("adhesion.") => Some((
+            "the Hertz case, whose reference is elastic contact without adhesion",
+            "any key but effects.* and adhesion.*",
+        )),
+        Case::Taylor if !(key.starts_with("numerics.") || key.starts_with("contact.")) => Some((
+            "the Taylor bar case, whose reference (final length 26.54 mm, face 11.18 mm, \
+             physics.md §5) is for examples/taylor_bar.toml as shipped",
+            "numerics.* and contact.* keys",
+        )),
+        _ => None,
     };
     for set in &opts.sets {
         let key = set.split_once('=').map_or(set.as_str(), |(k, _)| k).trim();
-        if !keeps_reference(key) {
-            let (what, allowed) = match case {
-                Case::Hertz => (
-                    "the Hertz case, whose reference is elastic contact without adhesion",
-                    "any key but effects.* and adhesion.*",
-                ),
-                _ => (
-                    "the Taylor bar case, whose reference (final length 26.54 mm, face \
-                     11.18 mm, physics.md §5) is for examples/taylor_bar.toml as shipped",
-                    "numerics.* and contact.* keys",
-                ),
-            };
+        if let Some((what, allowed)) = leaves(key) {
             return Err(Error::InvalidArgument {
                 name: "--set".into(),
                 reason: format!(

@@ -550,17 +550,24 @@ pub fn critical_diameters(axes: &[Axis], points: &[Point]) -> Vec<CriticalAt> {
                 .collect();
             decided.sort_by(|a, b| a.0.total_cmp(&b.0));
             let transitions = decided.windows(2).filter(|w| w[0].1 != w[1].1).count();
-            let mut stick = of(Outcome::Stuck).fold(f64::NEG_INFINITY, f64::max);
-            let mut reb = of(Outcome::Rebounded)
-                .filter(|d| *d > stick)
-                .fold(f64::INFINITY, f64::min);
-            if !reb.is_finite() {
-                // the first stuck → rebounded change from the small end, if any
-                if let Some(w) = decided.windows(2).find(|w| w[0].1 && !w[1].1) {
-                    (stick, reb) = (w[0].0, w[1].0);
-                }
-            }
-            let unsettled_inside = if stick.is_finite() && reb.is_finite() {
+            // the largest stuck diameter and the smallest larger rebound; without one, the
+            // first stuck → rebounded change from the small end
+            let last_stuck = decided.iter().rposition(|d| d.1);
+            let ends = last_stuck
+                .and_then(|k| {
+                    let stick = decided[k].0;
+                    decided[k + 1..]
+                        .iter()
+                        .find(|d| !d.1 && d.0 > stick)
+                        .map(|r| (stick, r.0))
+                })
+                .or_else(|| {
+                    decided
+                        .windows(2)
+                        .find(|w| w[0].1 && !w[1].1)
+                        .map(|w| (w[0].0, w[1].0))
+                });
+            let unsettled_inside = if let Some((stick, reb)) = ends {
                 at.iter()
                     .filter(|p| p.values[id] > stick && p.values[id] < reb)
                     .filter(|p| {
@@ -576,11 +583,7 @@ pub fn critical_diameters(axes: &[Axis], points: &[Point]) -> Vec<CriticalAt> {
                     .zip(&c)
                     .map(|(&k, &v)| (axes[k].key.clone(), v))
                     .collect(),
-                bracket: (stick.is_finite() && reb.is_finite()).then_some((
-                    0.5 * (stick + reb),
-                    stick,
-                    reb,
-                )),
+                bracket: ends.map(|(stick, reb)| (0.5 * (stick + reb), stick, reb)),
                 stuck: of(Outcome::Stuck).count(),
                 rebounded: of(Outcome::Rebounded).count(),
                 failed: at.iter().filter(|p| p.result.is_err()).count(),
