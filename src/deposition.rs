@@ -473,12 +473,13 @@ pub fn efficiency_range(classes: &[ClassResult]) -> (f64, f64) {
 }
 
 /// Runs one impact per class (in parallel): `base` with the class's diameter and the velocity
-/// and temperature of `conditions` at that diameter. `progress` is called once per class.
+/// and temperature of `conditions` at that diameter. `done(index, class)` is called once per
+/// class as its impact finishes (its index in `classes`).
 pub fn run(
     base: &Scene,
     classes: &[SizeClass],
     conditions: &Conditions,
-    progress: &(dyn Fn() + Sync),
+    done: &(dyn Fn(usize, &ClassResult) + Sync),
 ) -> Result<Deposition, Error> {
     conditions.validate()?;
     let class_scene = |c: &SizeClass| -> Result<Scene, Error> {
@@ -508,23 +509,24 @@ pub fn run(
             }
         })?;
     }
+    let class_result = |c: &SizeClass, result| {
+        let (velocity, temperature, _) = conditions.at(c.diameter);
+        ClassResult {
+            class: *c,
+            velocity,
+            temperature,
+            result,
+        }
+    };
     let runs = crate::impact::run_parallel(
         classes,
         |c| class_scene(c).and_then(|s| Impact::new(&s)?.run()),
-        progress,
+        &|k, result| done(k, &class_result(&classes[k], result.clone())),
     );
     let results: Vec<ClassResult> = classes
         .iter()
         .zip(runs)
-        .map(|(c, result)| {
-            let (velocity, temperature, _) = conditions.at(c.diameter);
-            ClassResult {
-                class: *c,
-                velocity,
-                temperature,
-                result,
-            }
-        })
+        .map(|(c, result)| class_result(c, result))
         .collect();
     let efficiency = efficiency(&results);
     let efficiency_range = efficiency_range(&results);
@@ -536,11 +538,11 @@ pub fn run(
 }
 
 /// CSV: one row per class (SI units), shortest round-trip floats.
-pub fn to_csv(dep: &Deposition) -> String {
+pub fn to_csv(classes: &[ClassResult]) -> String {
     let mut s = String::from(
         "diameter_m,lower_m,upper_m,mass_fraction,velocity_m_s,temperature_K,outcome,rebound_velocity_m_s,adhesion_energy_J,error\n",
     );
-    for c in &dep.classes {
+    for c in classes {
         s.push_str(&format!(
             "{:e},{:e},{:e},{:e},{:e},{:e},{},",
             c.class.diameter,
@@ -796,7 +798,8 @@ pub struct DepositionArgs {
     /// Number of size classes (one impact each).
     #[arg(long, default_value_t = 15)]
     pub bins: usize,
-    /// CSV output: one row per class (written atomically).
+    /// CSV output: one row per class, rewritten atomically as each class finishes (the
+    /// finished classes in class order), so a run cut short keeps what it ran.
     #[arg(long, default_value = "deposition.csv")]
     pub output: PathBuf,
     /// PNG plot: the mass distribution coloured by outcome, impact velocity, DE in the title.
@@ -905,9 +908,25 @@ pub fn run_cli(scene: &Scene, args: &DepositionArgs) -> anyhow::Result<()> {
     let pb = indicatif::ProgressBar::new(classes.len() as u64);
     pb.set_draw_target(indicatif::ProgressDrawTarget::stderr());
     let t0 = std::time::Instant::now();
-    let dep = run(scene, &classes, &conditions, &|| pb.inc(1))?;
+    // the finished classes go to the CSV as they come (class order, the others absent), so a
+    // run cut short keeps what it ran; the complete file replaces it at the end
+    let finished = std::sync::Mutex::new(Vec::<(usize, ClassResult)>::new());
+    let warned = std::sync::atomic::AtomicBool::new(false);
+    let dep = run(scene, &classes, &conditions, &|k, class| {
+        let mut done = finished.lock().unwrap_or_else(|e| e.into_inner());
+        done.push((k, class.clone()));
+        done.sort_by_key(|(k, _)| *k);
+        let so_far: Vec<ClassResult> = done.iter().map(|(_, c)| c.clone()).collect();
+        if let Err(e) = crate::vtk::write_atomic(&args.output, to_csv(&so_far).as_bytes()) {
+            if !warned.swap(true, std::sync::atomic::Ordering::Relaxed) {
+                let out = args.output.display();
+                pb.suspend(|| eprintln!("warning: writing {out} as classes finish: {e}"));
+            }
+        }
+        pb.inc(1);
+    })?;
     pb.finish_and_clear();
-    crate::vtk::write_atomic(&args.output, to_csv(&dep).as_bytes())
+    crate::vtk::write_atomic(&args.output, to_csv(&dep.classes).as_bytes())
         .with_context(|| format!("writing {}", args.output.display()))?;
     let png = write_png(&args.png, &dep);
     if args.json {
@@ -970,6 +989,42 @@ pub fn run_cli(scene: &Scene, args: &DepositionArgs) -> anyhow::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// `run` hands each class to `done` once, under its own index, with the result the
+    /// deposition then holds (what the CLI writes to its CSV as the classes finish).
+    #[test]
+    fn each_class_is_handed_over_once_as_it_finishes() {
+        let mut scene = Scene::default_scene();
+        scene.numerics.resolution = 4;
+        scene.numerics.end_time = 3e-9;
+        let classes: Vec<SizeClass> = [6e-6, 9e-6, 12e-6]
+            .iter()
+            .map(|&d| SizeClass {
+                diameter: d,
+                lower: d,
+                upper: d,
+                mass_fraction: 1.0 / 3.0,
+            })
+            .collect();
+        let conditions = Conditions::PowerLaw {
+            v_ref: 500.0,
+            d_ref: 1e-5,
+            alpha: 0.0,
+            temperature: 293.0,
+        };
+        let seen = std::sync::Mutex::new(Vec::new());
+        let dep = run(&scene, &classes, &conditions, &|k, c| {
+            seen.lock().unwrap().push((k, c.class.diameter, c.result.clone()))
+        })
+        .unwrap();
+        let mut seen = seen.into_inner().unwrap();
+        seen.sort_by_key(|(k, _, _)| *k);
+        assert_eq!(seen.len(), classes.len());
+        for (k, (j, d, result)) in seen.iter().enumerate() {
+            assert_eq!((k, *d), (*j, classes[k].diameter));
+            assert_eq!(result, &dep.classes[k].result);
+        }
+    }
 
     /// The efficiency's range from the class outcomes: the half of a class facing a neighbour
     /// with another outcome may go either way, a class without an outcome wholly (exact sums).
@@ -1193,7 +1248,7 @@ mod tests {
             temperature: 293.0,
         };
         let powder = lognormal_classes(5e-6, 1.1, 3).unwrap();
-        let dep = run(&s, &powder, &cond, &|| {}).unwrap();
+        let dep = run(&s, &powder, &cond, &|_, _| {}).unwrap();
         for c in &dep.classes {
             assert!(c.stuck(), "{:?}", c);
         }
@@ -1203,7 +1258,7 @@ mod tests {
             dep.efficiency
         );
         s.adhesion.energy = 0.0;
-        let dep = run(&s, &powder, &cond, &|| {}).unwrap();
+        let dep = run(&s, &powder, &cond, &|_, _| {}).unwrap();
         for c in &dep.classes {
             assert_eq!(c.outcome_str(), "rebounded", "{:?}", c);
         }

@@ -198,27 +198,33 @@ pub struct Impact {
 }
 
 /// Runs one impact per item in parallel (rayon), `run` giving each item's outputs, and
-/// `progress` once per finished item; results in item order. An item refused for memory
+/// `done(index, result)` once per item as its result is final (for progress and for outputs
+/// written as the items finish); results in item order. An item refused for memory
 /// ([`Error::TooLarge`]: impacts built at the same time count each other's claims,
 /// [`crate::scene::MemoryLedger`]) runs again alone afterwards, so that what an item gives
 /// does not depend on the threads or on which impacts met.
 pub fn run_parallel<T: Sync>(
     items: &[T],
     run: impl Fn(&T) -> Result<Outputs, Error> + Sync,
-    progress: &(dyn Fn() + Sync),
+    done: &(dyn Fn(usize, &Result<Outputs, Error>) + Sync),
 ) -> Vec<Result<Outputs, Error>> {
     use rayon::prelude::*;
+    let retried = |r: &Result<Outputs, Error>| matches!(r, Err(Error::TooLarge(_)));
     let mut results: Vec<Result<Outputs, Error>> = items
         .par_iter()
-        .map(|item| {
+        .enumerate()
+        .map(|(k, item)| {
             let r = run(item);
-            progress();
+            if !retried(&r) {
+                done(k, &r);
+            }
             r
         })
         .collect();
-    for (item, r) in items.iter().zip(results.iter_mut()) {
-        if matches!(r, Err(Error::TooLarge(_))) {
+    for (k, (item, r)) in items.iter().zip(results.iter_mut()).enumerate() {
+        if retried(r) {
             *r = run(item);
+            done(k, r);
         }
     }
     results

@@ -59,7 +59,8 @@ enum Command {
         /// Any other scene key: KEY=START:END:COUNT or KEY=v1,v2 (SI units of the key).
         #[arg(long = "param", value_name = "KEY=VALUES")]
         params: Vec<String>,
-        /// CSV output (written atomically).
+        /// CSV output, rewritten atomically as each point finishes (the finished points in grid
+        /// order), so a sweep cut short keeps what it ran.
         #[arg(long, default_value = "sweep.csv")]
         output: PathBuf,
         /// PNG map of the first two swept keys [default: sweep.png]; a sweep of one key
@@ -791,7 +792,25 @@ fn run_sweep(
     let pb = indicatif::ProgressBar::new(total as u64);
     pb.set_draw_target(indicatif::ProgressDrawTarget::stderr());
     let t0 = std::time::Instant::now();
-    let points = coldspray::sweep::run(scene, axes, &|| pb.inc(1))?;
+    // the finished points go to the CSV as they come (grid order, the others absent), so a
+    // sweep cut short keeps what it ran; the complete file replaces it at the end
+    let finished = std::sync::Mutex::new(Vec::<(usize, coldspray::sweep::Point)>::new());
+    let warned = std::sync::atomic::AtomicBool::new(false);
+    let points = coldspray::sweep::run(scene, axes, &|k, point| {
+        let mut done = finished.lock().unwrap_or_else(|e| e.into_inner());
+        done.push((k, point.clone()));
+        done.sort_by_key(|(k, _)| *k);
+        let so_far: Vec<_> = done.iter().map(|(_, p)| p.clone()).collect();
+        if let Err(e) = coldspray::vtk::write_atomic(
+            csv,
+            coldspray::sweep::to_csv(axes, &so_far).as_bytes(),
+        ) {
+            if !warned.swap(true, std::sync::atomic::Ordering::Relaxed) {
+                pb.suspend(|| eprintln!("warning: writing {} as points finish: {e}", csv.display()));
+            }
+        }
+        pb.inc(1);
+    })?;
     pb.finish_and_clear();
     coldspray::vtk::write_atomic(csv, coldspray::sweep::to_csv(axes, &points).as_bytes())
         .with_context(|| format!("writing {}", csv.display()))?;

@@ -201,14 +201,27 @@ pub struct Point {
 }
 
 /// Runs every point of the grid (cartesian product of the axes) in parallel, after
-/// [`check`]. `progress` is called once per finished point.
-pub fn run(base: &Scene, axes: &[Axis], progress: &(dyn Fn() + Sync)) -> Result<Vec<Point>, Error> {
+/// [`check`]. `done(index, point)` is called once per finished point (its index in the grid,
+/// which is the order of the result), as it finishes.
+pub fn run(
+    base: &Scene,
+    axes: &[Axis],
+    done: &(dyn Fn(usize, &Point) + Sync),
+) -> Result<Vec<Point>, Error> {
     check(base, axes)?;
     let grid = grid(axes);
     let results = crate::impact::run_parallel(
         &grid,
         |values| point_scene(base, axes, values).and_then(|s| Impact::new(&s)?.run()),
-        progress,
+        &|k, result| {
+            done(
+                k,
+                &Point {
+                    values: grid[k].clone(),
+                    result: result.clone(),
+                },
+            )
+        },
     );
     Ok(grid
         .into_iter()

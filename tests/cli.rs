@@ -1198,3 +1198,52 @@ fn vtk_frames_without_vtk_is_an_argument_error() {
     );
     assert!(e.contains("--vtk <DIR>"), "{e}");
 }
+
+/// A sweep writes each point to its CSV as the point finishes: while a long point still runs,
+/// the file already holds the short one, and killing the sweep then keeps it.
+#[test]
+fn sweep_writes_each_point_as_it_finishes() {
+    let dir = std::env::temp_dir().join(format!("coldspray_partial_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let csv = dir.join("p.csv");
+    // 1 ns (13 steps) and 150 ns (over a thousand steps, seconds) on two threads
+    let mut child = coldspray()
+        .args([
+            "sweep",
+            "examples/rigid_wall.toml",
+            "--set",
+            "numerics.resolution=10",
+            "--param",
+            "numerics.end_time=1e-9,1.5e-7",
+            "--output",
+        ])
+        .arg(&csv)
+        .env("RAYON_NUM_THREADS", "2")
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let t0 = std::time::Instant::now();
+    let rows = |text: &str| text.lines().skip(1).count();
+    let mut seen_running = None;
+    while t0.elapsed() < std::time::Duration::from_secs(120) {
+        let text = std::fs::read_to_string(&csv).unwrap_or_default();
+        if rows(&text) >= 1 {
+            seen_running = Some((child.try_wait().unwrap().is_none(), text));
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    let _ = child.kill();
+    let status = child.wait().unwrap();
+    let (running, text) = seen_running.expect("no row in the CSV within 120 s");
+    assert!(running, "the sweep had ended ({status}) before its first row was seen");
+    assert_eq!(rows(&text), 1, "{text}");
+    let row = text.lines().nth(1).unwrap();
+    assert!(row.starts_with("1e-9,undecided,"), "the short point: {row}");
+    assert!(text.starts_with("numerics.end_time_s,outcome,"), "{text}");
+    // the killed sweep left the finished point in place
+    let after = std::fs::read_to_string(&csv).unwrap();
+    assert_eq!(rows(&after), 1, "{after}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
