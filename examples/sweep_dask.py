@@ -719,7 +719,33 @@ def plot_window(path, keys, rows):
     plt.close(fig)
 
 
-def plot_deposition(path, classes, de):
+def efficiency_range(classes):
+    """(lowest, highest) DE the class outcomes allow, as src/deposition.rs's efficiency_range:
+    the half of a class facing a neighbour with another outcome may go either way, a class
+    without an outcome (undecided, error) wholly."""
+    def side(c):
+        if c["outcome"] == "stuck":
+            return "stuck"
+        if c["outcome"] in ("rebounded", "fragmented"):
+            return "not"
+        return "unknown"
+    lo = hi = 0.0
+    for k, c in enumerate(classes):
+        m = c["mass_fraction"]
+        me = side(c)
+        neighbours = [side(classes[j]) for j in (k - 1, k + 1) if 0 <= j < len(classes)]
+        if me == "stuck":
+            lo += m
+            hi += m
+            lo -= 0.5 * m * sum(1 for n in neighbours if n != "stuck")
+        elif me == "not":
+            hi += 0.5 * m * sum(1 for n in neighbours if n != "not")
+        else:
+            hi += m
+    return max(lo, 0.0), min(hi, 1.0)
+
+
+def plot_deposition(path, classes, de, de_range):
     """Mass distribution bars coloured by outcome, impact velocity on the right axis."""
     plt = _plt()
     fig, ax = plt.subplots(figsize=(8, 4.8))
@@ -735,7 +761,8 @@ def plot_deposition(path, classes, de):
     ax2 = ax.twinx()
     ax2.plot([c["diameter"] * 1e6 for c in classes], [c["velocity"] for c in classes], "o-", color="tab:blue")
     ax2.set_ylabel("impact velocity (m/s)")
-    ax.set_title(f"Deposition efficiency DE = {de:.4f} (green: stuck, red: rebounded, orange: fragmented, grey: undecided)", fontsize=10)
+    ax.set_title(f"Deposition efficiency DE = {de:.4f} (between {de_range[0]:.4f} and {de_range[1]:.4f})\n"
+                 "green: stuck, red: rebounded, orange: fragmented, grey: undecided", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -908,8 +935,10 @@ def main(argv=None):
             for c in cls:
                 if c["outcome"] == "stuck":
                     de += c["mass_fraction"]
-            summary.update(deposition_efficiency=de, classes=cls)
-            plot_deposition(png, cls, de)
+            de_min, de_max = efficiency_range(cls)
+            summary.update(deposition_efficiency=de, deposition_efficiency_min=de_min,
+                           deposition_efficiency_max=de_max, classes=cls)
+            plot_deposition(png, cls, de, (de_min, de_max))
         elif AXES["velocity"][2] in keys and AXES["diameter"][2] in keys:
             plot_window(png, keys, rows)
         else:
@@ -927,7 +956,9 @@ def main(argv=None):
             print("|---|---|---|---|")
             for c in summary["classes"]:
                 print(f"| {c['diameter'] * 1e6:.3f} | {c['velocity']:.1f} | {c['mass_fraction']:.4f} | {c['outcome']} |")
-            print(f"deposition efficiency {summary['deposition_efficiency']:.4f}")
+            print(f"deposition efficiency {summary['deposition_efficiency']:.4f}, between "
+                  f"{summary['deposition_efficiency_min']:.4f} and {summary['deposition_efficiency_max']:.4f} "
+                  "where the outcomes change between classes")
         if png:
             print(f"plot -> {png}")
     failed = [r for r in rows if r["outcome"] == "error"]

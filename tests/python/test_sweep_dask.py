@@ -163,7 +163,7 @@ TABLE_CSV = "diameter_m,velocity_m_s,temperature_K\n4e-6,800,300\n25e-6,500,350\
 def test_dask_deposition_equals_cli_deposition(fmu_path, cli, cluster, tmp_path, powder):
     """The script's deposition option bins the powder exactly as `coldspray deposition` (same
     diameters, class edges, velocities, temperatures and mass fractions, bit for bit), gets the
-    same outcome per class and the same DE: for a log-normal powder (d50 10 µm, σ_g 1.5,
+    same outcome per class and the same DE and DE range: for a log-normal powder (d50 10 µm, σ_g 1.5,
     v = 600 (d/10 µm)^-0.3 m/s, 4 classes) and for a 3-row PSD CSV with a 2-row velocity and
     temperature table (linear in d)."""
     if powder == "lognormal":
@@ -184,7 +184,8 @@ def test_dask_deposition_equals_cli_deposition(fmu_path, cli, cluster, tmp_path,
     for a, b in zip(s["classes"], ref["classes"]):
         for k in ("diameter", "lower", "upper", "mass_fraction", "velocity", "temperature", "outcome"):
             assert a[k] == b[k], (k, a, b)
-    assert s["deposition_efficiency"] == ref["deposition_efficiency"]
+    for k in ("deposition_efficiency", "deposition_efficiency_min", "deposition_efficiency_max"):
+        assert s[k] == ref[k], (k, s[k], ref[k])
     assert abs(sum(c["mass_fraction"] for c in s["classes"]) - 1.0) < 1e-14
     assert (tmp_path / "dask.png").stat().st_size > 1000
 
@@ -255,3 +256,30 @@ def test_all_failed_is_exit_1_and_resume_computes_failed_points_again(fmu_path, 
     assert len(read_rows(out, nkeys=2)) == 1
     code, _, err = run_script_status(fmu_path, *fail, "--set", "numerics.cfl=0.2", "--resume")
     assert code == 2 and "another scene" in err, err
+
+
+def _script_module():
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("sweep_dask", SCRIPT)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_dask_efficiency_range_is_the_cli_rule():
+    """The script's DE range is src/deposition.rs's rule (the cases of its test
+    `efficiency_range_spans_the_transitions`, exact sums): the half of a class facing another
+    outcome may go either way, an undecided or failed class wholly."""
+    rng = _script_module().efficiency_range
+
+    def classes(cells):
+        return [{"mass_fraction": m, "outcome": o} for m, o in cells]
+
+    def close(got, want):
+        assert abs(got[0] - want[0]) < 1e-15 and abs(got[1] - want[1]) < 1e-15, (got, want)
+
+    close(rng(classes([(0.1, "stuck"), (0.4, "stuck"), (0.4, "rebounded"), (0.1, "rebounded")])), (0.3, 0.7))
+    close(rng(classes([(0.5, "stuck"), (0.5, "stuck")])), (1.0, 1.0))
+    close(rng(classes([(0.5, "rebounded"), (0.5, "fragmented")])), (0.0, 0.0))
+    close(rng(classes([(0.3, "stuck"), (0.2, "undecided"), (0.2, "error"), (0.3, "rebounded")])),
+          (0.15, 0.3 + 0.2 + 0.2 + 0.15))
