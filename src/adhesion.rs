@@ -613,8 +613,10 @@ impl Links {
             .map(|&i| &self.links[i])
     }
 
-    /// Energy the unbroken links can still dissipate, Σ (G_adh·S − dissipated) (J), with S from
-    /// the current `radii` (m).
+    /// Energy the unbroken links can still dissipate (J): per link the smaller of
+    /// G_adh·S − dissipated and σ_adh·S·(u_c − opening) (the energy left, and the constant
+    /// force over the opening left: a link breaks at either), with S from the current
+    /// `radii` (m).
     pub fn remaining_capacity(&self, law: &DugdaleLaw, radii: &[f64]) -> f64 {
         let mut degree = Vec::new();
         if self.shared {
@@ -630,7 +632,12 @@ impl Links {
                 } else {
                     glued_surface(radii[a], radii[b])
                 };
-                (law.energy * s - l.dissipated).max(0.0)
+                // a link ends at whichever limit comes first: its energy G·S spent, or its
+                // opening at u_c (with evolving radii the two differ), where what it can
+                // still take is the constant force σ·S over the opening left
+                let by_energy = law.energy * s - l.dissipated;
+                let by_opening = law.stress * s * (law.critical_opening() - l.opening);
+                by_energy.min(by_opening).max(0.0)
             })
             .sum()
     }
@@ -842,6 +849,10 @@ mod tests {
             d / gs
         );
         assert!((links.remaining_capacity(&law(), &[R, R]) - 0.1 * gs).abs() <= 3e-4 * gs);
+        // radii grown 2× since (S × 4): the energy left would be 4 − 0.9 = 3.1 G·S, but the
+        // link breaks at u_c, 0.1 u_c further, where σ·4S·0.1 u_c = 0.4 G·S is all it can take
+        let grown = links.remaining_capacity(&law(), &[2.0 * R, 2.0 * R]);
+        assert!((grown - 0.4 * gs).abs() <= 4.0 * 3e-4 * gs, "{:.4} G·S", grown / gs);
 
         let (links, rel, ke_end) = free_pair(1.1);
         assert_eq!(links.alive(), 0, "rebounds above the threshold");

@@ -1360,8 +1360,9 @@ impl Solver {
         self.links.as_ref()
     }
 
-    /// Energy the unbroken adhesion links can still dissipate, Σ (G_adh·S − dissipated) with S
-    /// from the current pinball radii, J (0 without adhesion).
+    /// Energy the unbroken adhesion links can still dissipate, J (0 without adhesion): per
+    /// link the smaller of G_adh·S − dissipated and σ_adh·S·(u_c − opening), S from the
+    /// current pinball radii ([`crate::adhesion::Links::remaining_capacity`]).
     pub fn link_capacity(&self) -> f64 {
         self.links
             .as_ref()
