@@ -608,8 +608,11 @@ pub fn critical_diameters(axes: &[Axis], points: &[Point]) -> Vec<CriticalAt> {
         .collect()
 }
 
-/// Writes a PNG map of the sticking window over the first two axes: green = stuck (shade by
-/// adhesion energy), red = rebounded (shade by rebound velocity), orange = fragmented, grey = undecided or error.
+/// Writes a PNG map of the sticking window over the first two axes: one cell per point,
+/// reaching halfway to its neighbours, a dot at the swept values; green = stuck (shade by
+/// adhesion energy), red = rebounded (shade by rebound velocity), orange = fragmented, grey =
+/// undecided or error. Lengths below a millimetre are drawn in µm, times below a microsecond
+/// in ns, pressures in MPa or GPa.
 /// Axis labels need a TrueType font (DejaVu Sans from the system); without one the map is
 /// drawn unlabelled.
 pub fn write_png(path: &std::path::Path, axes: &[Axis], points: &[Point]) -> Result<(), String> {
@@ -622,18 +625,26 @@ pub fn write_png(path: &std::path::Path, axes: &[Axis], points: &[Point]) -> Res
     write_png_atomic(path, |tmp| {
         let root = BitMapBackend::new(tmp, (900, 700)).into_drawing_area();
         root.fill(&WHITE).map_err(|e| e.to_string())?;
-        let span = |v: &[f64]| {
-            let lo = v.iter().cloned().fold(f64::INFINITY, f64::min);
-            let hi = v.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
-            let step = if v.len() > 1 {
-                (hi - lo) / (v.len() - 1) as f64
-            } else {
-                lo.abs().max(1.0) * 0.1
-            };
-            (lo - 0.5 * step, hi + 0.5 * step, step)
+        // each axis in a readable unit (µm, ns, MPa, ...), each cell reaching halfway to its
+        // neighbours: unevenly spaced values keep their own cells
+        let (fx, ux) = display_unit(&ax.key, &ax.values);
+        let (fy, uy) = display_unit(&ay.key, &ay.values);
+        let (cells_x, cells_y) = (cell_edges(&ax.values, fx), cell_edges(&ay.values, fy));
+        let extent = |cells: &[(f64, f64, f64)]| {
+            let lo = cells.iter().map(|c| c.1).fold(f64::INFINITY, f64::min);
+            let hi = cells.iter().map(|c| c.2).fold(f64::NEG_INFINITY, f64::max);
+            (lo, hi)
         };
-        let (x0, x1, sx) = span(&ax.values);
-        let (y0, y1, sy) = span(&ay.values);
+        let ((x0, x1), (y0, y1)) = (extent(&cells_x), extent(&cells_y));
+        let cell = |cells: &[(f64, f64, f64)], v: f64, f: f64| {
+            let c = cells
+                .iter()
+                .find(|c| c.0 == v * f)
+                .expect("every swept value has its cell");
+            // a thin white gap between cells
+            let gap = 0.02 * (c.2 - c.1);
+            (c.1 + gap, c.2 - gap)
+        };
         let mut b = ChartBuilder::on(&root);
         b.margin(20);
         if font {
@@ -650,8 +661,10 @@ pub fn write_png(path: &std::path::Path, axes: &[Axis], points: &[Point]) -> Res
         if font {
             chart
                 .configure_mesh()
-                .x_desc(format!("{} ({})", ax.key, unit_of(&ax.key)))
-                .y_desc(format!("{} ({})", ay.key, unit_of(&ay.key)))
+                .x_desc(format!("{} ({ux})", ax.key))
+                .y_desc(format!("{} ({uy})", ay.key))
+                .x_label_formatter(&|v| tick_label(*v))
+                .y_label_formatter(&|v| tick_label(*v))
                 .draw()
                 .map_err(|e| e.to_string())?;
         }
@@ -677,13 +690,19 @@ pub fn write_png(path: &std::path::Path, axes: &[Axis], points: &[Point]) -> Res
                 Ok(o) if o.outcome == Outcome::Fragmented => RGBColor(235, 140, 30),
                 _ => RGBColor(170, 170, 170),
             };
+            let ((xa, xb), (ya, yb)) = (cell(&cells_x, x, fx), cell(&cells_y, y, fy));
             chart
                 .draw_series(std::iter::once(Rectangle::new(
-                    [
-                        (x - 0.48 * sx, y - 0.48 * sy),
-                        (x + 0.48 * sx, y + 0.48 * sy),
-                    ],
+                    [(xa, ya), (xb, yb)],
                     color.filled(),
+                )))
+                .map_err(|e| e.to_string())?;
+            // the swept point itself: the cells' edges are only halfway marks
+            chart
+                .draw_series(std::iter::once(Circle::new(
+                    (x * fx, y * fy),
+                    3,
+                    BLACK.filled(),
                 )))
                 .map_err(|e| e.to_string())?;
         }
@@ -695,6 +714,67 @@ pub fn write_png(path: &std::path::Path, axes: &[Axis], points: &[Point]) -> Res
 /// Unit of a swept scene key, for axis labels ([`crate::scene::unit_of`]; `-` when it has none).
 fn unit_of(key: &str) -> &'static str {
     crate::scene::unit_of(key).unwrap_or("-")
+}
+
+/// The factor and unit label an axis of `key`'s `values` is drawn in: metres below a
+/// millimetre in µm, seconds below a microsecond in ns, pascals from a megapascal in MPa
+/// (GPa from a gigapascal); any other unit as it is (SI).
+fn display_unit(key: &str, values: &[f64]) -> (f64, String) {
+    let big = values.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+    match unit_of(key) {
+        "m" if big < 1e-3 => (1e6, "µm".into()),
+        "s" if big < 1e-6 => (1e9, "ns".into()),
+        "Pa" if big >= 1e9 => (1e-9, "GPa".into()),
+        "Pa" if big >= 1e6 => (1e-6, "MPa".into()),
+        u => (1.0, u.into()),
+    }
+}
+
+/// A tick label with four significant digits, trailing zeros dropped (exponent form beyond
+/// 1e-4..1e6).
+fn tick_label(v: f64) -> String {
+    if v == 0.0 || !v.is_finite() {
+        return format!("{v}");
+    }
+    let mag = v.abs().log10().floor();
+    if !(-4.0..6.0).contains(&mag) {
+        return format!("{v:.3e}");
+    }
+    let text = format!("{v:.*}", (3.0 - mag).max(0.0) as usize);
+    if text.contains('.') {
+        text.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        text
+    }
+}
+
+/// The cells of a map axis: per distinct value (× `factor`), sorted, (value, lower edge,
+/// upper edge), each edge halfway to the neighbouring value, the end cells as wide on their
+/// outer side as on their inner one; a single value gets ± 10 % of its magnitude (± 0.1 at 0).
+fn cell_edges(values: &[f64], factor: f64) -> Vec<(f64, f64, f64)> {
+    let mut v: Vec<f64> = values.iter().map(|x| x * factor).collect();
+    v.sort_by(f64::total_cmp);
+    v.dedup();
+    if v.len() == 1 {
+        let h = if v[0] == 0.0 { 0.1 } else { 0.1 * v[0].abs() };
+        return vec![(v[0], v[0] - h, v[0] + h)];
+    }
+    let n = v.len();
+    (0..n)
+        .map(|k| {
+            let lo = if k == 0 {
+                v[0] - 0.5 * (v[1] - v[0])
+            } else {
+                0.5 * (v[k - 1] + v[k])
+            };
+            let hi = if k + 1 == n {
+                v[n - 1] + 0.5 * (v[n - 1] - v[n - 2])
+            } else {
+                0.5 * (v[k] + v[k + 1])
+            };
+            (v[k], lo, hi)
+        })
+        .collect()
 }
 
 /// Draws a PNG under a temporary name beside `path` (`crate::vtk::temp_beside`, ending in
@@ -906,6 +986,20 @@ mod tests {
     }
 
     /// Axis labels carry the swept key's unit, material keys included.
+    #[test]
+    fn map_cells_and_ticks() {
+        // uneven values keep their own cells, edges halfway between neighbours
+        let c = cell_edges(&[400.0, 900.0, 450.0, 400.0], 1.0);
+        assert_eq!(c, vec![(400.0, 375.0, 425.0), (450.0, 425.0, 675.0), (900.0, 675.0, 1125.0)]);
+        assert_eq!(cell_edges(&[5.0], 1.0), vec![(5.0, 4.5, 5.5)]);
+        assert_eq!(display_unit("particle.diameter", &[5e-6, 4e-5]), (1e6, "µm".to_string()));
+        assert_eq!(display_unit("particle.velocity", &[400.0]), (1.0, "m/s".to_string()));
+        assert_eq!(tick_label(5.000000000000001), "5");
+        assert_eq!(tick_label(12.5), "12.5");
+        assert_eq!(tick_label(0.00035), "0.00035");
+        assert_eq!(tick_label(2.5e-7), "2.500e-7");
+    }
+
     #[test]
     fn axis_units() {
         for (key, unit) in [
