@@ -40,7 +40,8 @@ enum Command {
         /// longer run there are removed.
         #[arg(long, value_name = "DIR")]
         vtk: Option<PathBuf>,
-        /// Number of VTK snapshots over the run (needs --vtk), 1 to 10000.
+        /// Number of VTK snapshots over numerics.end_time, evenly spaced, after the one of the
+        /// initial state (N + 1 files; needs --vtk), 1 to 10000.
         #[arg(long, default_value_t = 40, requires = "vtk")]
         vtk_frames: usize,
     },
@@ -559,23 +560,32 @@ fn run_impact(scene: &Scene, json: bool, vtk: Option<PathBuf>, frames: usize) ->
         if let (Some(dir), false) = (&vtk, same) {
             let name = coldspray::vtk::frame_name(written.len());
             let path = dir.join(&name);
-            coldspray::vtk::write_atomic(&path, &coldspray::vtk::snapshot(impact.solver()))
+            let (bytes, nonfinite) = coldspray::vtk::snapshot(impact.solver());
+            coldspray::vtk::write_atomic(&path, &bytes)
                 .with_context(|| format!("writing {}", path.display()))?;
+            if nonfinite > 0 {
+                eprintln!(
+                    "warning: {} holds non-finite values on {nonfinite} particle(s), written as 0 \
+                     and marked by its field `nonfinite`",
+                    path.display()
+                );
+            }
             written.push((name, time));
         }
         Ok(())
     };
-    write_frame(&impact, &mut written)?;
     let chunk = end / frames as f64;
     // a failing step ends the loop; the snapshots so far (and one of the state at the
-    // failure) still get their series and the stale ones of an earlier run still go
+    // failure) still get their series and the stale ones of an earlier run still go; so do
+    // they when a snapshot cannot be written (that error is returned after the series)
     let mut failed = None;
-    while !impact.is_decided() && impact.time() < end * (1.0 - 1e-12) {
+    let mut frame_error = write_frame(&impact, &mut written).err();
+    while frame_error.is_none() && !impact.is_decided() && impact.time() < end * (1.0 - 1e-12) {
         let chunk = chunk.min(end - impact.time());
         if let Err(e) = impact.step(chunk) {
             failed = Some(e);
         }
-        write_frame(&impact, &mut written)?;
+        frame_error = write_frame(&impact, &mut written).err();
         if failed.is_some() {
             break;
         }
@@ -586,8 +596,17 @@ fn run_impact(scene: &Scene, json: bool, vtk: Option<PathBuf>, frames: usize) ->
     if let (Some(dir), Some(series)) = (&vtk, &series) {
         coldspray::vtk::write_atomic(series, coldspray::vtk::series_json(&written).as_bytes())
             .with_context(|| format!("writing {}", series.display()))?;
-        let stale = coldspray::vtk::remove_stale_frames(dir, written.len())
-            .with_context(|| format!("removing earlier frames from {}", dir.display()))?;
+        let stale = match coldspray::vtk::remove_stale_frames(dir, written.len())
+            .with_context(|| format!("removing earlier frames from {}", dir.display()))
+        {
+            Ok(stale) => stale,
+            // a snapshot that could not be written is the error to report; this one a warning
+            Err(e) if frame_error.is_some() => {
+                eprintln!("warning: {e:#}");
+                0
+            }
+            Err(e) => return Err(e),
+        };
         if stale > 0 {
             eprintln!(
                 "removed {stale} snapshot(s) of an earlier, longer run from {}",
@@ -605,6 +624,13 @@ fn run_impact(scene: &Scene, json: bool, vtk: Option<PathBuf>, frames: usize) ->
                 ""
             }
         );
+    }
+    if let Some(e) = frame_error {
+        // the frames written so far have their series (above); the run stops here
+        return Err(match failed {
+            Some(f) => e.context(format!("after a numerical failure: {f}")),
+            None => e,
+        });
     }
     if let Some(e) = failed {
         return Err(e.into());

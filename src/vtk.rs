@@ -157,31 +157,49 @@ pub fn remove_stale_frames(dir: &Path, written: usize) -> std::io::Result<usize>
     Ok(removed)
 }
 
-/// One snapshot of all particles: position (m), velocity (m/s), plastic strain, temperature (K),
-/// damage, pressure (Pa), body index.
-pub fn snapshot(solver: &Solver) -> Vec<u8> {
+/// One snapshot of all particles (legacy VTK, ASCII): position (m), velocity (m/s), plastic
+/// strain, temperature (K), damage, pressure (Pa), body index. VTK's legacy reader takes no
+/// `nan` or `inf`, so a non-finite value (a state at a numerical failure) is written as 0 and
+/// the frame gets one more field, `nonfinite` (1 on a particle with such a value, else 0); the
+/// second value returned is the count of those particles (0 for a sound state).
+pub fn snapshot(solver: &Solver) -> (Vec<u8>, usize) {
     let p = &solver.particles;
     let n = p.len();
     let mut s = String::with_capacity(n * 120);
+    let mut bad = vec![false; n];
+    // a finite value as written, anything else as 0 with its particle marked
+    let mut put = |s: &mut String, i: usize, v: f64, end: char| {
+        if v.is_finite() {
+            s.push_str(&format!("{v:e}"));
+        } else {
+            bad[i] = true;
+            s.push('0');
+        }
+        s.push(end);
+    };
     s.push_str(
         "# vtk DataFile Version 3.0\ncoldspray particles (SI units)\nASCII\nDATASET POLYDATA\n",
     );
     s.push_str(&format!("POINTS {n} double\n"));
-    for x in &p.x {
-        s.push_str(&format!("{:e} {:e} {:e}\n", x.x, x.y, x.z));
+    for (i, x) in p.x.iter().enumerate() {
+        put(&mut s, i, x.x, ' ');
+        put(&mut s, i, x.y, ' ');
+        put(&mut s, i, x.z, '\n');
     }
     s.push_str(&format!("VERTICES {n} {}\n", 2 * n));
     for i in 0..n {
         s.push_str(&format!("1 {i}\n"));
     }
     s.push_str(&format!("POINT_DATA {n}\nVECTORS velocity double\n"));
-    for v in &p.v {
-        s.push_str(&format!("{:e} {:e} {:e}\n", v.x, v.y, v.z));
+    for (i, v) in p.v.iter().enumerate() {
+        put(&mut s, i, v.x, ' ');
+        put(&mut s, i, v.y, ' ');
+        put(&mut s, i, v.z, '\n');
     }
     let mut scalar = |name: &str, f: &dyn Fn(usize) -> f64| {
         s.push_str(&format!("SCALARS {name} double 1\nLOOKUP_TABLE default\n"));
         for i in 0..n {
-            s.push_str(&format!("{:e}\n", f(i)));
+            put(&mut s, i, f(i), '\n');
         }
     };
     let zero = |_: usize| 0.0;
@@ -201,5 +219,49 @@ pub fn snapshot(solver: &Solver) -> Vec<u8> {
     }
     scalar("pressure", &|i| p.pressure[i]);
     scalar("body", &|i| p.body[i] as f64);
-    s.into_bytes()
+    let count = bad.iter().filter(|&&b| b).count();
+    if count > 0 {
+        s.push_str("SCALARS nonfinite double 1\nLOOKUP_TABLE default\n");
+        for b in &bad {
+            s.push_str(if *b { "1\n" } else { "0\n" });
+        }
+    }
+    (s.into_bytes(), count)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A state holding NaN and ∞ (as at a numerical failure) is written with 0 in their place
+    /// and a `nonfinite` field marking their particles, so that VTK's legacy reader, which
+    /// takes no `nan`/`inf`, still reads the frame; a sound state has no such field.
+    #[test]
+    fn non_finite_values_are_marked_not_written() {
+        let mut scene = crate::scene::Scene::default_scene();
+        scene.numerics.resolution = 4;
+        let mut solver = Solver::new(&scene).unwrap();
+        let (sound, count) = snapshot(&solver);
+        let sound = String::from_utf8(sound).unwrap();
+        assert_eq!(count, 0);
+        assert!(!sound.contains("nonfinite"));
+        solver.particles.v[3].y = f64::NAN;
+        solver.particles.x[5].z = f64::INFINITY;
+        let (text, count) = snapshot(&solver);
+        let text = String::from_utf8(text).unwrap();
+        assert_eq!(count, 2);
+        let lower = text.to_lowercase();
+        assert!(!lower.contains("nan") && !lower.contains("inf"));
+        let n = solver.particles.len();
+        let flags: Vec<&str> = text
+            .split("SCALARS nonfinite double 1\nLOOKUP_TABLE default\n")
+            .nth(1)
+            .unwrap()
+            .lines()
+            .collect();
+        assert_eq!(flags.len(), n);
+        for (i, f) in flags.iter().enumerate() {
+            assert_eq!(*f, if i == 3 || i == 5 { "1" } else { "0" }, "particle {i}");
+        }
+    }
 }

@@ -922,7 +922,19 @@ fn vtk_snapshots_come_with_a_series_and_replace_a_longer_run() {
         let name = f["name"].as_str().unwrap();
         assert_eq!(name, format!("particles_{k:04}.vtk"));
         let text = std::fs::read_to_string(dir.join(name)).unwrap();
-        assert!(text.starts_with("# vtk DataFile"), "{name}");
+        let frame = parse_vtk(&text);
+        if k == 0 {
+            // the initial state: every particle at the scene's 500 m/s towards the wall and
+            // 293 K, nothing strained, one body, all above the wall (z > 0)
+            let n = frame.points.len();
+            assert!(n > 50, "{n} particles");
+            assert!(frame.velocity.iter().all(|v| v == &[0.0, 0.0, -500.0]));
+            assert!(frame.points.iter().all(|x| x[2] > 0.0));
+            let field = |name: &str| &frame.scalars.iter().find(|(f, _)| f == name).unwrap().1;
+            assert!(field("temperature").iter().all(|&t| t == 293.0));
+            assert!(field("plastic_strain").iter().all(|&e| e == 0.0));
+            assert!(field("body").iter().all(|&b| b == 0.0));
+        }
         let t = f["time"].as_f64().unwrap();
         assert!(t > last, "times increase: {series}");
         last = t;
@@ -1245,5 +1257,92 @@ fn sweep_writes_each_point_as_it_finishes() {
     // the killed sweep left the finished point in place
     let after = std::fs::read_to_string(&csv).unwrap();
     assert_eq!(rows(&after), 1, "{after}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A legacy-VTK POLYDATA frame as `coldspray impact --vtk` writes it.
+struct VtkFrame {
+    points: Vec<[f64; 3]>,
+    velocity: Vec<[f64; 3]>,
+    /// (name, one value per point), in file order
+    scalars: Vec<(String, Vec<f64>)>,
+}
+
+/// Parses a frame strictly: the header, `POINTS n double` with n finite triples, `VERTICES n
+/// 2n` with one "1 i" cell per point in order, `POINT_DATA n`, `VECTORS velocity double`, then
+/// the scalar fields (`SCALARS name double 1`, `LOOKUP_TABLE default`, n values) named as
+/// README lists them, and nothing after; panics naming what is wrong.
+fn parse_vtk(text: &str) -> VtkFrame {
+    let mut lines = text.lines();
+    let mut next = || lines.next().expect("the frame ends early");
+    assert_eq!(next(), "# vtk DataFile Version 3.0");
+    next(); // title
+    assert_eq!(next(), "ASCII");
+    assert_eq!(next(), "DATASET POLYDATA");
+    let header = next();
+    let n: usize = header
+        .strip_prefix("POINTS ")
+        .and_then(|r| r.strip_suffix(" double"))
+        .unwrap_or_else(|| panic!("{header}"))
+        .parse()
+        .unwrap();
+    let triple = |line: &str| -> [f64; 3] {
+        let v: Vec<f64> = line.split(' ').map(|w| w.parse().unwrap()).collect();
+        assert!(v.len() == 3 && v.iter().all(|x| x.is_finite()), "{line}");
+        [v[0], v[1], v[2]]
+    };
+    let points: Vec<[f64; 3]> = (0..n).map(|_| triple(next())).collect();
+    assert_eq!(next(), format!("VERTICES {n} {}", 2 * n));
+    for i in 0..n {
+        assert_eq!(next(), format!("1 {i}"));
+    }
+    assert_eq!(next(), format!("POINT_DATA {n}"));
+    assert_eq!(next(), "VECTORS velocity double");
+    let velocity: Vec<[f64; 3]> = (0..n).map(|_| triple(next())).collect();
+    let mut scalars = Vec::new();
+    for name in ["plastic_strain", "temperature", "damage", "pressure", "body"] {
+        assert_eq!(next(), format!("SCALARS {name} double 1"));
+        assert_eq!(next(), "LOOKUP_TABLE default");
+        let values: Vec<f64> = (0..n)
+            .map(|_| {
+                let v: f64 = next().parse().unwrap();
+                assert!(v.is_finite());
+                v
+            })
+            .collect();
+        scalars.push((name.to_string(), values));
+    }
+    assert!(lines.next().is_none(), "more after the last field");
+    VtkFrame {
+        points,
+        velocity,
+        scalars,
+    }
+}
+
+/// A snapshot that cannot be written (here its name is taken by a directory) stops the run
+/// with an error naming the file, after the frames before it got their series.
+#[test]
+fn vtk_write_failure_keeps_the_series_of_the_frames_before() {
+    let dir = std::env::temp_dir().join(format!("coldspray-vtk-wfail-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(dir.join("particles_0002.vtk")).unwrap();
+    let out = tiny_impact()
+        .args(["--set", "numerics.end_time=2e-9", "--vtk-frames", "4", "--vtk"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("particles_0002.vtk"), "{err}");
+    let series: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("particles.vtk.series")).unwrap()).unwrap();
+    let names: Vec<&str> = series["files"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|f| f["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["particles_0000.vtk", "particles_0001.vtk"], "{series}");
     let _ = std::fs::remove_dir_all(&dir);
 }
