@@ -618,13 +618,23 @@ impl Links {
     /// force over the opening left: a link breaks at either), with S from the current
     /// `radii` (m).
     pub fn remaining_capacity(&self, law: &DugdaleLaw, radii: &[f64]) -> f64 {
+        self.remaining_capacity_of(law, radii, |_| true)
+    }
+
+    /// [`Links::remaining_capacity`] of the unbroken links that `keep` selects (J).
+    pub fn remaining_capacity_of(
+        &self,
+        law: &DugdaleLaw,
+        radii: &[f64],
+        keep: impl Fn(&Link) -> bool,
+    ) -> f64 {
         let mut degree = Vec::new();
         if self.shared {
             link_degrees(&self.links, &mut degree);
         }
         self.links
             .iter()
-            .filter(|l| !l.broken)
+            .filter(|l| !l.broken && keep(l))
             .map(|l| {
                 let (a, b) = (l.a as usize, l.b as usize);
                 let s = if self.shared {

@@ -360,9 +360,31 @@ impl Impact {
         let v_impact = self.scene.particle.velocity;
         let (z, vz, mass) = self.com_height_velocity_mass();
         let drift_tol = self.scene.numerics.stuck_drift * v_impact;
+        // once fragmented, what holds the largest fragment decides with its motion (a
+        // fragment that flies off while a small one stays linked has rebounded)
+        let mask = (!self.decision.main_body.is_empty()).then(|| {
+            let mut mask = vec![false; s.len()];
+            for &i in &self.decision.main_body {
+                mask[i as usize] = true;
+            }
+            mask
+        });
+        let (touching, min_gap, linked) = match &mask {
+            None => (
+                s.contact.active > 0 || s.last_contact_force > 0.0,
+                s.min_gap(),
+                s.alive_links() > 0,
+            ),
+            Some(mask) => {
+                let (active, gap, pushed, alive) = s.hold_on(mask);
+                (active > 0 || pushed, gap, alive > 0)
+            }
+        };
+        let capacity = || match &mask {
+            None => s.link_capacity(),
+            Some(mask) => s.link_capacity_on(mask),
+        };
         let d = &mut self.decision;
-        let touching = s.contact.active > 0 || s.last_contact_force > 0.0;
-        let linked = s.alive_links() > 0;
         if touching {
             d.touched = true;
         }
@@ -376,7 +398,7 @@ impl Impact {
         if d.compression_end.is_none() && vz >= 0.0 {
             d.compression_end = Some(s.time);
         }
-        let near = s.min_gap() < 0.1 * s.particles.spacing;
+        let near = min_gap < 0.1 * s.particles.spacing;
         if vz > 0.0 && !near && !linked {
             d.outcome = Some(Outcome::Rebounded);
             d.rebound_velocity = vz;
@@ -414,7 +436,7 @@ impl Impact {
             // only once they can stop it (or it comes back), rebounded once they are gone.
             // (M is the largest fragment's once fragments form, the sum over all unbroken
             // links: with damage the test is approximate until the fragmented rule decides.)
-            let escaping = || vz > 0.0 && linked && 0.5 * mass * vz * vz > s.link_capacity();
+            let escaping = || vz > 0.0 && linked && 0.5 * mass * vz * vz > capacity();
             if held >= self.hold_time && !free_flight && !escaping() {
                 // a projectile that creeps away (the links letting go one by one) is not held,
                 // however slowly: with a drift tolerance, its mean speed over the hold decides

@@ -1374,6 +1374,41 @@ impl Solver {
         self.links.as_ref().map_or(0, |l| l.alive())
     }
 
+    /// What holds the nodes that `mask` marks (indexed by global node; a fragment of the
+    /// projectile) after the last step: (contact rows touching them, their smallest pinball
+    /// gap in m (∞ when none is near), whether the last multiplier solve pushed one of them,
+    /// unbroken links on them) — as `contact.active`, [`Solver::min_gap`],
+    /// `last_contact_force > 0` and [`Solver::alive_links`] are for the whole projectile.
+    pub fn hold_on(&self, mask: &[bool]) -> (usize, f64, bool, usize) {
+        let on = |a: u32, b: Option<u32>| mask[a as usize] || b.is_some_and(|b| mask[b as usize]);
+        let near = self.rows.iter().filter(|r| on(r.a, r.b));
+        let active = near
+            .clone()
+            .filter(|r| r.gap <= 1e-3 * self.particles.spacing)
+            .count();
+        let min_gap = near.map(|r| r.gap).fold(f64::INFINITY, f64::min);
+        let pushed = self
+            .contact_rows()
+            .any(|(r, impulse)| impulse > 0.0 && on(r.a, r.b));
+        let alive = self.links.as_ref().map_or(0, |links| {
+            links
+                .links()
+                .iter()
+                .filter(|l| !l.broken && on(l.a, Some(l.b)))
+                .count()
+        });
+        (active, min_gap, pushed, alive)
+    }
+
+    /// [`Solver::link_capacity`] of the unbroken links on a node that `mask` marks, J.
+    pub fn link_capacity_on(&self, mask: &[bool]) -> f64 {
+        self.links.as_ref().map_or(0.0, |links| {
+            links.remaining_capacity_of(&self.law, &self.radii, |l| {
+                mask[l.a as usize] || mask[l.b as usize]
+            })
+        })
+    }
+
     /// The multiplier contact's rows of the last step with their impulses (N·s, positive:
     /// pushing the pair apart along the row's normal, negative: an implicit adhesion link's
     /// pull; empty with penalty contact): which nodes the contact held and how hard, for

@@ -282,6 +282,17 @@ fn implicit_adhesion_does_not_depend_on_the_step() {
         let err = (dp - (c.impulse_out - c.impulse_in + c.impulse_pull)).abs() / p0.abs();
         assert!(err < 1e-9, "CFL {cfl}: momentum error {err:e}");
         assert_eq!(o.outcome.as_str(), "rebounded", "CFL {cfl}");
+        // the reported adhesion energy is what the links themselves hold as dissipated (the
+        // ledger books each step's catches and pulls apart from the links' own sums), and a
+        // rebounded particle has no link left
+        let links = imp.solver().adhesion_links().expect("adhesion on");
+        let held = links.total_dissipated();
+        assert!(
+            (o.adhesion_energy - held).abs() <= 1e-12 * held && held > 0.0,
+            "CFL {cfl}: reported {:e} J, the links hold {held:e} J",
+            o.adhesion_energy
+        );
+        assert_eq!(links.alive(), 0, "CFL {cfl}: rebounded with links alive");
         assert!(
             o.energy_error < 0.02,
             "CFL {cfl}: energy error {}",
@@ -368,4 +379,42 @@ fn auto_pinball_radius_is_area_on_sph_and_volume_on_rigid() {
             "{kind:?}: the two rules differ (the test can fail)"
         );
     }
+}
+
+/// What holds a part of the projectile (`Solver::hold_on`, `link_capacity_on`: how the outcome
+/// is decided for the largest fragment once the projectile has fragmented): over the whole
+/// projectile it is what the solver reports for it, over no node nothing, and the links and
+/// the capacity of two halves (x > 0 and x ≤ 0; a link has one projectile node) add up to the
+/// whole. Default scene at resolution 6, 30 ns in (in contact, links formed).
+#[test]
+fn what_holds_a_fragment_is_its_share_of_the_contact() {
+    let mut s = Scene::default_scene();
+    s.numerics.resolution = 6;
+    let mut imp = coldspray::Impact::new(&s).unwrap();
+    imp.step(30e-9).unwrap();
+    let sol = imp.solver();
+    let (n, np) = (sol.len(), sol.n_projectile);
+    let mask = |f: &dyn Fn(usize) -> bool| (0..n).map(|i| i < np && f(i)).collect::<Vec<_>>();
+    let all = mask(&|_| true);
+    let (active, gap, pushed, alive) = sol.hold_on(&all);
+    assert!(active > 0 && alive > 0, "in contact and linked at 30 ns");
+    assert_eq!(
+        (active, gap, alive),
+        (sol.contact.active, sol.min_gap(), sol.alive_links())
+    );
+    assert_eq!(pushed, sol.contact_rows().any(|(_, p)| p > 0.0));
+    let whole = sol.link_capacity();
+    assert!(whole > 0.0);
+    assert!((sol.link_capacity_on(&all) - whole).abs() <= 1e-12 * whole);
+    let none = mask(&|_| false);
+    assert_eq!(sol.hold_on(&none), (0, f64::INFINITY, false, 0));
+    assert_eq!(sol.link_capacity_on(&none), 0.0);
+    let p = &sol.particles;
+    let (right, left) = (mask(&|i| p.x[i].x > 0.0), mask(&|i| p.x[i].x <= 0.0));
+    let (r, l) = (sol.hold_on(&right), sol.hold_on(&left));
+    assert_eq!(r.3 + l.3, alive);
+    assert!(r.3 > 0 && l.3 > 0, "both halves linked: {r:?} {l:?}");
+    assert_eq!(r.1.min(l.1), gap);
+    let halves = sol.link_capacity_on(&right) + sol.link_capacity_on(&left);
+    assert!((halves - whole).abs() <= 1e-12 * whole);
 }
