@@ -221,7 +221,7 @@ fn load_scene(args: &SceneArgs) -> Result<Scene, Usage> {
         Some(p) => Usage(format!("{} with the --set overrides: {e}", p.display())),
         None => Usage(e.to_string()),
     })?;
-    for note in scene.inactive_settings() {
+    for note in scene.warnings() {
         eprintln!("warning: {note}");
     }
     Ok(scene)

@@ -1129,6 +1129,31 @@ impl Scene {
         self.estimate_particles() as f64 * BYTES_PER_PARTICLE as f64
     }
 
+    /// What a user should hear about this scene before it runs, one sentence each (the CLI
+    /// prints them as warnings, the FMU logs them under logStatusWarning): the settings
+    /// without effect ([`Scene::inactive_settings`]), then settings that run but will likely
+    /// not give what they seem to ask for: an adhesion law whose critical opening
+    /// u_c = G_adh/σ_adh exceeds a tenth of the particle diameter (the links then barely slow
+    /// the particle and almost never break by opening, so the impact tends to end undecided).
+    pub fn warnings(&self) -> Vec<String> {
+        let mut out = self.inactive_settings();
+        let a = &self.adhesion;
+        let u_c = a.energy / a.stress;
+        let d = self.particle.diameter;
+        if self.effects.adhesion && self.substrate.kind != SubstrateKind::Rigid && u_c > 0.1 * d {
+            out.push(format!(
+                "adhesion.energy / adhesion.stress: the critical opening u_c = G/σ = {} m is {:.3} \
+                 of the particle diameter {} m (over 0.1): the links pull with σ over an opening \
+                 that large, slow the particle little and rarely break by opening, so the impact \
+                 tends to run to numerics.end_time undecided",
+                crate::error::num(u_c),
+                u_c / d,
+                crate::error::num(d)
+            ));
+        }
+        out
+    }
+
     /// Settings that parse and validate but have no effect in this configuration, each as a
     /// sentence naming the key and why (the CLI prints them as warnings, the FMU logs them
     /// under logStatusWarning): adhesion on a rigid substrate (links form only between two

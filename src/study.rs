@@ -1126,7 +1126,7 @@ pub fn load_scene(
     }
     scene.validate()?;
     // as `coldspray impact` does: a setting that has no effect is said, on stderr
-    for note in scene.inactive_settings() {
+    for note in scene.warnings() {
         eprintln!("warning: {note}");
     }
     Ok(scene)

@@ -95,6 +95,13 @@ fn setting_without_effect_is_a_warning() {
     );
     let quiet = run(&[]);
     assert!(!quiet.contains("warning:"), "{quiet}");
+    // a critical opening G/σ of 200 µm on a 20 µm particle runs, with a warning saying so
+    let wide = run(&["--set", "adhesion.stress=1e5"]);
+    assert!(
+        wide.contains("warning: adhesion.energy / adhesion.stress: the critical opening u_c = G/σ = 0.0002 m is 10.000 of the particle diameter"),
+        "{wide}"
+    );
+    assert!(!run(&["--set", "adhesion.stress=2e7"]).contains("warning:"));
 }
 
 /// A bad scene value exits with code 2 and a message naming the field and the allowed range.

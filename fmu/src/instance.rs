@@ -453,7 +453,7 @@ impl Instance {
                 "{f}: the scene text sets particle.{k}; the input particle_{k} drives every impact instead"
             ));
         }
-        for note in scene.inactive_settings() {
+        for note in scene.warnings() {
             self.warn(&format!("{f}: {note}"));
         }
         self.data.scene = scene.clone();
