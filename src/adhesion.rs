@@ -136,8 +136,13 @@ pub struct Links {
     /// Envelope opening (`adhesion.opening = "envelope"`): a link acts only while its gap is at
     /// or beyond the largest gap at which it has acted (`Link::peak_gap`), so a pair that
     /// closes and re-opens — the lattice-scale vibration of surface nodes — gets no force and
-    /// dissipates nothing until its gap passes that envelope. False (default, "cumulative"):
-    /// every opening increment counts, wherever the gap is.
+    /// dissipates nothing until its gap passes that envelope. With implicit links (below) the
+    /// row holds the pair at its envelope: a pair that comes back to it is caught there, and
+    /// the catch (its ½ m* s²) is paid from G_adh·S, so lattice vibration drains a held link
+    /// slowly (measured after a stuck decision at resolution 8: 0.3 % of the links' capacity
+    /// over 200 ns at the default σ_adh, 16 % over 100 ns at σ_adh = 1e11 Pa). False
+    /// (`adhesion.opening = "cumulative"`; the scene's default is "envelope"): every opening
+    /// increment counts, wherever the gap is.
     pub envelope: bool,
     /// Shared glued surface (`adhesion.glued_surface = "shared"`): a node's disc ½ π R² is
     /// split among its links, S = ½ π (R_a²/k_a + R_b²/k_b) with k the node's number of links
