@@ -22,7 +22,9 @@ FMU build or scene (recorded beside it in `<output>.settings.json`). Before any 
 checks the scene and every point's inputs (exit code 2 on a refusal, as `coldspray sweep`); a
 sweep whose every point failed exits with 1, one with some failed points warns. The scene is the FMU's default scene overlaid with `--scene` and `--set`
 (passed to the FMU's `scene` parameter), the same keys and values `coldspray sweep` takes, and
-the results equal `coldspray sweep` / `coldspray deposition` on the same grid bit for bit.
+the results equal `coldspray sweep` / `coldspray deposition` on the same grid bit for bit (the
+values; the CSVs' columns differ: this script writes the FMU's outputs, maximum temperature and
+contact time among them, the CLI the simulated and wall time).
 
 Without `--scheduler`, a LocalCluster with `--workers` processes of one thread each is started.
 With `--scheduler ADDRESS` the script connects to a running scheduler (`dask scheduler` plus
@@ -199,6 +201,9 @@ def _gauss_mass(a, b):
         w = 4.0 if k % 2 == 1 else 2.0
         s += w * _gauss(a + h * k)
     return s * h / 3.0
+
+
+MAX_BINS = 10_000  # src/deposition.rs MAX_BINS
 
 
 def lognormal_classes(d50, sigma_g, bins):
@@ -803,6 +808,8 @@ def main(argv=None):
 
     deposition = a.d50 is not None or a.sigma_g is not None or a.psd is not None
     if deposition:
+        if not 1 <= a.bins <= MAX_BINS:
+            p.error(f"--bins: must be in [1, {MAX_BINS}] (one impact per class), got {a.bins}")
         if (a.psd is None) == (a.d50 is None or a.sigma_g is None):
             p.error("deposition needs --d50 M and --sigma-g S, or --psd CSV")
         if (a.table is None) == (a.v_ref is None):
@@ -848,7 +855,13 @@ def main(argv=None):
             if not (math.isfinite(a.v_ref) and a.v_ref > 0 and math.isfinite(d_ref) and d_ref > 0
                     and math.isfinite(a.alpha)):
                 p.error("--v-ref (m/s) and --d-ref (m) must be finite and > 0, --alpha finite")
-            temp = float(a.temperature) if a.temperature else base["particle_temperature"]
+            try:
+                temp = float(a.temperature) if a.temperature else base["particle_temperature"]
+            except ValueError:
+                p.error(f"--temperature: with a powder, one particle temperature in K (as `coldspray "
+                        f"deposition --temperature`), got {a.temperature!r}")
+            if not (math.isfinite(temp) and temp > 0):
+                p.error(f"--temperature: must be finite and > 0 K, got {temp}")
 
             def conditions(d):
                 return power_law_velocity(d, a.v_ref, d_ref, a.alpha), temp

@@ -283,3 +283,23 @@ def test_dask_efficiency_range_is_the_cli_rule():
     close(rng(classes([(0.5, "rebounded"), (0.5, "fragmented")])), (0.0, 0.0))
     close(rng(classes([(0.3, "stuck"), (0.2, "undecided"), (0.2, "error"), (0.3, "rebounded")])),
           (0.15, 0.3 + 0.2 + 0.2 + 0.15))
+
+
+@pytest.mark.parametrize("args, says", [
+    (["--bins", "0"], "--bins"),
+    (["--bins", "10001"], "--bins"),
+    (["--temperature", "293:393:3"], "--temperature"),  # a powder takes one temperature
+    (["--temperature", "-5"], "--temperature"),
+])
+def test_dask_deposition_refuses_the_flags_the_cli_refuses(fmu_path, tmp_path, args, says):
+    """The powder flags `coldspray deposition` refuses (exit 2, naming the flag) the script
+    refuses too, with a usage error before any impact (it ran 0 or 10 001 classes, and a
+    temperature range crashed with a traceback)."""
+    powder = ["--d50", "10e-6", "--sigma-g", "1.5", "--v-ref", "600"]
+    c = subprocess.run([str(CLI), "deposition", *powder, *args, *SETS, "--output", str(tmp_path / "c.csv")],
+                       capture_output=True, text=True, cwd=ROOT, timeout=60)
+    assert c.returncode == 2 and says in c.stderr, c.stderr
+    out = tmp_path / "d.csv"
+    code, _, err = run_script_status(fmu_path, *powder, *args, *SETS, "--workers", "1", "--output", str(out))
+    assert code == 2 and says in err and "Traceback" not in err, err
+    assert not out.exists()
