@@ -867,7 +867,11 @@ mod tests {
         // radii grown 2× since (S × 4): the energy left would be 4 − 0.9 = 3.1 G·S, but the
         // link breaks at u_c, 0.1 u_c further, where σ·4S·0.1 u_c = 0.4 G·S is all it can take
         let grown = links.remaining_capacity(&law(), &[2.0 * R, 2.0 * R]);
-        assert!((grown - 0.4 * gs).abs() <= 4.0 * 3e-4 * gs, "{:.4} G·S", grown / gs);
+        assert!(
+            (grown - 0.4 * gs).abs() <= 4.0 * 3e-4 * gs,
+            "{:.4} G·S",
+            grown / gs
+        );
 
         let (links, rel, ke_end) = free_pair(1.1);
         assert_eq!(links.alive(), 0, "rebounds above the threshold");

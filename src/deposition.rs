@@ -1014,7 +1014,9 @@ mod tests {
         };
         let seen = std::sync::Mutex::new(Vec::new());
         let dep = run(&scene, &classes, &conditions, &|k, c| {
-            seen.lock().unwrap().push((k, c.class.diameter, c.result.clone()))
+            seen.lock()
+                .unwrap()
+                .push((k, c.class.diameter, c.result.clone()))
         })
         .unwrap();
         let mut seen = seen.into_inner().unwrap();

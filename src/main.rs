@@ -827,12 +827,13 @@ fn run_sweep(
         done.push((k, point.clone()));
         done.sort_by_key(|(k, _)| *k);
         let so_far: Vec<_> = done.iter().map(|(_, p)| p.clone()).collect();
-        if let Err(e) = coldspray::vtk::write_atomic(
-            csv,
-            coldspray::sweep::to_csv(axes, &so_far).as_bytes(),
-        ) {
+        if let Err(e) =
+            coldspray::vtk::write_atomic(csv, coldspray::sweep::to_csv(axes, &so_far).as_bytes())
+        {
             if !warned.swap(true, std::sync::atomic::Ordering::Relaxed) {
-                pb.suspend(|| eprintln!("warning: writing {} as points finish: {e}", csv.display()));
+                pb.suspend(|| {
+                    eprintln!("warning: writing {} as points finish: {e}", csv.display())
+                });
             }
         }
         pb.inc(1);

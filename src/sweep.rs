@@ -990,10 +990,23 @@ mod tests {
     fn map_cells_and_ticks() {
         // uneven values keep their own cells, edges halfway between neighbours
         let c = cell_edges(&[400.0, 900.0, 450.0, 400.0], 1.0);
-        assert_eq!(c, vec![(400.0, 375.0, 425.0), (450.0, 425.0, 675.0), (900.0, 675.0, 1125.0)]);
+        assert_eq!(
+            c,
+            vec![
+                (400.0, 375.0, 425.0),
+                (450.0, 425.0, 675.0),
+                (900.0, 675.0, 1125.0)
+            ]
+        );
         assert_eq!(cell_edges(&[5.0], 1.0), vec![(5.0, 4.5, 5.5)]);
-        assert_eq!(display_unit("particle.diameter", &[5e-6, 4e-5]), (1e6, "µm".to_string()));
-        assert_eq!(display_unit("particle.velocity", &[400.0]), (1.0, "m/s".to_string()));
+        assert_eq!(
+            display_unit("particle.diameter", &[5e-6, 4e-5]),
+            (1e6, "µm".to_string())
+        );
+        assert_eq!(
+            display_unit("particle.velocity", &[400.0]),
+            (1.0, "m/s".to_string())
+        );
         assert_eq!(tick_label(5.000000000000001), "5");
         assert_eq!(tick_label(12.5), "12.5");
         assert_eq!(tick_label(0.00035), "0.00035");

@@ -1256,7 +1256,10 @@ fn sweep_writes_each_point_as_it_finishes() {
     let _ = child.kill();
     let status = child.wait().unwrap();
     let (running, text) = seen_running.expect("no row in the CSV within 120 s");
-    assert!(running, "the sweep had ended ({status}) before its first row was seen");
+    assert!(
+        running,
+        "the sweep had ended ({status}) before its first row was seen"
+    );
     assert_eq!(rows(&text), 1, "{text}");
     let row = text.lines().nth(1).unwrap();
     assert!(row.starts_with("1e-9,undecided,"), "the short point: {row}");
@@ -1307,7 +1310,13 @@ fn parse_vtk(text: &str) -> VtkFrame {
     assert_eq!(next(), "VECTORS velocity double");
     let velocity: Vec<[f64; 3]> = (0..n).map(|_| triple(next())).collect();
     let mut scalars = Vec::new();
-    for name in ["plastic_strain", "temperature", "damage", "pressure", "body"] {
+    for name in [
+        "plastic_strain",
+        "temperature",
+        "damage",
+        "pressure",
+        "body",
+    ] {
         assert_eq!(next(), format!("SCALARS {name} double 1"));
         assert_eq!(next(), "LOOKUP_TABLE default");
         let values: Vec<f64> = (0..n)
@@ -1335,7 +1344,13 @@ fn vtk_write_failure_keeps_the_series_of_the_frames_before() {
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(dir.join("particles_0002.vtk")).unwrap();
     let out = tiny_impact()
-        .args(["--set", "numerics.end_time=2e-9", "--vtk-frames", "4", "--vtk"])
+        .args([
+            "--set",
+            "numerics.end_time=2e-9",
+            "--vtk-frames",
+            "4",
+            "--vtk",
+        ])
         .arg(&dir)
         .output()
         .unwrap();
@@ -1350,6 +1365,10 @@ fn vtk_write_failure_keeps_the_series_of_the_frames_before() {
         .iter()
         .map(|f| f["name"].as_str().unwrap())
         .collect();
-    assert_eq!(names, ["particles_0000.vtk", "particles_0001.vtk"], "{series}");
+    assert_eq!(
+        names,
+        ["particles_0000.vtk", "particles_0001.vtk"],
+        "{series}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
