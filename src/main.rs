@@ -579,14 +579,19 @@ fn run_impact(scene: &Scene, json: bool, vtk: Option<PathBuf>, frames: usize) ->
     // failure) still get their series and the stale ones of an earlier run still go; so do
     // they when a snapshot cannot be written (that error is returned after the series)
     let mut failed = None;
+    // whether the state at the failure got a snapshot of its own (a step that fails before
+    // its time advances leaves the time of the snapshot before it, which is not written twice)
+    let mut failure_frame = false;
     let mut frame_error = write_frame(&impact, &mut written).err();
     while frame_error.is_none() && !impact.is_decided() && impact.time() < end * (1.0 - 1e-12) {
         let chunk = chunk.min(end - impact.time());
         if let Err(e) = impact.step(chunk) {
             failed = Some(e);
         }
+        let before = written.len();
         frame_error = write_frame(&impact, &mut written).err();
         if failed.is_some() {
+            failure_frame = written.len() > before;
             break;
         }
         pb.set_position((impact.solver().time / end * 1000.0) as u64);
@@ -618,10 +623,12 @@ fn run_impact(scene: &Scene, json: bool, vtk: Option<PathBuf>, frames: usize) ->
             written.len(),
             dir.display(),
             series.display(),
-            if failed.is_some() {
-                ", the last one at the failure"
-            } else {
-                ""
+            match (&failed, failure_frame) {
+                (Some(_), true) => ", the last one at the failure",
+                (Some(_), false) => {
+                    ", the last one at the time the failing step started (no snapshot of its own)"
+                }
+                (None, _) => "",
             }
         );
     }
