@@ -622,8 +622,13 @@ fn reference_updates_conserve_momentum_and_keep_the_step() {
 /// Moves every particle to x = F X with F = diag(λ, λ^-½, λ^-½), ln λ = `ln_stretch`, and runs
 /// the stress and force passes over the step `dt` (s) that led there.
 fn stretch_isochorically(solver: &mut Solver, ln_stretch: f64, dt: f64) {
+    stretch_at_volume(solver, ln_stretch, 1.0, dt)
+}
+
+/// As [`stretch_isochorically`], at the volume ratio `j`: F = j^⅓ diag(λ, λ^-½, λ^-½).
+fn stretch_at_volume(solver: &mut Solver, ln_stretch: f64, j: f64, dt: f64) {
     let l = ln_stretch.exp();
-    let f = Matrix3::from_diagonal(&Vector3::new(l, 1.0 / l.sqrt(), 1.0 / l.sqrt()));
+    let f = j.cbrt() * Matrix3::from_diagonal(&Vector3::new(l, 1.0 / l.sqrt(), 1.0 / l.sqrt()));
     for i in 0..solver.len() {
         solver.particles.x[i] = f * solver.particles.x0[i];
     }
@@ -814,14 +819,22 @@ fn lemaitre_damage_fails_where_its_law_integrates_to_d_c() {
 /// relative: the return map's 1e-12 and the stress's single rounding. With Johnson-Cook damage
 /// on as well, the heat is that of the stress the particle carries, β (1 − D) σ_y Δε_p/(ρ c_p)
 /// with D before the step (the flow stress itself is the undamaged one, the effective stress).
+///
+/// Without damage the pass's pressure is checked too: the Mie-Grüneisen p = p_H(η) + Γ0 e with
+/// e = ρ0 c_p (T − T0) the plastic heat per reference volume (Γ0 = 2.02, c0 = 3940 m/s, s =
+/// 1.489; physics.md §2), at J = 1 (p_H = 0: the thermal pressure alone) and again with the
+/// stretch at J = 0.95 throughout (η = 0.05), where the heating per unit mass is the same work
+/// over the current density ρ0/J: ΔT = β σ_y Δε_p J/(ρ0 c_p). Tolerance 1e-6 relative (1e-9 of
+/// p_H at J = 0.95 for the rounding of det F).
 #[test]
 fn johnson_cook_flow_stress_and_heating_in_the_stress_pass() {
     for damage in [false, true] {
-        flow_stress_and_heating(damage);
+        flow_stress_and_heating(damage, 1.0);
     }
+    flow_stress_and_heating(false, 0.95);
 }
 
-fn flow_stress_and_heating(damage: bool) {
+fn flow_stress_and_heating(damage: bool, j: f64) {
     let (a, b, n, c, m) = (90e6, 292e6, 0.31, 0.025, 1.09_f64);
     let mut s = free_sphere(6);
     s.effects.plasticity = true;
@@ -838,13 +851,25 @@ fn flow_stress_and_heating(damage: bool) {
         let ep_old = solver.particles.effects.plastic_strain.clone().unwrap();
         let t_old = solver.particles.effects.temperature.clone().unwrap();
         let d_old = solver.particles.effects.damage.clone();
-        stretch_isochorically(&mut solver, k as f64 * d_ln, dt);
+        stretch_at_volume(&mut solver, k as f64 * d_ln, j, dt);
         let p = &solver.particles;
         let (ep, t) = (
             p.effects.plastic_strain.as_ref().unwrap(),
             p.effects.temperature.as_ref().unwrap(),
         );
         for i in 0..np {
+            if !damage {
+                // Mie-Grüneisen with the plastic heat: p_H(η) + Γ0 ρ0 c_p (T − T0)
+                let (rho0, c0, s_h, gamma0) = (8960.0, 3940.0, 1.489, 2.02);
+                let eta = 1.0 - j;
+                let p_h = rho0 * c0 * c0 * eta / ((1.0 - s_h * eta) * (1.0 - s_h * eta));
+                let expected = p_h + gamma0 * rho0 * 383.0 * (t[i] - 500.0);
+                assert!(
+                    (p.pressure[i] - expected).abs() <= 1e-6 * expected.abs() + 1e-9 * p_h,
+                    "step {k}, particle {i}, J = {j}: p = {:e} Pa, Mie-Grüneisen {expected:e} Pa",
+                    p.pressure[i]
+                );
+            }
             let dep = ep[i] - ep_old[i];
             if dep <= 0.0 {
                 continue;
@@ -860,7 +885,7 @@ fn flow_stress_and_heating(damage: bool) {
             );
             // the work of the stress the particle carries: (1 − D) σ_y Δε_p with damage
             let keep = d_old.as_ref().map_or(1.0, |d| 1.0 - d[i]);
-            let heating = 0.9 * keep * sigma_y * dep / (8960.0 * 383.0);
+            let heating = 0.9 * keep * sigma_y * dep * j / (8960.0 * 383.0);
             assert!(
                 ((t[i] - t_old[i]) / heating - 1.0).abs() < 1e-6,
                 "step {k}, particle {i}: ΔT = {} K, β σ_y Δε_p/(ρ c_p) = {heating} K",
@@ -966,5 +991,57 @@ fn brittle_damage_opens_at_the_tensile_strength() {
             "λ = {l}: a crack under compression (lateral Green strain {lateral}, {:.0} σ_t/E)",
             lateral / eps0
         );
+    }
+}
+
+/// The elastic–plastic split of the stress pass, against the closed form of an elastic –
+/// perfectly plastic solid (Johnson-Cook with B = C = 0, no heating: σ_y = A = 90 MPa) under
+/// the isochoric stretch F = diag(λ, λ^-½, λ^-½): the equivalent logarithmic strain is ln λ,
+/// the deviator's elastic part holds q = 3G ε_e until q = A, so after yield every particle
+/// carries q = A and ε_p = ln λ − A/(3G) (G = E/(2(1 + ν)) of copper, 48.1 GPa: yield at
+/// ε_e = 6.2e-4, within the first step of 0.003). Tolerance 1e-6 of ln λ: the quadrature of
+/// the step's strain increment, of order Δ²/12 = 7.5e-7 of the strain for steps of Δ = 0.003
+/// (measured 5.6e-7 at worst); q = A to 1e-6, the stress's single rounding. A return with 2G
+/// for 3G (yield at 1.5 × the strain, a larger return) gives 3.53e-3 for 2.35e-3 in the first step.
+#[test]
+fn elastic_perfectly_plastic_split_is_the_closed_form() {
+    let mut s = free_sphere(6);
+    s.effects.plasticity = true;
+    s.effects.strain_rate = false;
+    s.effects.thermal = false;
+    for (k, v) in [
+        ("materials.epp.base", "Cu-OFHC"),
+        ("materials.epp.jc_b", "0"),
+        ("materials.epp.jc_c", "0"),
+        ("particle.material", "epp"),
+    ] {
+        s.set(k, v).unwrap();
+    }
+    let g = coldspray::material::library_material("Cu-OFHC")
+        .unwrap()
+        .shear_modulus();
+    let a = 90e6;
+    let mut solver = Solver::new(&s).unwrap();
+    let np = solver.len();
+    let d_ln = 0.003;
+    for k in 1..=100 {
+        let ln_l = k as f64 * d_ln;
+        stretch_isochorically(&mut solver, ln_l, 1e-3);
+        let p = &solver.particles;
+        let ep = p.effects.plastic_strain.as_ref().unwrap();
+        let expected = ln_l - a / (3.0 * g);
+        for i in 0..np {
+            let sd = &p.dev_stress[i];
+            let q = (1.5 * sd.component_mul(sd).sum()).sqrt();
+            assert!(
+                (q / a - 1.0).abs() < 1e-6,
+                "step {k}, particle {i}: q = {q:e} Pa"
+            );
+            assert!(
+                (ep[i] - expected).abs() <= 1e-6 * ln_l,
+                "step {k}, particle {i}: ε_p = {:.9}, ln λ − A/(3G) = {expected:.9}",
+                ep[i]
+            );
+        }
     }
 }
