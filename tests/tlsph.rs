@@ -1022,7 +1022,6 @@ fn elastic_perfectly_plastic_split_is_the_closed_form() {
         .shear_modulus();
     let a = 90e6;
     let mut solver = Solver::new(&s).unwrap();
-    let np = solver.len();
     let d_ln = 0.003;
     for k in 1..=100 {
         let ln_l = k as f64 * d_ln;
@@ -1030,17 +1029,15 @@ fn elastic_perfectly_plastic_split_is_the_closed_form() {
         let p = &solver.particles;
         let ep = p.effects.plastic_strain.as_ref().unwrap();
         let expected = ln_l - a / (3.0 * g);
-        for i in 0..np {
-            let sd = &p.dev_stress[i];
+        for (i, (sd, &e)) in p.dev_stress.iter().zip(ep.iter()).enumerate() {
             let q = (1.5 * sd.component_mul(sd).sum()).sqrt();
             assert!(
                 (q / a - 1.0).abs() < 1e-6,
                 "step {k}, particle {i}: q = {q:e} Pa"
             );
             assert!(
-                (ep[i] - expected).abs() <= 1e-6 * ln_l,
-                "step {k}, particle {i}: ε_p = {:.9}, ln λ − A/(3G) = {expected:.9}",
-                ep[i]
+                (e - expected).abs() <= 1e-6 * ln_l,
+                "step {k}, particle {i}: ε_p = {e:.9}, ln λ − A/(3G) = {expected:.9}"
             );
         }
     }
