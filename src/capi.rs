@@ -75,6 +75,12 @@ pub struct CsImpact {
     poisoned: bool,
 }
 
+// "A handle may move between threads" (module docs): a compile-time check that it can.
+const _: () = {
+    const fn assert_send<T: Send>() {}
+    assert_send::<CsImpact>();
+};
+
 impl CsImpact {
     fn new(scene: Scene) -> Result<CsImpact, Error> {
         validate_scene(&scene)?;

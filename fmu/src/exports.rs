@@ -437,8 +437,9 @@ pub unsafe extern "C" fn fmi2FreeFMUstate(
     state: *mut Fmi2FmuState,
 ) -> Fmi2Status {
     guard(c, "fmi2FreeFMUstate", mask::FREE_FMU_STATE, |_| {
+        // FMI 2.0 §2.1.8: "If a null pointer is provided, the call is ignored."
         if state.is_null() {
-            return Err("fmi2FreeFMUstate: FMUstate is NULL".into());
+            return Ok(FMI2_OK);
         }
         // SAFETY: *state is NULL or a state we returned; it is freed once and NULLed.
         unsafe {

@@ -4,7 +4,7 @@
 //! The model (`model.rs`) never sees FMI types.
 
 use crate::fmi2::*;
-use crate::model::{parse_scene, particle_keys_in, Data, ImpactStream};
+use crate::model::{parse_scene, particle_keys_in, scene_value_other_than, Data, ImpactStream};
 use crate::variables::{
     lookup, Access, BaseType, Causality, Start, Variable, GUID, LOG_CATEGORIES, VARIABLES,
 };
@@ -74,8 +74,10 @@ pub mod category {
     pub const ALL: u32 = 1 << 5;
     /// Every category.
     pub const EVERY: u32 = EVENTS | WARNING | DISCARD | ERROR | FATAL | ALL;
-    /// Always enabled: a failing call must say why (FMI 2.0 §2.1.3).
-    pub const ALWAYS: u32 = ERROR | FATAL;
+    /// Always enabled: a failing call must say why, and a call that returns fmi2Warning must
+    /// have called the logger with the reason (FMI 2.0 §2.1.3: "fmi2Warning: Function logger
+    /// was called"), whatever `loggingOn` and fmi2SetDebugLogging say.
+    pub const ALWAYS: u32 = WARNING | ERROR | FATAL;
 }
 
 /// Where log messages go: the master's logger, filtered by the enabled categories.
@@ -142,8 +144,8 @@ impl LogSink {
     /// Enables categories (fmi2SetDebugLogging).
     ///
     /// FMI 2.0 §2.1.5: with no categories `on` applies to all of them; with a list, only the
-    /// listed categories are switched on (or off) and the others keep their setting. Errors
-    /// and fatal messages are always logged.
+    /// listed categories are switched on (or off) and the others keep their setting.
+    /// Warnings, errors and fatal messages are always logged ([`category::ALWAYS`]).
     pub fn set(&mut self, on: bool, names: &[String]) -> Result<(), String> {
         if names.is_empty() {
             self.enabled = if on {
@@ -386,9 +388,9 @@ impl Instance {
         self.log.log(FMI2_OK, category::EVENTS, msg);
     }
 
-    /// Logs a warning (category logStatusWarning, when enabled) and makes the call in progress
-    /// return fmi2Warning, whether or not the category is enabled: what a call returns does
-    /// not depend on the debug-logging settings.
+    /// Logs a warning (category logStatusWarning, always enabled: [`category::ALWAYS`]) and
+    /// makes the call in progress return fmi2Warning: what a call returns does not depend on
+    /// the debug-logging settings, and a warning always says why.
     pub fn warn(&self, msg: &str) {
         self.warned.set(true);
         self.log.log(FMI2_WARNING, category::WARNING, msg);
@@ -447,6 +449,27 @@ impl Instance {
                 "{f}: parameter {name} = {} was set explicitly and wins over the scene text's {} = {}",
                 o.value, o.key, o.text_value
             ));
+        }
+        // a parameter set to its start value counts as not set: say so where that changed it
+        for k in &self.data.set_to_start {
+            let Some(v) = VARIABLES.iter().find(|v| v.scene_key == Some(k.as_str())) else {
+                continue;
+            };
+            let start = match v.start {
+                Some(Start::Real(x)) => toml::Value::Float(x),
+                Some(Start::Integer(i)) => toml::Value::Integer(i.into()),
+                Some(Start::Boolean(b)) => toml::Value::Boolean(b),
+                Some(Start::Str(t)) => toml::Value::String(t.into()),
+                None => continue,
+            };
+            if let Some(used) = scene_value_other_than(&scene, k, &start) {
+                self.warn(&format!(
+                    "{f}: parameter {} was set to its start value {start}, which counts as not \
+                     set: {k} = {used} (from the scene text or the accuracy preset) is used; \
+                     set another value to make the parameter win",
+                    v.name
+                ));
+            }
         }
         for k in particle_keys_in(&self.data.scene_text) {
             self.warn(&format!(
@@ -627,6 +650,7 @@ impl Instance {
         if let (Causality::Parameter, Some(k)) = (v.causality, v.scene_key) {
             if is_start_value(v, &self.data) {
                 self.data.explicit.remove(k);
+                self.data.set_to_start.insert(k.to_string());
                 // not set, so the active preset (or the default numerics) gives the value,
                 // as when the preset is set after it: the same in either order
                 if k == "numerics.resolution" || k == "numerics.cfl" {
@@ -635,6 +659,7 @@ impl Instance {
                 }
             } else {
                 self.data.explicit.insert(k.to_string());
+                self.data.set_to_start.remove(k);
             }
         }
     }

@@ -31,8 +31,9 @@ impl ParticleInputs {
         }
     }
 
-    /// Checks each input alone (finite, positive); the melting point is checked by
-    /// [`ParticleInputs::validate`] once the particle material is known.
+    /// Checks each input alone (finite, positive, within its declared min and max); the
+    /// melting point is checked by [`ParticleInputs::validate`] once the particle material is
+    /// known.
     pub fn check_value(name: &str, value: f64) -> Result<(), Error> {
         let unit = match name {
             "particle_velocity" => "m/s",
@@ -47,6 +48,20 @@ impl ParticleInputs {
                     coldspray::error::num(value)
                 ),
             });
+        }
+        // the modelDescription's fixed min/max, checked by the setter in every state (the
+        // scene checks the same range at initialization: one answer for one value)
+        if let (Some(lo), Some(hi)) = crate::variables::declared_range(name) {
+            let (l, h): (f64, f64) = (lo.parse().unwrap_or(0.0), hi.parse().unwrap_or(f64::MAX));
+            if !(l..=h).contains(&value) {
+                return Err(Error::InvalidArgument {
+                    name: name.into(),
+                    reason: format!(
+                        "must be in [{lo}, {hi}] {unit} (the declared min and max), got {}",
+                        coldspray::error::num(value)
+                    ),
+                });
+            }
         }
         Ok(())
     }
@@ -231,6 +246,12 @@ pub struct Data {
     /// instantiation or reset. They win over the `scene` text and, for `numerics.resolution`,
     /// over an accuracy preset, whatever the order of the calls.
     pub explicit: BTreeSet<String>,
+    /// Scene keys of the parameters set through fmi2Set* to their start value: they count as
+    /// not set (many importers set every parameter to its start value; that must not cancel
+    /// the `scene` text or a preset), and fmi2ExitInitializationMode warns of each one the
+    /// text or a preset then gives another value.
+    #[serde(default)]
+    pub set_to_start: BTreeSet<String>,
     /// The resolution (particles across the diameter) and Courant number of the default scene:
     /// what no preset gives for the keys not set explicitly.
     pub default_numerics: (u32, f64),
@@ -247,6 +268,7 @@ impl Data {
             scene: default_scene.clone(),
             scene_text: String::new(),
             explicit: BTreeSet::new(),
+            set_to_start: BTreeSet::new(),
             default_numerics: (
                 default_scene.numerics.resolution,
                 default_scene.numerics.cfl,
@@ -400,6 +422,16 @@ fn set_path(t: &mut toml::Table, path: &[&str], v: Option<toml::Value>) {
 }
 
 /// Equal TOML values, an integer equal to a float counting as equal (`293` and `293.0`).
+/// `scene`'s value at the dotted `key` as TOML text, if it differs from `value` (a key the
+/// scene leaves unset, such as no accuracy preset, reads as `""`).
+pub fn scene_value_other_than(scene: &Scene, key: &str, value: &toml::Value) -> Option<String> {
+    let table = toml::Table::try_from(scene).ok()?;
+    let path: Vec<&str> = key.split('.').collect();
+    let empty = toml::Value::String(String::new());
+    let at = lookup_path(&table, &path).unwrap_or(&empty);
+    (!same_value(at, value)).then(|| at.to_string())
+}
+
 fn same_value(a: &toml::Value, b: &toml::Value) -> bool {
     use toml::Value::{Float, Integer};
     match (a, b) {

@@ -360,13 +360,13 @@ pub static VARIABLES: &[Variable] = &[
             set: Some(|d, v| { positive(v, "s")?; scene_mut(d).numerics.end_time = v; Ok(()) }),
         }),
     var!(114, "scene", PARAM, None, Some(Start::Str("")), None,
-        "Scene TOML text supplying every key it sets, except those of the parameters set explicitly through fmi2Set* to a value other than their start value (those win; each key the text sets to another value is logged as a warning at fmi2ExitInitializationMode); empty: the parameters on the default scene resources/default.toml. The inputs still drive each impact's particle",
+        "Scene TOML text supplying every key it sets, except those of the parameters set explicitly through fmi2Set* to a value other than their start value (those win; each key the text sets to another value is logged as a warning at fmi2ExitInitializationMode, and so is each parameter set to its start value that the text or a preset replaces); empty: the parameters on the default scene resources/default.toml. The inputs still drive each impact's particle",
         Access::Str {
             get: |d| d.scene_text.clone(),
             set: Some(|d, s| { d.scene_text = s.to_string(); Ok(()) }),
         }),
     var!(115, "accuracy", PARAM, None, Some(Start::Str("")), Some("numerics.accuracy"),
-        "Accuracy preset: \"draft\", \"standard\" or \"fine\" (sets the Courant number, and the resolution unless resolution is set explicitly: an explicit resolution wins whatever the order of the fmi2Set calls, as beside accuracy in a scene file; empty: no preset, the resolution as set or its start value and the default Courant number). Measured on the default scene (2 threads, the 2-core build host): draft = resolution 8, Courant 0.5, about 0.6 s per impact, rebound velocity without adhesion 43 % above resolution 28 (81 % above 40); standard = 16, 0.45, 9-13 s, within 0.5 % of 28 (26 % above 40); fine = 24, 0.3, about 94 s, within 0.7 % of 28 (26 % above 40). Neither the rebound (it drops from resolution 32 on) nor the critical diameter (13.0 / 31.2 / 37.21 um at 500 m/s) is converged at any preset: README, What accuracy costs",
+        "Accuracy preset: \"draft\", \"standard\" or \"fine\" (sets the Courant number, and the resolution unless resolution is set explicitly: an explicit resolution wins whatever the order of the fmi2Set calls, as beside accuracy in a scene file, unless it is set to its start value, which counts as not set (a warning at fmi2ExitInitializationMode says so); empty: no preset, the resolution as set or its start value and the default Courant number). Measured on the default scene (2 threads, the 2-core build host): draft = resolution 8, Courant 0.5, about 0.6 s per impact, rebound velocity without adhesion 43 % above resolution 28 (81 % above 40); standard = 16, 0.45, 9-13 s, within 0.5 % of 28 (26 % above 40); fine = 24, 0.3, about 94 s, within 0.7 % of 28 (26 % above 40). Neither the rebound (it drops from resolution 32 on) nor the critical diameter (13.0 / 31.2 / 37.21 um at 500 m/s) is converged at any preset: README, What accuracy costs",
         Access::Str {
             get: |d| d.scene.numerics.accuracy.map_or("", |a| a.name()).to_string(),
             set: Some(|d, s| {
@@ -402,10 +402,11 @@ pub fn declared_range(name: &str) -> (Option<&'static str>, Option<&'static str>
     }
 }
 
-/// Log categories: (name, description). `logStatusError` and `logStatusFatal` are always on.
+/// Log categories: (name, description). `logStatusWarning`, `logStatusError` and
+/// `logStatusFatal` are always on.
 pub const LOG_CATEGORIES: &[(&str, &str)] = &[
     ("logEvents", "Impacts started and decided, initialization"),
-    ("logStatusWarning", "Warnings"),
+    ("logStatusWarning", "Warnings (always logged)"),
     (
         "logStatusDiscard",
         "Status queries the FMU cannot answer (fmi2Discard)",

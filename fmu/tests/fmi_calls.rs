@@ -228,6 +228,10 @@ fn bad_inputs_are_rejected() {
         (1, 0.0),
         (3, -5.0),
         (1, f64::INFINITY),
+        // outside the declared min/max, refused before initialization as after it
+        (1, 5000.0),
+        (1, 1e-4),
+        (2, 1.0),
     ] {
         unsafe {
             assert_eq!(fmi2SetReal(c, &vr, 1, &v), FMI2_ERROR, "vr {vr} = {v}");
@@ -319,6 +323,9 @@ fn fmu_state_round_trip_before_initialization() {
         assert_eq!(fmi2FreeFMUstate(c, &mut s), FMI2_OK);
         assert!(s.is_null());
         assert_eq!(fmi2FreeFMUstate(c, &mut d), FMI2_OK);
+        // FMI 2.0 §2.1.8: a null pointer is ignored (and the instance keeps its state)
+        assert_eq!(fmi2FreeFMUstate(c, null_mut()), FMI2_OK);
+        assert_eq!(state_of(c), state::INITIALIZATION_MODE);
         let junk = b"{\"format\":\"x\"}";
         assert_eq!(
             fmi2DeSerializeFMUstate(c, junk.as_ptr() as *const Fmi2Byte, junk.len(), &mut d),

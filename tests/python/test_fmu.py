@@ -694,11 +694,14 @@ def test_unavailable_status_is_discard_and_the_run_goes_on(slave):
     assert s.fmu.getRealStatus(fmi2LastSuccessfulTime) == pytest.approx(4e-9)
 
 
-def test_setting_without_effect_is_logged_as_a_warning(slave):
+@pytest.mark.parametrize("logging_on", [True, False])
+def test_setting_without_effect_is_logged_as_a_warning(slave, logging_on):
     """The tiny scene's rigid wall with adhesion left on (the default): initialization
     succeeds, returns fmi2Warning (not fmi2OK) and logs, under logStatusWarning with status
-    fmi2Warning, that adhesion has no effect there; with adhesion off it returns fmi2OK."""
-    s = slave(name="warned", logging_on=True)
+    fmi2Warning, that adhesion has no effect there; with adhesion off it returns fmi2OK.
+    The warning is logged with debug logging off too (FMI 2.0 2.1.3: fmi2Warning means the
+    logger was called)."""
+    s = slave(name="warned", logging_on=logging_on)
     s.fmu.setupExperiment(startTime=0.0)
     s.set(scene=TINY_SCENE)
     s.fmu.enterInitializationMode()
@@ -709,7 +712,7 @@ def test_setting_without_effect_is_logged_as_a_warning(slave):
     ), s.messages()
     # the next call does not warn: fmi2OK (fmpy's doStep drops the status: the raw call)
     assert s.fmu.fmi2DoStep(s.fmu.component, 0.0, H, 1) == fmi2OK
-    q = slave(name="unwarned", logging_on=True)
+    q = slave(name="unwarned", logging_on=logging_on)
     q.fmu.setupExperiment(startTime=0.0)
     q.set(scene=TINY_SCENE, effect_adhesion=False)
     q.fmu.enterInitializationMode()
@@ -729,6 +732,27 @@ def test_explicit_parameters_win_over_the_scene_text(slave):
     for name, key in [("resolution", "numerics.resolution"), ("substrate_kind", "substrate.kind")]:
         assert any(f"parameter {name} =" in m and key in m for m in warnings), warnings
     assert not any("numerics.end_time" in m for m in warnings), warnings
+
+
+def test_a_parameter_set_to_its_start_value_is_replaced_with_a_warning(slave):
+    """A parameter set to its start value counts as not set (importers set every parameter
+    to its start value): the scene text's value is used, and fmi2ExitInitializationMode
+    returns fmi2Warning and logs that it replaced the parameter (debug logging off); a
+    parameter set to its start value that nothing replaces is not named."""
+    s = slave(name="start-valued")
+    s.set(resolution=12, substrate_material="Cu-OFHC", end_time=150e-9)
+    s.fmu.setupExperiment(startTime=0.0)
+    s.set(scene=TINY_SCENE)
+    s.fmu.enterInitializationMode()
+    assert s.fmu.exitInitializationMode() == fmi2Warning
+    assert s.get("resolution") == 6
+    warnings = [m for st, cat, m in s.log if st == fmi2Warning and cat == "logStatusWarning"]
+    assert any(
+        "parameter resolution was set to its start value 12" in m and "numerics.resolution = 6" in m
+        for m in warnings
+    ), warnings
+    assert not any("substrate_material" in m for m in warnings), warnings
+    assert not any("end_time" in m for m in warnings), warnings
 
 
 @pytest.mark.parametrize("logging_on", [False, True])
