@@ -913,14 +913,32 @@ struct DamageInput<'a> {
     dx: f64,
 }
 
+/// Stress triaxiality of a state without shear (q = 0) at `pressure` (Pa, compression
+/// positive): ∓∞ (as the clamp of the failure strain's law reads it), 0 with no pressure.
+#[inline]
+fn triaxiality_without_shear(pressure: f64) -> f64 {
+    if pressure > 0.0 {
+        f64::NEG_INFINITY
+    } else if pressure < 0.0 {
+        f64::INFINITY
+    } else {
+        0.0
+    }
+}
+
 /// Damage after this step (it never decreases; 1 = failed: the particle is then eroded).
 #[inline]
 fn update_damage(d: f64, model: DamageModel, mat: &Material, s: DamageInput) -> f64 {
     let next = match model {
         DamageModel::JohnsonCook => {
             if s.delta_eps_p > 0.0 {
-                // triaxiality σ* = σ_mean/σ_eq with tension positive
-                let triax = if s.q > 0.0 { -s.pressure / s.q } else { 0.0 };
+                // triaxiality σ* = σ_mean/σ_eq with tension positive; a hydrostatic state
+                // (q = 0, e.g. at the melting point) is σ* = ±∞, clamped by the law
+                let triax = if s.q > 0.0 {
+                    -s.pressure / s.q
+                } else {
+                    triaxiality_without_shear(s.pressure)
+                };
                 d + mat
                     .jc_damage
                     .increment(s.delta_eps_p, triax, s.rate_star, s.t_star)
@@ -1656,6 +1674,40 @@ fn force_pass_impl<const PLAST: bool, const DMG: bool>(
 mod tests {
     use super::*;
     use crate::sph::kernel::Wendland;
+
+    /// Johnson-Cook damage of a state without shear (q = 0, as the return leaves a particle
+    /// at its melting point): hydrostatic compression is σ* = −∞, clamped to −10, so
+    /// ε_f = D1 + D2 e^(−10 D3) (physics.md §2, the law's clamp), not the pure-shear ε_f of
+    /// σ* = 0 that the step used before; tension the other way; no pressure is σ* = 0.
+    #[test]
+    fn damage_of_a_state_without_shear_reads_the_pressure() {
+        let mat = crate::material::library::library_material("Cu-OFHC").unwrap();
+        let dev = M3::zeros();
+        let step = |pressure: f64| {
+            update_damage(
+                0.0,
+                DamageModel::JohnsonCook,
+                &mat,
+                DamageInput {
+                    q: 0.0,
+                    pressure,
+                    eps_p: 0.5,
+                    delta_eps_p: 1e-3,
+                    rate_star: 1.0,
+                    t_star: 0.5,
+                    dev: &dev,
+                    dx: 1e-6,
+                },
+            )
+        };
+        let jc = &mat.jc_damage;
+        let expected = |triax: f64| 1e-3 / jc.failure_strain(triax, 1.0, 0.5);
+        let limit = crate::material::damage::TRIAXIALITY_LIMIT;
+        assert_eq!(step(1e9), expected(-limit));
+        assert_eq!(step(-1e9), expected(limit));
+        assert_eq!(step(0.0), expected(0.0));
+        assert!(step(1e9) < step(0.0) && step(0.0) < step(-1e9));
+    }
 
     /// [`kernel_average`] on a block of the cubic lattice: a constant field stays the same to
     /// rounding everywhere (the Shepard normalisation), a linear one in the interior (the
