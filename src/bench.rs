@@ -443,9 +443,16 @@ pub struct ScalingPoint {
 pub fn scaling(scene: &Scene, resolutions: &[u32]) -> Result<Vec<ScalingPoint>, Error> {
     resolutions
         .iter()
-        .map(|&r| {
+        .enumerate()
+        .map(|(k, &r)| {
             let mut s = scene.clone();
             s.numerics.resolution = r;
+            eprintln!(
+                "bench --scaling: impact {} of {} (resolution {r}, ~{} particles)…",
+                k + 1,
+                resolutions.len(),
+                crate::error::num(s.estimate_particles() as f64)
+            );
             let mut imp = Impact::new(&s)?;
             let o = imp.run()?;
             let particle_steps = (o.particles as f64 * o.steps as f64).max(1.0);
@@ -461,6 +468,40 @@ pub fn scaling(scene: &Scene, resolutions: &[u32]) -> Result<Vec<ScalingPoint>, 
             })
         })
         .collect()
+}
+
+/// Checks a `--scaling` ladder before anything is timed: none (empty), or two or more
+/// distinct resolutions (a fit needs two sizes), each giving a valid scene that fits in the
+/// free memory.
+pub fn check_scaling(scene: &Scene, resolutions: &[u32]) -> Result<(), Error> {
+    let bad = |reason: String| Error::InvalidArgument {
+        name: "--scaling".into(),
+        reason,
+    };
+    if let Some((i, r)) = resolutions
+        .iter()
+        .enumerate()
+        .find(|(i, r)| resolutions[..*i].contains(r))
+    {
+        return Err(bad(format!(
+            "resolution {r} is given twice (value {})",
+            i + 1
+        )));
+    }
+    if resolutions.len() == 1 {
+        return Err(bad(
+            "one resolution: the fit of time ∝ N^k needs two or more".into(),
+        ));
+    }
+    let available = crate::scene::available_memory();
+    for &r in resolutions {
+        let mut s = scene.clone();
+        s.numerics.resolution = r;
+        s.validate()
+            .and_then(|()| s.check_memory(available))
+            .map_err(|e| bad(format!("resolution {r}: {e}")))?;
+    }
+    Ok(())
 }
 
 /// Least-squares exponent k of y ∝ x^k (slope of ln y on ln x); `None` with fewer than two
@@ -501,6 +542,13 @@ pub fn parse_counts(name: &str, text: &str) -> Result<Vec<usize>, Error> {
         return Err(Error::InvalidArgument {
             name: name.into(),
             reason: "no values".into(),
+        });
+    }
+    // a count twice would time it against itself ("speed-up 1.18× over 1 thread")
+    if let Some((i, n)) = v.iter().enumerate().find(|(i, n)| v[..*i].contains(n)) {
+        return Err(Error::InvalidArgument {
+            name: name.into(),
+            reason: format!("{n} is given twice (value {} of `{text}`)", i + 1),
         });
     }
     Ok(v)
@@ -601,6 +649,7 @@ pub fn bench(opts: &BenchOptions) -> Result<BenchReport, Error> {
         Some(t) => crate::study::parse_resolutions_of("--scaling", t)?,
         None => vec![],
     };
+    check_scaling(&scene, &resolutions)?;
     let (runs, machine_speedup): (Vec<StepBench>, Vec<f64>) = match &counts {
         Some(c) => time_thread_counts(&scene, opts.steps, c, opts.repeat)?,
         None => time_counts(
@@ -948,6 +997,10 @@ pub fn effects_command(
     output: Option<PathBuf>,
 ) -> Result<Vec<EffectRow>, Error> {
     let base = crate::study::load_scene(scene.as_deref(), None, &[], sets)?;
+    // the output before the timing: a table timed for minutes must not end unsaved
+    if let Some(p) = &output {
+        crate::vtk::check_writable("--output", p)?;
+    }
     let rows = effects(&base, steps, &mut |l| eprintln!("effects: timed {l}"))?;
     let md = effects_markdown(&rows, steps, rayon::current_num_threads());
     print!("{md}");
@@ -1063,5 +1116,7 @@ mod tests {
         let e = parse_counts("--threads", "0").unwrap_err().to_string();
         assert!(e.contains("--threads"), "{e}");
         assert!(parse_counts("--scaling", "8,x").is_err());
+        let e = parse_counts("--threads", "1,1").unwrap_err().to_string();
+        assert!(e.contains("1 is given twice"), "{e}");
     }
 }

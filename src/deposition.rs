@@ -798,8 +798,9 @@ pub struct DepositionArgs {
     /// Number of size classes (one impact each).
     #[arg(long, default_value_t = 15)]
     pub bins: usize,
-    /// CSV output: one row per class, rewritten atomically as each class finishes (the
-    /// finished classes in class order), so a run cut short keeps what it ran.
+    /// CSV output: one row per class (SI units), written atomically at the end; while the
+    /// run goes, the finished classes (in class order) go to STEM.partial.csv beside it, so
+    /// a run cut short keeps what it ran and an earlier CSV stays as it was.
     #[arg(long, default_value = "deposition.csv")]
     pub output: PathBuf,
     /// PNG plot: the mass distribution coloured by outcome, impact velocity, DE in the title.
@@ -908,19 +909,30 @@ pub fn run_cli(scene: &Scene, args: &DepositionArgs) -> anyhow::Result<()> {
     let pb = indicatif::ProgressBar::new(classes.len() as u64);
     pb.set_draw_target(indicatif::ProgressDrawTarget::stderr());
     let t0 = std::time::Instant::now();
-    // the finished classes go to the CSV as they come (class order, the others absent), so a
-    // run cut short keeps what it ran; the complete file replaces it at the end
-    let finished = std::sync::Mutex::new(Vec::<(usize, ClassResult)>::new());
+    // the finished classes go to STEM.partial.csv as they come (class order, the others
+    // absent), so a run cut short keeps what it ran without replacing an earlier, complete
+    // CSV; the complete file goes to the CSV at the end and the partial one is removed
+    let partial = crate::vtk::running_path(&args.output);
+    let finished = std::sync::Mutex::new((
+        Vec::<(usize, ClassResult)>::new(),
+        crate::vtk::Rewrites::default(),
+    ));
     let warned = std::sync::atomic::AtomicBool::new(false);
     let dep = run(scene, &classes, &conditions, &|k, class| {
-        let mut done = finished.lock().unwrap_or_else(|e| e.into_inner());
+        let mut guard = finished.lock().unwrap_or_else(|e| e.into_inner());
+        let (done, rewrites) = &mut *guard;
         done.push((k, class.clone()));
-        done.sort_by_key(|(k, _)| *k);
-        let so_far: Vec<ClassResult> = done.iter().map(|(_, c)| c.clone()).collect();
-        if let Err(e) = crate::vtk::write_atomic(&args.output, to_csv(&so_far).as_bytes()) {
-            if !warned.swap(true, std::sync::atomic::Ordering::Relaxed) {
-                let out = args.output.display();
-                pb.suspend(|| eprintln!("warning: writing {out} as classes finish: {e}"));
+        if rewrites.due() {
+            let r = rewrites.run(|| {
+                done.sort_by_key(|(k, _)| *k);
+                let so_far: Vec<ClassResult> = done.iter().map(|(_, c)| c.clone()).collect();
+                crate::vtk::write_atomic(&partial, to_csv(&so_far).as_bytes())
+            });
+            if let Err(e) = r {
+                if !warned.swap(true, std::sync::atomic::Ordering::Relaxed) {
+                    let out = partial.display();
+                    pb.suspend(|| eprintln!("warning: writing {out} as classes finish: {e}"));
+                }
             }
         }
         pb.inc(1);
@@ -928,6 +940,7 @@ pub fn run_cli(scene: &Scene, args: &DepositionArgs) -> anyhow::Result<()> {
     pb.finish_and_clear();
     crate::vtk::write_atomic(&args.output, to_csv(&dep.classes).as_bytes())
         .with_context(|| format!("writing {}", args.output.display()))?;
+    let _ = std::fs::remove_file(&partial);
     let png = write_png(&args.png, &dep);
     if args.json {
         println!("{}", serde_json::to_string_pretty(&to_json(&dep))?);

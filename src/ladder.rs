@@ -86,6 +86,21 @@ pub fn critical_ladder(
             ),
         });
     }
+    // every rung fits in memory at the bracket's larger end, before any impact (not a late
+    // rung that fails after the coarser ones ran for hours)
+    let available = crate::scene::available_memory();
+    for &res in resolutions {
+        let mut s = base.clone();
+        s.numerics.resolution = res;
+        if hi.is_finite() && hi > 0.0 {
+            s.particle.diameter = hi.max(lo);
+        }
+        s.check_memory(available)
+            .map_err(|e| Error::InvalidArgument {
+                name: "--resolutions".into(),
+                reason: format!("resolution {res} at --hi {hi} m: {e}"),
+            })?;
+    }
     let mut rungs: Vec<Rung> = Vec::with_capacity(resolutions.len());
     for &res in resolutions {
         let mut s = base.clone();

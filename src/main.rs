@@ -60,8 +60,9 @@ enum Command {
         /// Any other scene key: KEY=START:END:COUNT or KEY=v1,v2 (SI units of the key).
         #[arg(long = "param", value_name = "KEY=VALUES")]
         params: Vec<String>,
-        /// CSV output, rewritten atomically as each point finishes (the finished points in grid
-        /// order), so a sweep cut short keeps what it ran.
+        /// CSV output (SI units), written atomically at the end; while the sweep runs, the
+        /// finished points (in grid order) go to STEM.partial.csv beside it, so a sweep cut
+        /// short keeps what it ran and an earlier CSV stays as it was.
         #[arg(long, default_value = "sweep.csv")]
         output: PathBuf,
         /// PNG map of the first two swept keys [default: sweep.png]; a sweep of one key
@@ -228,6 +229,21 @@ fn load_scene(args: &SceneArgs) -> Result<Scene, Usage> {
 }
 
 fn main() -> ExitCode {
+    // A closed pipe on stdout (`coldspray study | head`) ends the process quietly, as it
+    // ends other Unix tools, rather than panicking in println! with exit code 101. The files
+    // are written atomically, so none is left half-written.
+    #[cfg(unix)]
+    {
+        extern "C" {
+            fn signal(signum: i32, handler: usize) -> usize;
+        }
+        const SIGPIPE: i32 = 13;
+        const SIG_DFL: usize = 0;
+        // SAFETY: restores the default action of one signal before any thread starts.
+        unsafe {
+            signal(SIGPIPE, SIG_DFL);
+        }
+    }
     let cli = Cli::parse();
     let r = match cli.command {
         Command::Impact {
@@ -308,6 +324,17 @@ fn main() -> ExitCode {
                 "particle.diameter",
                 "its bisection (--lo/--hi)",
             )
+            .and_then(|()| {
+                if resolutions.is_some() {
+                    coldspray::scene::refuse_override(
+                        &scene.set,
+                        "numerics.resolution",
+                        "its ladder (--resolutions)",
+                    )
+                } else {
+                    Ok(())
+                }
+            })
             .map_err(|e| Usage(e.to_string()))
             .and_then(|()| load_scene(&scene)),
             resolutions,
@@ -505,6 +532,9 @@ fn times(ratio: f64) -> String {
         format!("{ratio:.2e}×")
     }
 }
+
+/// A sweep of more points than this says how many impacts it is about to run.
+const LARGE_SWEEP: usize = 10_000;
 
 /// Most VTK snapshots one `impact --vtk` run writes.
 const MAX_VTK_FRAMES: usize = 10_000;
@@ -822,32 +852,70 @@ fn run_sweep(
         coldspray::vtk::check_distinct(&[("--output", csv), ("--png", png)])?;
     }
     let total: usize = axes.iter().map(|a| a.values.len()).product();
+    if total > LARGE_SWEEP {
+        eprintln!(
+            "warning: {total} impacts, each a full simulation (`coldspray impact` times one); \
+             the sweep writes the finished ones as it goes"
+        );
+    }
     let pb = indicatif::ProgressBar::new(total as u64);
     pb.set_draw_target(indicatif::ProgressDrawTarget::stderr());
     let t0 = std::time::Instant::now();
-    // the finished points go to the CSV as they come (grid order, the others absent), so a
-    // sweep cut short keeps what it ran; the complete file replaces it at the end
-    let finished = std::sync::Mutex::new(Vec::<(usize, coldspray::sweep::Point)>::new());
+    // the finished points go to STEM.partial.csv as they come (grid order, the others
+    // absent), so a sweep cut short keeps what it ran without replacing an earlier, complete
+    // CSV; the complete file goes to the CSV at the end and the partial one is removed
+    let partial = coldspray::vtk::running_path(csv);
+    let finished = std::sync::Mutex::new((
+        Vec::<(usize, coldspray::sweep::Point)>::new(),
+        coldspray::vtk::Rewrites::default(),
+    ));
     let warned = std::sync::atomic::AtomicBool::new(false);
     let points = coldspray::sweep::run(scene, axes, &|k, point| {
-        let mut done = finished.lock().unwrap_or_else(|e| e.into_inner());
+        let mut guard = finished.lock().unwrap_or_else(|e| e.into_inner());
+        let (done, rewrites) = &mut *guard;
         done.push((k, point.clone()));
-        done.sort_by_key(|(k, _)| *k);
-        let so_far: Vec<_> = done.iter().map(|(_, p)| p.clone()).collect();
-        if let Err(e) =
-            coldspray::vtk::write_atomic(csv, coldspray::sweep::to_csv(axes, &so_far).as_bytes())
-        {
-            if !warned.swap(true, std::sync::atomic::Ordering::Relaxed) {
-                pb.suspend(|| {
-                    eprintln!("warning: writing {} as points finish: {e}", csv.display())
-                });
+        if rewrites.due() {
+            let r = rewrites.run(|| {
+                done.sort_by_key(|(k, _)| *k);
+                let so_far: Vec<_> = done.iter().map(|(_, p)| p.clone()).collect();
+                let text = coldspray::sweep::to_csv(axes, &so_far);
+                coldspray::vtk::write_atomic(&partial, text.as_bytes())
+            });
+            if let Err(e) = r {
+                if !warned.swap(true, std::sync::atomic::Ordering::Relaxed) {
+                    pb.suspend(|| {
+                        eprintln!(
+                            "warning: writing {} as points finish: {e}",
+                            partial.display()
+                        )
+                    });
+                }
             }
         }
         pb.inc(1);
     })?;
     pb.finish_and_clear();
-    coldspray::vtk::write_atomic(csv, coldspray::sweep::to_csv(axes, &points).as_bytes())
+    let text = coldspray::sweep::to_csv(axes, &points);
+    let failed = points.iter().filter(|p| p.result.is_err()).count();
+    if failed == points.len() {
+        // every point failed: no map, no critical diameter; an error, not a summary, and an
+        // earlier CSV stays where it is
+        coldspray::vtk::write_atomic(&partial, text.as_bytes())
+            .with_context(|| format!("writing {}", partial.display()))?;
+        let first = points
+            .iter()
+            .find_map(|p| p.result.as_ref().err())
+            .map_or_else(String::new, |e| e.to_string());
+        anyhow::bail!(
+            "all {failed} points failed (see the error column of {}; {} is left as it was); \
+             the first: {first}",
+            partial.display(),
+            csv.display()
+        );
+    }
+    coldspray::vtk::write_atomic(csv, text.as_bytes())
         .with_context(|| format!("writing {}", csv.display()))?;
+    let _ = std::fs::remove_file(&partial);
     println!(
         "{} impacts in {:.1} s → {}",
         points.len(),
@@ -909,15 +977,7 @@ fn run_sweep(
             ),
         }
     }
-    let failed = points.iter().filter(|p| p.result.is_err()).count();
-    if let Some(first) = points.iter().find_map(|p| p.result.as_ref().err()) {
-        // every point failed: no map, no critical diameter; an error, not a summary
-        if failed == points.len() {
-            anyhow::bail!(
-                "all {failed} points failed (see the error column of {}); the first: {first}",
-                csv.display()
-            );
-        }
+    if failed > 0 {
         eprintln!("warning: {failed} points failed (see the error column)");
     }
     Ok(())

@@ -1180,13 +1180,15 @@ pub fn case_scene(case: Case, opts: &StudyOptions) -> Result<Scene, Error> {
     // bar at 287 m/s; Hertz: recomputed from the scene, but elastic and without adhesion): an
     // override that leaves them would be measured against a reference it no longer has.
     // (what the reference is, which keys keep it) for a key that leaves it
-    let leaves = |key: &str| match case {
-        Case::Default => None,
-        Case::Hertz if key.starts_with("effects.") || key.starts_with("adhesion.") => Some((
+    // by the key's section, so that an inline table of the section (`effects={...}`, which
+    // `Scene::set` merges into it) is judged as its keys are
+    let leaves = |key: &str| match (case, key.split('.').next().unwrap_or_default()) {
+        (Case::Default, _) => None,
+        (Case::Hertz, "effects" | "adhesion") => Some((
             "the Hertz case, whose reference is elastic contact without adhesion",
             "any key but effects.* and adhesion.*",
         )),
-        Case::Taylor if !(key.starts_with("numerics.") || key.starts_with("contact.")) => Some((
+        (Case::Taylor, section) if !matches!(section, "numerics" | "contact") => Some((
             "the Taylor bar case, whose reference (final length 26.54 mm, face 11.18 mm, \
              physics.md §5) is for examples/taylor_bar.toml as shipped",
             "numerics.* and contact.* keys",
@@ -1194,8 +1196,8 @@ pub fn case_scene(case: Case, opts: &StudyOptions) -> Result<Scene, Error> {
         _ => None,
     };
     for set in &opts.sets {
-        let key = set.split_once('=').map_or(set.as_str(), |(k, _)| k).trim();
-        if let Some((what, allowed)) = leaves(key) {
+        let key = crate::scene::normalize_key(set.split_once('=').map_or(set.as_str(), |(k, _)| k));
+        if let Some((what, allowed)) = leaves(&key) {
             return Err(Error::InvalidArgument {
                 name: "--set".into(),
                 reason: format!(
@@ -1217,12 +1219,23 @@ pub fn case_scene(case: Case, opts: &StudyOptions) -> Result<Scene, Error> {
     }
 }
 
+/// The runs of `case` on its `scene` under `opts` (its own ladder, or `--resolutions`).
+fn plan_of(case: Case, scene: &Scene, opts: &StudyOptions) -> Plan {
+    match &opts.resolutions {
+        Some(r) => Plan::with_resolutions(r.clone(), opts.quick, scene.numerics.cfl),
+        None => Plan::for_case(case, opts.quick, scene.numerics.cfl),
+    }
+}
+
 /// `coldspray study`: runs the cases, writes `study.csv`, `study.md` and one
 /// `study_<case>.png` per case into the output directory (each atomically), prints the markdown
 /// on stdout and one progress line per run on stderr. The CSV and the markdown are rewritten
 /// after every run (the markdown headed by a line saying the study is in progress), so an
 /// interrupted study keeps the runs it finished; the last write drops that line.
 pub fn command(opts: &StudyOptions) -> Result<Study, Error> {
+    // keys every run sets itself: a --set of one would be replaced without a word
+    crate::scene::refuse_override(&opts.sets, "numerics.resolution", "its ladder")?;
+    crate::scene::refuse_override(&opts.sets, "contact.method", "its runs of both methods")?;
     if let Some(r) = &opts.resolutions {
         if r.is_empty() || r.iter().any(|&x| !(4..=200).contains(&x)) {
             return Err(Error::InvalidArgument {
@@ -1246,6 +1259,21 @@ pub fn command(opts: &StudyOptions) -> Result<Study, Error> {
         .iter()
         .map(|&c| case_scene(c, opts).map(|s| (c, s)))
         .collect::<Result<_, _>>()?;
+    // every run's scene is valid and fits in memory, before any run (not a rung that fails
+    // after the coarser ones ran for hours)
+    let available = crate::scene::available_memory();
+    for (case, scene) in &scenes {
+        for &r in &plan_of(*case, scene, opts).resolutions {
+            let mut s = scene.clone();
+            s.numerics.resolution = r;
+            s.validate()
+                .and_then(|()| s.check_memory(available))
+                .map_err(|e| Error::InvalidArgument {
+                    name: "--resolutions".into(),
+                    reason: format!("the {} case at resolution {r}: {e}", case.name()),
+                })?;
+        }
+    }
     std::fs::create_dir_all(&opts.output_dir)
         .map_err(|e| Error::Io(format!("{}: {e}", opts.output_dir.display())))?;
     // every file can be written, before any run: a long study must not end with nothing saved
@@ -1273,10 +1301,7 @@ pub fn command(opts: &StudyOptions) -> Result<Study, Error> {
     // the plots this run wrote (not an earlier run's file left where one failed)
     let mut plotted: Vec<&PathBuf> = Vec::new();
     for ((case, scene), png) in scenes.into_iter().zip(&pngs) {
-        let plan = match &opts.resolutions {
-            Some(r) => Plan::with_resolutions(r.clone(), opts.quick, scene.numerics.cfl),
-            None => Plan::for_case(case, opts.quick, scene.numerics.cfl),
-        };
+        let plan = plan_of(case, &scene, opts);
         let done = &study.cases;
         let mut progress = |cs: &CaseStudy, i: usize, n: usize| {
             // the tables so far, before the progress line: an interrupted study keeps them

@@ -49,6 +49,13 @@ pub fn parse_values(key: &str, text: &str) -> Result<Vec<f64>, Error> {
                     ))
                 })?;
             if n == 1 {
+                // one value cannot span START..END: an END that differs is a mistake
+                if a != b {
+                    return Err(bad(format!(
+                        "`{text}`: a count of 1 gives START alone; give START:START:1, or \
+                         a count of 2 or more for START to END"
+                    )));
+                }
                 vec![a]
             } else {
                 (0..n)
@@ -102,7 +109,8 @@ pub const MAX_POINTS_CHECKED: usize = 100_000;
 
 /// Checks a sweep before any impact runs: no key twice (in any spelling [`Scene::set`]
 /// reads as the same key), at most [`MAX_POINTS`] points, and
-/// every point's scene valid (the first invalid one is the error, naming its values); past
+/// every point's scene valid and within the free memory (the first invalid one is the
+/// error, naming its values); past
 /// [`MAX_POINTS_CHECKED`] points, every value of every axis with the others at their first
 /// (rules that tie two keys, like the substrate's width against the diameter, then show in
 /// the error column of the points they fail).
@@ -134,19 +142,23 @@ pub fn check(base: &Scene, axes: &[Axis]) -> Result<(), Error> {
                     .join(" × ")
             ),
         })?;
-    // a check fails here rather than in the error column
+    // a check fails here rather than in the error column; a point too large for the free
+    // memory too (alone: points built at the same time are checked against each other's
+    // claims when they run)
+    let available = crate::scene::available_memory();
+    let checked = |values: &[f64]| {
+        point_scene(base, axes, values).and_then(|s| s.check_memory(available).map(|()| s))
+    };
     if points <= MAX_POINTS_CHECKED {
         // in parallel; the first invalid point in grid order is the error
         let bad = grid(axes).into_par_iter().find_map_first(|values| {
-            point_scene(base, axes, &values)
-                .err()
-                .map(|e| Error::InvalidArgument {
-                    name: match &e {
-                        Error::InvalidScene { field, .. } => field.clone(),
-                        _ => "sweep".into(),
-                    },
-                    reason: format!("the sweep point {}: {e}", describe(axes, &values)),
-                })
+            checked(&values).err().map(|e| Error::InvalidArgument {
+                name: match &e {
+                    Error::InvalidScene { field, .. } => field.clone(),
+                    _ => "sweep".into(),
+                },
+                reason: format!("the sweep point {}: {e}", describe(axes, &values)),
+            })
         });
         return bad.map_or(Ok(()), Err);
     }
@@ -156,7 +168,7 @@ pub fn check(base: &Scene, axes: &[Axis]) -> Result<(), Error> {
         for v in &ax.values {
             let mut values = first.clone();
             values[k] = *v;
-            point_scene(base, axes, &values).map_err(|e| Error::InvalidArgument {
+            checked(&values).map_err(|e| Error::InvalidArgument {
                 name: ax.key.clone(),
                 reason: format!("the sweep point {}: {e}", describe(axes, &values)),
             })?;

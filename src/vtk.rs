@@ -41,6 +41,44 @@ pub fn write_atomic_with(
     }
 }
 
+/// `DIR/STEM.partial.EXT` beside `path` (`sweep.csv` → `sweep.partial.csv`): where a long
+/// command keeps the rows it has finished while it runs, so that a run cut short keeps them
+/// without replacing an earlier, complete file under the final name.
+pub fn running_path(path: &Path) -> std::path::PathBuf {
+    let stem = path.file_stem().unwrap_or_default().to_string_lossy();
+    let name = match path.extension() {
+        Some(ext) => format!("{stem}.partial.{}", ext.to_string_lossy()),
+        None => format!("{stem}.partial"),
+    };
+    path.with_file_name(name)
+}
+
+/// When a file rewritten while a long command runs is due again: at once the first time, then
+/// once ten times the last rewrite's duration has passed since it ended, so that rewriting
+/// takes at most about a tenth of the time however large the file grows (a sweep of 10⁶
+/// points rewriting its CSV after every point wrote O(N²) bytes).
+#[derive(Debug, Default)]
+pub struct Rewrites {
+    /// The last rewrite's end and duration.
+    last: Option<(std::time::Instant, std::time::Duration)>,
+}
+
+impl Rewrites {
+    /// Is a rewrite due now?
+    pub fn due(&self) -> bool {
+        self.last
+            .is_none_or(|(end, cost)| end.elapsed() >= cost.saturating_mul(10))
+    }
+
+    /// Runs `write` as a rewrite and records its duration.
+    pub fn run<T>(&mut self, write: impl FnOnce() -> T) -> T {
+        let t0 = std::time::Instant::now();
+        let r = write();
+        self.last = Some((std::time::Instant::now(), t0.elapsed()));
+        r
+    }
+}
+
 /// `DIR/.NAME.partial-PID-K`: where [`write_atomic_with`] writes before the rename.
 fn partial_path(path: &Path) -> std::path::PathBuf {
     temp_beside(path, "")
@@ -97,7 +135,18 @@ pub fn check_writable(what: &str, path: &Path) -> Result<(), crate::Error> {
 /// Checks that no two of a command's output files are the same path (`(flag, path)` pairs):
 /// the second write would replace the first (`--output X --png X` left only the plot).
 pub fn check_distinct(outputs: &[(&str, &Path)]) -> Result<(), crate::Error> {
-    let abs = |p: &Path| std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf());
+    // the directory resolved (`sub/../k.csv` is `k.csv`, a symlinked directory its target),
+    // the file name as given
+    let abs = |p: &Path| {
+        let dir = match p.parent() {
+            Some(d) if !d.as_os_str().is_empty() => d,
+            _ => Path::new("."),
+        };
+        match (std::fs::canonicalize(dir), p.file_name()) {
+            (Ok(d), Some(name)) => d.join(name),
+            _ => std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf()),
+        }
+    };
     for (i, (a, pa)) in outputs.iter().enumerate() {
         if let Some((b, _)) = outputs[..i].iter().find(|(_, pb)| abs(pb) == abs(pa)) {
             return Err(crate::Error::InvalidArgument {
@@ -232,6 +281,31 @@ pub fn snapshot(solver: &Solver) -> (Vec<u8>, usize) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Two spellings of one file are one output (`sub/../k.csv` and `k.csv`); two names in
+    /// one directory are two; the partial file of `sweep.csv` is `sweep.partial.csv`.
+    #[test]
+    fn outputs_are_compared_by_their_resolved_directory() {
+        let dir = std::env::temp_dir().join(format!("coldspray-distinct-{}", std::process::id()));
+        std::fs::create_dir_all(dir.join("sub")).unwrap();
+        let a = dir.join("sub/../k.csv");
+        let b = dir.join("k.csv");
+        let e = check_distinct(&[("--output", &a), ("--png", &b)]).unwrap_err();
+        assert!(e.to_string().contains("is also --output"), "{e}");
+        assert!(check_distinct(&[("--output", &b), ("--png", &dir.join("k.png"))]).is_ok());
+        assert_eq!(running_path(&b), dir.join("k.partial.csv"));
+        assert_eq!(running_path(Path::new("out")), Path::new("out.partial"));
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    /// A rewrite is due at once, then not before ten times its duration has passed.
+    #[test]
+    fn rewrites_take_at_most_a_tenth_of_the_time() {
+        let mut r = Rewrites::default();
+        assert!(r.due());
+        r.run(|| std::thread::sleep(std::time::Duration::from_millis(100)));
+        assert!(!r.due(), "due again right after a 100 ms rewrite");
+    }
 
     /// A state holding NaN and ∞ (as at a numerical failure) is written with 0 in their place
     /// and a `nonfinite` field marking their particles, so that VTK's legacy reader, which

@@ -122,8 +122,11 @@ fn bad_scene_exits_2_naming_the_field() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("colour"));
 }
 
-/// A bad argument of `bench` or `study` exits with code 2 like a bad scene, naming the flag and
-/// the allowed range (`--scaling 4294967304` once wrapped to resolution 8).
+/// A bad argument of `bench`, `study`, `critical`, `sweep` or `effects` exits with code 2 like
+/// a bad scene, naming the flag and the allowed range (`--scaling 4294967304` once wrapped to
+/// resolution 8), before anything runs: a resolution too large for the memory, a key the
+/// command sets itself, a duplicate count, an output that cannot be written (a review found
+/// each one refused only after the impacts before it had run).
 #[test]
 fn bad_bench_and_study_arguments_exit_2_naming_the_flag() {
     for (args, flag, why) in [
@@ -145,6 +148,92 @@ fn bad_bench_and_study_arguments_exit_2_naming_the_flag() {
             "4..=200",
         ),
         (&["study", "--case", "foo"][..], "--case", "hertz"),
+        // the reviewed gaps: each refused before anything runs or is timed
+        (
+            &["bench", "--threads", "1,1"][..],
+            "--threads",
+            "given twice",
+        ),
+        (
+            &["bench", "--scaling", "8,8"][..],
+            "--scaling",
+            "given twice",
+        ),
+        (&["bench", "--scaling", "8"][..], "--scaling", "two or more"),
+        (
+            &["bench", "--scaling", "4,200"][..],
+            "--scaling",
+            "resolution 200",
+        ),
+        (
+            &["study", "--resolutions", "4,200"][..],
+            "--resolutions",
+            "resolution 200",
+        ),
+        (
+            &["study", "--set", "numerics.resolution=6"][..],
+            "--set numerics.resolution",
+            "its ladder",
+        ),
+        (
+            &[
+                "study",
+                "--case",
+                "hertz",
+                "--set",
+                "effects={plasticity=true}",
+            ][..],
+            "--set",
+            "the Hertz case",
+        ),
+        (
+            &[
+                "critical",
+                "--resolutions",
+                "5,6",
+                "--set",
+                "numerics.resolution=6",
+            ][..],
+            "--set numerics.resolution",
+            "its ladder",
+        ),
+        (
+            &["critical", "--resolutions", "4,200"][..],
+            "--resolutions",
+            "resolution 200",
+        ),
+        (
+            &[
+                "sweep",
+                "--param",
+                "numerics.resolution=199,200",
+                "--output",
+                "/nonexistent-dir/s.csv",
+            ][..],
+            "--output",
+            "does not exist",
+        ),
+        (
+            &["sweep", "--param", "numerics.resolution=199,200"][..],
+            "numerics.resolution",
+            "exceed the limit",
+        ),
+        (
+            &["sweep", "--velocity", "300:900:1"][..],
+            "particle.velocity",
+            "a count of 1",
+        ),
+        (
+            &[
+                "effects",
+                "--steps",
+                "5",
+                "--output",
+                "/nonexistent-dir/x.md",
+            ][..],
+            "--output",
+            "does not exist",
+        ),
     ] {
         let out = coldspray().args(args).output().unwrap();
         let e = String::from_utf8_lossy(&out.stderr);
@@ -980,8 +1069,9 @@ fn critical_refuses_overrides_of_what_it_sets() {
 }
 
 /// A sweep in which every point fails is an error (exit code 1) naming how many failed and
-/// the first reason, the CSV still written; one with some points failed stays a success with
-/// a warning. Copper at 1000 m/s onto a rigid wall at resolution 8 loses the energy balance
+/// the first reason, the rows written to STEM.partial.csv and an earlier CSV left as it was;
+/// one with some points failed stays a success with a warning, its CSV complete and the
+/// partial file gone. Copper at 1000 m/s onto a rigid wall at resolution 8 loses the energy balance
 /// (the README's known limit, `thin_bodies_are_refused_and_a_blow_up_is_numerical`); 500 m/s
 /// does not.
 #[test]
@@ -999,6 +1089,8 @@ fn sweep_with_every_point_failed_is_an_error() {
             .output()
             .unwrap()
     };
+    std::fs::write(&csv, "earlier\n").unwrap();
+    let partial = dir.join("s.partial.csv");
     let out = sweep("1000,1001");
     let e = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{e}");
@@ -1006,12 +1098,19 @@ fn sweep_with_every_point_failed_is_an_error() {
         e.contains("all 2 points failed") && e.contains("energy balance lost"),
         "{e}"
     );
-    let text = std::fs::read_to_string(&csv).unwrap();
+    let text = std::fs::read_to_string(&partial).unwrap();
     assert_eq!(text.lines().count(), 3, "{text}");
+    assert_eq!(std::fs::read_to_string(&csv).unwrap(), "earlier\n");
     let out = sweep("500,1000");
     let e = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(0), "{e}");
     assert!(e.contains("warning: 1 points failed"), "{e}");
+    let text = std::fs::read_to_string(&csv).unwrap();
+    assert_eq!(text.lines().count(), 3, "{text}");
+    assert!(
+        !partial.exists(),
+        "the partial CSV is removed once the CSV is complete"
+    );
     std::fs::remove_dir_all(&dir).ok();
 }
 
@@ -1218,13 +1317,17 @@ fn vtk_frames_without_vtk_is_an_argument_error() {
     assert!(e.contains("--vtk <DIR>"), "{e}");
 }
 
-/// A sweep writes each point to its CSV as the point finishes: while a long point still runs,
-/// the file already holds the short one, and killing the sweep then keeps it.
+/// A sweep writes each point to STEM.partial.csv as the point finishes: while a long point
+/// still runs, that file already holds the short one, and killing the sweep then keeps it,
+/// while the CSV of an earlier sweep under the final name stays as it was.
 #[test]
 fn sweep_writes_each_point_as_it_finishes() {
     let dir = std::env::temp_dir().join(format!("coldspray_partial_{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let csv = dir.join("p.csv");
+    let earlier = "an earlier sweep's complete CSV\n";
+    std::fs::write(&csv, earlier).unwrap();
+    let partial = dir.join("p.partial.csv");
     // 1 ns (13 steps) and 150 ns (over a thousand steps, seconds) on two threads
     let mut child = coldspray()
         .args([
@@ -1246,7 +1349,7 @@ fn sweep_writes_each_point_as_it_finishes() {
     let rows = |text: &str| text.lines().skip(1).count();
     let mut seen_running = None;
     while t0.elapsed() < std::time::Duration::from_secs(120) {
-        let text = std::fs::read_to_string(&csv).unwrap_or_default();
+        let text = std::fs::read_to_string(&partial).unwrap_or_default();
         if rows(&text) >= 1 {
             seen_running = Some((child.try_wait().unwrap().is_none(), text));
             break;
@@ -1264,9 +1367,10 @@ fn sweep_writes_each_point_as_it_finishes() {
     let row = text.lines().nth(1).unwrap();
     assert!(row.starts_with("1e-9,undecided,"), "the short point: {row}");
     assert!(text.starts_with("numerics.end_time_s,outcome,"), "{text}");
-    // the killed sweep left the finished point in place
-    let after = std::fs::read_to_string(&csv).unwrap();
+    // the killed sweep left the finished point in place, and the earlier CSV untouched
+    let after = std::fs::read_to_string(&partial).unwrap();
     assert_eq!(rows(&after), 1, "{after}");
+    assert_eq!(std::fs::read_to_string(&csv).unwrap(), earlier);
     let _ = std::fs::remove_dir_all(&dir);
 }
 
