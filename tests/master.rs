@@ -189,6 +189,8 @@ fmi2Status fmi2DoStep(fmi2Component p, double t, double h, fmi2Boolean noSet) {
         c->fatal = 1; LOG(c, fmi2Fatal, "step %d: corrupted beyond repair", c->n); return fmi2Fatal;
     }
     if (c->polls > 0) return bad(c, "fmi2DoStep while a step is pending");
+    /* label "log_h": every step logs its h, to the last bit */
+    if (strcmp(c->label, "log_h") == 0) LOG(c, fmi2OK, "h = %.17g", h);
     c->y += c->k * c->u * h; c->time = t + h; c->n++;
     /* label "nan": the output y turns NaN at the second step */
     if (strcmp(c->label, "nan") == 0 && c->n >= 2) c->y = NAN;
@@ -226,12 +228,14 @@ fmi2Status fmi2GetRealStatus(fmi2Component p, int kind, double *v) {
 }
 "#;
 
-fn test_model_description(guid: &str) -> String {
+/// The test FMU's modelDescription.xml, declaring `variable_step` as
+/// canHandleVariableCommunicationStepSize.
+fn test_model_description_of(guid: &str, variable_step: bool) -> String {
     format!(
         r#"<?xml version="1.0" encoding="UTF-8"?>
 <fmiModelDescription fmiVersion="2.0" modelName="Integrator" guid="{guid}"
     generationTool="tests/master.rs" variableNamingConvention="flat">
-  <CoSimulation modelIdentifier="Integrator" canHandleVariableCommunicationStepSize="true"/>
+  <CoSimulation modelIdentifier="Integrator" canHandleVariableCommunicationStepSize="{variable_step}"/>
   <DefaultExperiment startTime="0" stopTime="1" stepSize="0.1"/>
   <ModelVariables>
     <ScalarVariable name="u" valueReference="1" causality="input" variability="continuous"><Real start="0"/></ScalarVariable>
@@ -250,6 +254,11 @@ fn test_model_description(guid: &str) -> String {
 
 /// Compiles the C test FMU and zips it as DIR/Integrator.fmu (description guid `md_guid`).
 fn build_test_fmu(dir: &Path, md_guid: &str) -> PathBuf {
+    build_test_fmu_of(dir, md_guid, true)
+}
+
+/// [`build_test_fmu`] declaring `variable_step` as canHandleVariableCommunicationStepSize.
+fn build_test_fmu_of(dir: &Path, md_guid: &str, variable_step: bool) -> PathBuf {
     let src = dir.join("integrator.c");
     std::fs::write(
         &src,
@@ -270,7 +279,7 @@ fn build_test_fmu(dir: &Path, md_guid: &str) -> PathBuf {
     let opts = zip::write::SimpleFileOptions::default()
         .compression_method(zip::CompressionMethod::Deflated);
     zip.start_file("modelDescription.xml", opts).unwrap();
-    zip.write_all(test_model_description(md_guid).as_bytes())
+    zip.write_all(test_model_description_of(md_guid, variable_step).as_bytes())
         .unwrap();
     zip.add_directory("resources/", opts).unwrap();
     zip.start_file("binaries/linux64/Integrator.so", opts)
@@ -278,6 +287,43 @@ fn build_test_fmu(dir: &Path, md_guid: &str) -> PathBuf {
     zip.write_all(&std::fs::read(&so).unwrap()).unwrap();
     zip.finish().unwrap();
     fmu
+}
+
+/// A fixed-step FMU (canHandleVariableCommunicationStepSize="false") gets the same h on
+/// every step, the last included, to the last bit: 0.1 s steps to 0.3 s (t0 + 3·0.1 is not
+/// 0.3 in binary; the last step used to be the remainder, 0.09999999999999998 s). A
+/// variable-step FMU's last step lands on the stop time instead.
+#[test]
+fn a_fixed_step_fmu_gets_one_step_size() {
+    let dir = work_dir("master-fixed-step");
+    for variable in [false, true] {
+        let fmu = build_test_fmu_of(&dir, TEST_FMU_GUID, variable);
+        let report = run_cosim(
+            &fmu,
+            None,
+            None,
+            CosimOptions {
+                step: Some(0.1),
+                stop_time: Some(0.3),
+                start_values: vec![],
+                start_strings: vec![("label".into(), "log_h".into())],
+            },
+        )
+        .unwrap();
+        let hs: Vec<f64> = report
+            .log
+            .iter()
+            .filter_map(|m| m.message.strip_prefix("h = ")?.parse().ok())
+            .collect();
+        assert_eq!(hs.len(), 3, "{:?}", report.log);
+        if variable {
+            assert_eq!(hs[..2], [0.1, 0.1]);
+            assert_eq!(0.2 + hs[2], 0.3, "the last step lands on the stop time");
+        } else {
+            assert_eq!(hs, vec![0.1; 3], "variable steps sent to a fixed-step FMU");
+        }
+        assert_eq!(report.time, 0.3);
+    }
 }
 
 /// y' = k·u with u from a zero-order-hold CSV: u = 1 on [0, 0.3), 3 from 0.3 s, k = 2, steps

@@ -146,6 +146,27 @@ pub fn read_model_description(fmu: &Path) -> Result<(archive::TempDir, ModelDesc
 }
 
 /// An argument error naming the flag (the CLI's exit code 2).
+/// The times of the input rows (sorted) that no communication point t0 + k·step before
+/// `stop_time` applies: a row holds from its time to the next row's (within 1e-6 of a step,
+/// as the master reads the table), and one whose span holds no point where a step starts is
+/// replaced before it is ever set. Rows before t0 are history, not counted.
+pub fn rows_never_applied(times: &[f64], t0: f64, step: f64, stop_time: f64) -> Vec<f64> {
+    let tol = 1e-6 * step;
+    let eps = 1e-6 * step;
+    times
+        .iter()
+        .enumerate()
+        .filter(|(_, &a)| a >= t0 - tol && a < stop_time - eps)
+        .filter(|(i, &a)| {
+            let b = times.get(i + 1).copied().unwrap_or(f64::INFINITY);
+            let k = ((a - tol - t0) / step).ceil().max(0.0);
+            let tk = t0 + k * step;
+            !(tk < b - tol && tk < stop_time - eps)
+        })
+        .map(|(_, &a)| a)
+        .collect()
+}
+
 fn arg_err(flag: &str, reason: impl Into<String>) -> anyhow::Error {
     crate::Error::InvalidArgument {
         name: flag.into(),
@@ -290,10 +311,16 @@ pub fn run_cosim(
     let de = md.default_experiment.unwrap_or_default();
     let t0 = de.start_time.unwrap_or(0.0);
     let step = opts.step.or(de.step_size).ok_or_else(|| {
-        anyhow!("no communication step given and the FMU's DefaultExperiment has no stepSize")
+        arg_err(
+            "--step",
+            "no communication step given (s) and the FMU's DefaultExperiment has no stepSize",
+        )
     })?;
     let stop_time = opts.stop_time.or(de.stop_time).ok_or_else(|| {
-        anyhow!("no stop time given and the FMU's DefaultExperiment has no stopTime")
+        arg_err(
+            "--stop-time",
+            "no stop time given (s) and the FMU's DefaultExperiment has no stopTime",
+        )
     })?;
     if !(step.is_finite() && step > 0.0 && t0.is_finite() && stop_time.is_finite()) {
         bail!("DefaultExperiment: start {t0} s, stop {stop_time} s, step {step} s are not usable");
@@ -429,6 +456,20 @@ pub fn run_cosim(
             }
         }
     }
+    if let Some(table) = &inputs {
+        let times: Vec<f64> = table.rows.iter().map(|(t, _)| *t).collect();
+        let skipped = rows_never_applied(&times, t0, step, stop_time);
+        if let Some(first) = skipped.first() {
+            eprintln!(
+                "warning: --input: {} row(s) fall between two communication points and are \
+                 never applied (the first at t = {first:e} s): the master sets the inputs at \
+                 each communication point to the last row at or before it (sample and hold), \
+                 and the next row replaces these first; a --step that divides the row times \
+                 applies every row",
+                skipped.len()
+            );
+        }
+    }
     let apply_inputs = |inst: &Instance<'_>, t: f64| -> Result<()> {
         if let Some(row) = inputs.as_ref().and_then(|tab| tab.row_at(t, 1e-6 * step)) {
             for (v, &value) in input_vars.iter().zip(row) {
@@ -472,8 +513,16 @@ pub fn run_cosim(
     let inst = lib.instantiate("coldspray-master", &md.guid, &resource_uri, false, false)?;
     // the FMU's warnings (a setting without effect, a parameter overriding the scene text) go
     // to stderr; with loggingOn every category would log, logAll one line per step
-    if md.log_categories.iter().any(|c| c == "logStatusWarning") {
-        inst.set_debug_logging(true, &["logStatusWarning"])?;
+    // (and its errors, so that a failing call's message quotes why: an FMU that logs only
+    // the categories turned on says nothing otherwise); best effort, a refusal is no failure
+    let wanted: Vec<&str> = ["logStatusWarning", "logStatusError", "logStatusFatal"]
+        .into_iter()
+        .filter(|w| md.log_categories.iter().any(|c| c == w))
+        .collect();
+    if !wanted.is_empty() {
+        if let Err(e) = inst.set_debug_logging(true, &wanted) {
+            eprintln!("warning: the FMU refused fmi2SetDebugLogging({wanted:?}): {e:#}");
+        }
     }
     let reader = OutputReader::new(&md);
 
@@ -493,15 +542,21 @@ pub fn run_cosim(
         for (v, value) in start_vars.iter().filter(|(v, _)| !is_input(v)) {
             set_value(&inst, v, *value).map_err(|e| refused("--start", e))?;
         }
-        for (v, value) in &string_vars {
+        let set_string = |v: &ScalarVariable, value: &str| {
             inst.set_string(&[v.value_reference], &[value])
                 .with_context(|| format!("setting `{}` = {value:?}", v.name))
-                .map_err(|e| refused("--start-string", e))?;
+                .map_err(|e| refused("--start-string", e))
+        };
+        for (v, value) in string_vars.iter().filter(|(v, _)| !is_input(v)) {
+            set_string(v, value)?;
         }
         inst.setup_experiment(t0, Some(stop_time))?;
         inst.enter_initialization_mode()?;
         for (v, value) in start_vars.iter().filter(|(v, _)| is_input(v)) {
             set_value(&inst, v, *value).map_err(|e| refused("--start", e))?;
+        }
+        for (v, value) in string_vars.iter().filter(|(v, _)| is_input(v)) {
+            set_string(v, value)?;
         }
         apply_inputs(&inst, t0)?;
         // the FMU checks its parameters and inputs together here: a refusal of what the user
@@ -515,7 +570,8 @@ pub fn run_cosim(
         .filter_map(|(g, flag)| g.then_some(flag))
         .collect();
         inst.exit_initialization_mode().map_err(|e| {
-            if given.is_empty() {
+            // fmi2Fatal (out of memory, a crash) is the FMU's failure, not the arguments'
+            if given.is_empty() || inst.is_fatal() {
                 e
             } else {
                 refused(&given.join(" / "), e)
@@ -548,7 +604,14 @@ pub fn run_cosim(
         while stop_time - t > eps {
             let remaining = stop_time - t;
             let last = remaining - step <= eps;
-            let h = if last { remaining } else { step };
+            // a fixed-step FMU gets the same h on every step, the last included (the run is
+            // a whole number of steps, checked before loading it); a variable-step one lands
+            // on the stop time
+            let h = if last && md.can_handle_variable_step {
+                remaining
+            } else {
+                step
+            };
             if last && (h - step).abs() > eps && !md.can_handle_variable_step {
                 bail!(
                     "the run from {t0} s to {stop_time} s is not a whole number of {step} s \
@@ -665,4 +728,22 @@ pub fn run_cosim(
         log,
         step_wall_times: wall,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A row is applied when a communication point where a step starts lies in its span:
+    /// with 0.1 s steps to 0.3 s, the rows at 0, 0.07 and 0.2 s are set (at 0, 0.1 and
+    /// 0.2 s), the one at 0.05 s is replaced by 0.07 before 0.1 s, and one at 0.25 s comes
+    /// after the last step started; rows on the grid (to rounding) are all applied.
+    #[test]
+    fn rows_between_communication_points_are_found() {
+        let times = [0.0, 0.05, 0.07, 0.2, 0.25];
+        assert_eq!(rows_never_applied(&times, 0.0, 0.1, 0.3), vec![0.05, 0.25]);
+        let grid: Vec<f64> = (0..30).map(|k| k as f64 * 0.1).collect();
+        assert!(rows_never_applied(&grid, 0.0, 0.1, 3.0).is_empty());
+        assert!(rows_never_applied(&[-1.0, -0.5, 0.0], 0.0, 0.1, 0.3).is_empty());
+    }
 }

@@ -100,15 +100,23 @@ type RecordFn =
 #[derive(Debug)]
 pub struct LogSink {
     record: RecordFn,
-    messages: Mutex<Vec<LogMessage>>,
+    /// The last [`MAX_LOG_MESSAGES`] messages.
+    messages: Mutex<std::collections::VecDeque<LogMessage>>,
     /// Also print each message to stderr as it arrives.
     echo: bool,
 }
 
+/// Most log messages a master keeps per instance (the latest: a failing call quotes the last
+/// ones), so that an FMU logging every step of a long run does not fill the memory.
+pub const MAX_LOG_MESSAGES: usize = 10_000;
+
 impl LogSink {
-    /// All messages so far.
+    /// The messages so far (the latest [`MAX_LOG_MESSAGES`]), oldest first.
     pub fn messages(&self) -> Vec<LogMessage> {
-        self.messages.lock().map(|m| m.clone()).unwrap_or_default()
+        self.messages
+            .lock()
+            .map(|m| m.iter().cloned().collect())
+            .unwrap_or_default()
     }
 }
 
@@ -153,7 +161,10 @@ unsafe extern "C" fn record_message(
                     eprintln!("warning: FMU {m}");
                 }
                 if let Ok(mut v) = sink.messages.lock() {
-                    v.push(m);
+                    if v.len() >= MAX_LOG_MESSAGES {
+                        v.pop_front();
+                    }
+                    v.push_back(m);
                 }
             }
             None => eprintln!("{m}"),
@@ -315,7 +326,7 @@ impl Fmi2Library {
     ) -> Result<Instance<'_>> {
         let sink = Box::new(LogSink {
             record: record_message,
-            messages: Mutex::new(Vec::new()),
+            messages: Mutex::new(std::collections::VecDeque::new()),
             echo: echo_log,
         });
         // An FMU may keep the callbacks pointer (fmusdk-style `comp->functions = functions`)

@@ -55,7 +55,8 @@ pub struct ScalarVariable {
     pub var_type: VarType,
     /// The `start` attribute as written, if any.
     pub start: Option<String>,
-    /// The `unit` attribute of a Real, if any.
+    /// The `unit` attribute of a Real, if any, or else that of the SimpleType its
+    /// `declaredType` names.
     pub unit: Option<String>,
     pub description: Option<String>,
 }
@@ -108,6 +109,11 @@ impl ModelDescription {
         let mut log_categories = Vec::new();
         // The ScalarVariable being read (its attributes), waiting for its type element.
         let mut current: Option<HashMap<String, String>> = None;
+        // TypeDefinitions: the SimpleType being read, and each Real type's unit by name
+        let mut simple_type: Option<String> = None;
+        let mut type_units: HashMap<String, String> = HashMap::new();
+        // per variable, the declaredType its type element names
+        let mut declared: Vec<Option<String>> = Vec::new();
 
         loop {
             let event = reader.read_event().with_context(|| {
@@ -120,6 +126,9 @@ impl ModelDescription {
                 Event::Start(e) => (Some(e), false),
                 Event::Empty(e) => (Some(e), true),
                 Event::End(e) => {
+                    if e.name().as_ref() == b"SimpleType" {
+                        simple_type = None;
+                    }
                     if e.name().as_ref() == b"ScalarVariable" {
                         if let Some(attrs) = current.take() {
                             bail!(
@@ -137,6 +146,7 @@ impl ModelDescription {
             match e.name().as_ref() {
                 b"fmiModelDescription" => root = Some(attributes(e)?),
                 b"CoSimulation" => cosim = Some(attributes(e)?),
+                b"SimpleType" if !is_empty => simple_type = attributes(e)?.remove("name"),
                 b"Category" => {
                     if let Some(name) = attributes(e)?.remove("name") {
                         log_categories.push(name);
@@ -181,13 +191,25 @@ impl ModelDescription {
                             b"String" => VarType::String,
                             _ => VarType::Enumeration,
                         };
-                        variables.push(scalar_variable(sv, var_type, attributes(e)?)?);
+                        let mut ty = attributes(e)?;
+                        declared.push(ty.remove("declaredType"));
+                        variables.push(scalar_variable(sv, var_type, ty)?);
+                    } else if let (Some(t), b"Real") = (&simple_type, name) {
+                        if let Some(u) = attributes(e)?.remove("unit") {
+                            type_units.insert(t.clone(), u);
+                        }
                     }
                 }
                 _ => {}
             }
         }
 
+        // a unit given by the declared type (the Reference FMUs declare theirs so)
+        for (v, d) in variables.iter_mut().zip(&declared) {
+            if v.unit.is_none() && v.var_type == VarType::Real {
+                v.unit = d.as_ref().and_then(|d| type_units.get(d)).cloned();
+            }
+        }
         let root = root.ok_or_else(|| anyhow!("modelDescription.xml: no <fmiModelDescription>"))?;
         let get = |k: &str| -> Result<String> {
             root.get(k)
@@ -298,6 +320,8 @@ mod tests {
       <Integer/>
     </ScalarVariable>
     <ScalarVariable name="x" valueReference="7"><Real/></ScalarVariable>
+    <ScalarVariable name="v" valueReference="8" causality="output"><Real declaredType="Speed"/></ScalarVariable>
+    <ScalarVariable name="w" valueReference="9" causality="output"><Real declaredType="Speed" unit="km/h"/></ScalarVariable>
   </ModelVariables>
   <ModelStructure><Outputs><Unknown index="2"/></Outputs></ModelStructure>
 </fmiModelDescription>"#;
@@ -314,7 +338,10 @@ mod tests {
         let de = md.default_experiment.unwrap();
         assert_eq!(de.stop_time, Some(3e-7));
         assert_eq!(de.step_size, Some(1e-9));
-        assert_eq!(md.variables.len(), 3);
+        assert_eq!(md.variables.len(), 5);
+        // a unit from the declared type, unless the variable gives its own
+        assert_eq!(md.variable("v").unwrap().unit.as_deref(), Some("m/s"));
+        assert_eq!(md.variable("w").unwrap().unit.as_deref(), Some("km/h"));
         let v = md.variable("particle_velocity").unwrap();
         assert_eq!(v.var_type, VarType::Real);
         assert_eq!(v.causality, Causality::Input);

@@ -17,6 +17,8 @@ pub struct InputTable {
 impl InputTable {
     /// Parses CSV text; `what` names the source in errors.
     pub fn parse(text: &str, what: &str) -> Result<InputTable> {
+        // a UTF-8 byte-order mark (spreadsheets write one) is no part of the first name
+        let text = text.strip_prefix('\u{feff}').unwrap_or(text);
         let mut lines = text
             .lines()
             .enumerate()
@@ -177,6 +179,15 @@ mod tests {
         );
         assert!(split_header("time,\"open").is_err());
         assert!(split_header("time,\"a\"b").is_err());
+    }
+
+    /// A table saved with a UTF-8 byte-order mark (as spreadsheets save CSV) reads as one
+    /// without: the mark is not part of the `time` column's name.
+    #[test]
+    fn a_byte_order_mark_is_not_part_of_the_header() {
+        let t = InputTable::parse("\u{feff}time,u\n0,1\n", "bom.csv").unwrap();
+        assert_eq!(t.columns, vec!["u".to_string()]);
+        assert_eq!(t.rows, vec![(0.0, vec![1.0])]);
     }
 
     /// Zero-order hold: the latest row at or before t applies; nothing before the first row.
