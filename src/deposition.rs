@@ -938,6 +938,24 @@ pub fn run_cli(scene: &Scene, args: &DepositionArgs) -> anyhow::Result<()> {
         pb.inc(1);
     })?;
     pb.finish_and_clear();
+    let failed = dep.classes.iter().filter(|c| c.result.is_err()).count();
+    if failed == dep.classes.len() {
+        // every class failed: the efficiency of 0 measures nothing; an error, not a summary,
+        // and an earlier CSV stays where it is
+        crate::vtk::write_atomic(&partial, to_csv(&dep.classes).as_bytes())
+            .with_context(|| format!("writing {}", partial.display()))?;
+        let first = dep
+            .classes
+            .iter()
+            .find_map(|c| c.result.as_ref().err())
+            .map_or_else(String::new, |e| e.to_string());
+        anyhow::bail!(
+            "all {failed} classes failed (see the error column of {}; {} is left as it was); \
+             the first: {first}",
+            partial.display(),
+            args.output.display()
+        );
+    }
     crate::vtk::write_atomic(&args.output, to_csv(&dep.classes).as_bytes())
         .with_context(|| format!("writing {}", args.output.display()))?;
     let _ = std::fs::remove_file(&partial);
@@ -972,16 +990,6 @@ pub fn run_cli(scene: &Scene, args: &DepositionArgs) -> anyhow::Result<()> {
     match png {
         Ok(()) => eprintln!("plot → {}", args.png.display()),
         Err(e) => eprintln!("warning: no PNG plot: {e}"),
-    }
-    let failed = dep.classes.iter().filter(|c| c.result.is_err()).count();
-    if let Some(first) = dep.classes.iter().find_map(|c| c.result.as_ref().err()) {
-        // every class failed: the efficiency of 0 measures nothing; an error, not a summary
-        if failed == dep.classes.len() {
-            anyhow::bail!(
-                "all {failed} classes failed (see the error column of {}); the first: {first}",
-                args.output.display()
-            );
-        }
     }
     let undecided = dep
         .classes

@@ -1843,6 +1843,163 @@ pub fn stepping<R: Send>(f: impl FnOnce() -> R + Send) -> R {
 mod tests {
     use super::*;
 
+    /// The stable step against physics.md §1's Courant rule dt = C_cfl dx / (c + |v|), with
+    /// c = √((K + 4G/3)/ρ0), K = ρ0 c0² the Mie-Grüneisen bulk modulus and G = E/(2(1 + ν)):
+    /// on the undeformed lattice in uniform translation (no stretch, J = 1), hourglass
+    /// springs off (their stiffness adds c_hg² = ½ α (E/ρ0) Σ_j V0_j W_ij/r0² dx², the
+    /// documented bound of `with_hourglass_springs`, checked with the default α after), to
+    /// the single-precision pair stretch (1e-6).
+    #[test]
+    fn stable_step_is_the_courant_rule() {
+        let mut s = Scene::default_scene();
+        s.substrate.kind = SubstrateKind::Rigid;
+        s.numerics.resolution = 6;
+        s.effects.adhesion = false;
+        s.numerics.cfl = 0.4;
+        let mut solver = Solver::new(&s).unwrap();
+        let u = V3::new(30.0, -40.0, -120.0); // |u| = 130 m/s
+        for v in solver.particles.v.iter_mut() {
+            *v = u;
+        }
+        let m = solver.bodies[0].material.clone();
+        let k = m.density * m.eos.c0 * m.eos.c0;
+        let g = m.youngs_modulus / (2.0 * (1.0 + m.poisson_ratio));
+        let c = ((k + 4.0 / 3.0 * g) / m.density).sqrt();
+        let dx = solver.particles.spacing;
+        let alpha = solver.pass.hourglass;
+        solver.pass.hourglass = 0.0;
+        let fs = solver.force_pass();
+        let expected = 0.4 * dx / (c + u.norm());
+        assert!(
+            (fs.dt_limit / expected - 1.0).abs() < 1e-6,
+            "step {:e} s, Courant rule {expected:e} s",
+            fs.dt_limit
+        );
+        // with the springs: the particle with the largest hourglass weight sets the step
+        solver.pass.hourglass = alpha;
+        let fs = solver.force_pass();
+        let w_max = solver
+            .neighbors
+            .hg_weight
+            .iter()
+            .copied()
+            .fold(0.0, f64::max);
+        let c_hg_sq = 0.5 * alpha * m.youngs_modulus / m.density * w_max * dx * dx;
+        let expected = 0.4 * dx / ((c * c + c_hg_sq).sqrt() + u.norm());
+        assert!(
+            (fs.dt_limit / expected - 1.0).abs() < 1e-6,
+            "step {:e} s, with the springs {expected:e} s",
+            fs.dt_limit
+        );
+    }
+
+    /// Ganzenmüller's hourglass error γ_ij = ½(F_i + F_j)(X_j − X_i) − (x_j − x_i) vanishes
+    /// for an affine deformation x = A X + b, where the corrected gradient gives F = A at
+    /// every particle, surface included (physics.md §1's patch condition): no hourglass force
+    /// then, whatever the velocities; the same deformation with a lattice-scale perturbation
+    /// of 1 % of the spacing does get one (the comparison: 1e-9 of it).
+    #[test]
+    fn affine_deformation_has_no_hourglass_force() {
+        let mut s = Scene::default_scene();
+        s.substrate.kind = SubstrateKind::Rigid;
+        s.numerics.resolution = 6;
+        s.effects.adhesion = false;
+        let mut solver = Solver::new(&s).unwrap();
+        let a = M3::new(1.02, 0.01, -0.03, 0.0, 0.97, 0.02, 0.015, 0.0, 1.01);
+        let b = V3::new(1e-7, -2e-7, 3e-7);
+        let n = solver.particles.len();
+        let dx = solver.particles.spacing;
+        let power = |solver: &mut Solver, wiggle: f64| {
+            let p = &mut solver.particles;
+            for i in 0..n {
+                let odd = if i % 2 == 0 { 1.0 } else { -1.0 };
+                p.x[i] = a * p.x0[i] + b + V3::new(0.0, 0.0, odd * wiggle * dx);
+                p.v[i] = V3::new(
+                    (i % 7) as f64 - 3.0,
+                    (i % 5) as f64 - 2.0,
+                    (i % 3) as f64 - 1.0,
+                );
+            }
+            solver.compute_forces(1e-12).unwrap();
+            let fs = solver.force_pass();
+            fs.hourglass_power.abs()
+        };
+        let perturbed = power(&mut solver, 0.01);
+        assert!(perturbed > 0.0);
+        let affine = power(&mut solver, 0.0);
+        assert!(
+            affine <= 1e-9 * perturbed,
+            "hourglass power {affine:e} W on an affine field ({perturbed:e} W perturbed)"
+        );
+    }
+
+    /// The artificial viscosity's power against physics.md §1's Monaghan form, summed here
+    /// pair by pair: Π_ij = (−Q1 c0 μ_ij + Q2 μ_ij²)/ρ0, μ_ij = h v_ij·x_ij/(r² + 0.01 h²) on
+    /// approaching pairs (none on separating ones), the pair force m_i m_j Π_ij (−W′) x_ij/r.
+    /// On the undeformed lattice (F = I: no stress, no hourglass error) with a uniform
+    /// compression v = −ε̇ (x − x_c), the viscosity is the only pair force, so the pass's
+    /// viscous power must be Σ m_i m_j Π_ij (−W′(r0)) v_r / r (to the single-precision pair
+    /// data, 1e-6); a uniform expansion gives none. (A mutation review found that doubling
+    /// the viscosity passed every integration test: this fails it by 100 %.)
+    #[test]
+    fn viscous_power_is_the_monaghan_form() {
+        let mut s = Scene::default_scene();
+        s.substrate.kind = SubstrateKind::Rigid;
+        s.numerics.resolution = 6;
+        s.effects.adhesion = false;
+        s.numerics.viscosity_linear = 0.3;
+        s.numerics.viscosity_quadratic = 0.8;
+        let mut solver = Solver::new(&s).unwrap();
+        let n = solver.particles.len();
+        let centre = solver.particles.x.iter().sum::<V3>() / n as f64;
+        let dx = solver.particles.spacing;
+        let kernel = crate::sph::kernel::Wendland::new(SUPPORT_FACTOR * dx);
+        let h = 0.5 * SUPPORT_FACTOR * dx;
+        for rate in [-2e7, 2e7] {
+            let p = &mut solver.particles;
+            for i in 0..n {
+                p.v[i] = rate * (p.x[i] - centre);
+            }
+            let fs = solver.force_pass();
+            let p = &solver.particles;
+            let nb = &solver.neighbors;
+            let mut expected = 0.0;
+            for i in 0..n {
+                let bp = &solver.bodies[p.body[i] as usize];
+                let (rho0, c0) = (bp.material.density, bp.wave_speed);
+                for q in nb.start[i] as usize..nb.start[i + 1] as usize {
+                    let j = nb.index[q] as usize;
+                    if j <= i {
+                        continue;
+                    }
+                    let xij = p.x[j] - p.x[i];
+                    let r = xij.norm();
+                    let vr = (p.v[j] - p.v[i]).dot(&xij);
+                    if vr >= 0.0 {
+                        continue;
+                    }
+                    let mu = h * vr / (r * r + 0.01 * h * h);
+                    let pi = (-s.numerics.viscosity_linear * c0 * mu
+                        + s.numerics.viscosity_quadratic * mu * mu)
+                        / rho0;
+                    let r0 = (p.x0[j] - p.x0[i]).norm();
+                    expected += p.mass[i] * p.mass[j] * pi * (-kernel.derivative(r0)) * vr / r;
+                }
+            }
+            if rate > 0.0 {
+                assert_eq!(fs.viscous_power, 0.0, "viscosity on separating pairs");
+            } else {
+                assert!(expected < 0.0);
+                let rel = (fs.viscous_power - expected).abs() / expected.abs();
+                assert!(
+                    rel < 1e-6,
+                    "viscous power {:e} W, Monaghan form {expected:e} W",
+                    fs.viscous_power
+                );
+            }
+        }
+    }
+
     /// A node an erosion exposes gets its area radius in the next stress pass, a jump from the
     /// interior radius that is not a rate: its rate of that pass is zero, so the contact's
     /// prediction R + Δt·Ṙ does not extrapolate the jump once more (a read-only review found

@@ -1522,14 +1522,13 @@ mod tests {
             output_dir: dir.clone(),
             ..Default::default()
         };
-        let t = std::time::Instant::now();
         let e = command(&opts).unwrap_err().to_string();
         assert!(
             e.contains("--output-dir") && e.contains("is a directory"),
             "{e}"
         );
-        assert!(!dir.join("study.csv").exists());
-        assert!(t.elapsed().as_secs_f64() < 5.0, "ran before failing");
+        // refused before any run: neither table was written
+        assert!(!dir.join("study.csv").exists() && !dir.join("study.partial.csv").exists());
         std::fs::remove_dir_all(&dir).unwrap();
     }
 

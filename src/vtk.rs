@@ -66,16 +66,27 @@ pub struct Rewrites {
 impl Rewrites {
     /// Is a rewrite due now?
     pub fn due(&self) -> bool {
+        self.due_at(std::time::Instant::now())
+    }
+
+    /// Is a rewrite due at `now`?
+    pub fn due_at(&self, now: std::time::Instant) -> bool {
         self.last
-            .is_none_or(|(end, cost)| end.elapsed() >= cost.saturating_mul(10))
+            .is_none_or(|(end, cost)| now.saturating_duration_since(end) >= cost.saturating_mul(10))
     }
 
     /// Runs `write` as a rewrite and records its duration.
     pub fn run<T>(&mut self, write: impl FnOnce() -> T) -> T {
         let t0 = std::time::Instant::now();
         let r = write();
-        self.last = Some((std::time::Instant::now(), t0.elapsed()));
+        let end = std::time::Instant::now();
+        self.record(end, end - t0);
         r
+    }
+
+    /// Records a rewrite that ended at `end` after `cost`.
+    pub fn record(&mut self, end: std::time::Instant, cost: std::time::Duration) {
+        self.last = Some((end, cost));
     }
 }
 
@@ -298,13 +309,23 @@ mod tests {
         std::fs::remove_dir_all(&dir).ok();
     }
 
-    /// A rewrite is due at once, then not before ten times its duration has passed.
+    /// A rewrite is due at once, then not before ten times its duration has passed since
+    /// it ended (instants given, not read off the clock).
     #[test]
     fn rewrites_take_at_most_a_tenth_of_the_time() {
+        use std::time::{Duration, Instant};
         let mut r = Rewrites::default();
-        assert!(r.due());
-        r.run(|| std::thread::sleep(std::time::Duration::from_millis(100)));
-        assert!(!r.due(), "due again right after a 100 ms rewrite");
+        let t = Instant::now();
+        assert!(r.due_at(t));
+        r.record(t, Duration::from_millis(100));
+        assert!(!r.due_at(t));
+        assert!(!r.due_at(t + Duration::from_millis(999)));
+        assert!(r.due_at(t + Duration::from_millis(1000)));
+        r.record(t, Duration::ZERO);
+        assert!(
+            r.due_at(t),
+            "a rewrite that took no time is due again at once"
+        );
     }
 
     /// A state holding NaN and ∞ (as at a numerical failure) is written with 0 in their place

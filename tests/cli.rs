@@ -782,7 +782,6 @@ fn refusals_come_before_any_work_and_keep_earlier_outputs() {
     ];
     for (mut args, why) in cases {
         let sub = args.remove(0);
-        let t0 = std::time::Instant::now();
         let out = coldspray()
             .arg(sub)
             .args(tiny)
@@ -793,9 +792,13 @@ fn refusals_come_before_any_work_and_keep_earlier_outputs() {
         assert_eq!(out.status.code(), Some(2), "{sub} {args:?}: {e}");
         assert!(e.contains(why), "{sub} {args:?}: {e}");
         assert!(!e.contains("panicked"), "{sub} {args:?}: {e}");
-        // refused up front: no impact ran (one at resolution 6 takes ≈ 0.1 s, a sweep grid
-        // or the deposition classes far longer)
-        assert!(t0.elapsed().as_secs_f64() < 20.0, "{sub} {args:?}");
+        // refused up front: nothing reported (a command that ran its impacts first would
+        // print them or their summary)
+        assert!(
+            out.stdout.is_empty(),
+            "{sub} {args:?}: {}",
+            String::from_utf8_lossy(&out.stdout)
+        );
     }
     // cosim's argument errors too, with their reason (the FMU's name wrapped it away); a
     // negative exponent reaches the range check too (clap took `-1e-9` for flags)

@@ -11,7 +11,23 @@ use nalgebra::Vector3;
 /// the pinball radius, and the energy ledger closes to 2 %.
 #[test]
 fn two_elastic_spheres_head_on() {
+    two_spheres_head_on(coldspray::scene::ContactMethod::Lagrange);
+}
+
+/// The same with penalty contact: its pair forces are equal and opposite too, so momentum
+/// stays zero to 1e-10 of Σ m|v| and the motion mirror-symmetric, and the energy closes to
+/// the same 2 %; the overlap is the penalty's own (F = k δ at the default factor 1: measured
+/// 1.25 pinball radii here; README "Lagrange multipliers vs penalty": 86 % of a radius at
+/// 500 m/s), bounded by 1.5 radii (a regression bound, no reference: the pinballs must not
+/// pass through each other).
+#[test]
+fn two_elastic_spheres_head_on_with_penalty_contact() {
+    two_spheres_head_on(coldspray::scene::ContactMethod::Penalty);
+}
+
+fn two_spheres_head_on(method: coldspray::scene::ContactMethod) {
     let mut s = Scene::default_scene();
+    s.contact.method = method;
     s.numerics.resolution = 8;
     s.particle.velocity = 100.0;
     s.effects.plasticity = false;
@@ -44,8 +60,12 @@ fn two_elastic_spheres_head_on() {
     }
     assert!(asym < 1e-9 * d, "mirror asymmetry {asym:e} m");
     let pinball = 0.5 * d / 8.0;
+    let bound = match method {
+        coldspray::scene::ContactMethod::Lagrange => 0.01,
+        coldspray::scene::ContactMethod::Penalty => 1.5,
+    };
     assert!(
-        sol.contact.max_penetration < 0.01 * pinball,
+        sol.contact.max_penetration < bound * pinball,
         "penetration {:e} m",
         sol.contact.max_penetration
     );
@@ -149,9 +169,12 @@ fn flat_end_face_on_substrate() {
         "penetration {:e}",
         sol.contact.max_penetration
     );
-    // no growth in the second half of the run beyond the first half's worst
+    // no growth in the second half of the run beyond the first half's worst (+ 25 %: a
+    // margin on the measured worst; a floor of 1e-3 pinball radii stood here before, above
+    // the measured 1.0e-9 m, so that no growth could fail it)
+    assert!(half > 0.0, "no penetration in the first half");
     assert!(
-        sol.contact.max_penetration <= half.max(1e-3 * pinball),
+        sol.contact.max_penetration <= 1.25 * half,
         "penetration grew: {half:e} → {:e}",
         sol.contact.max_penetration
     );

@@ -142,7 +142,7 @@ fn overrides_of_what_the_command_sets_are_refused() {
 }
 
 /// A deposition in which every class fails is an error (exit code 1) naming how many failed
-/// and the first reason, not a summary with DE 0: one 20 µm copper class at 1000 m/s onto a
+/// and the first reason, not a summary with DE 0, its rows in STEM.partial.csv: one 20 µm copper class at 1000 m/s onto a
 /// rigid wall at resolution 8 loses the energy balance (the README's known limit).
 #[test]
 fn deposition_with_every_class_failed_is_an_error() {
@@ -175,6 +175,12 @@ fn deposition_with_every_class_failed_is_an_error() {
         e.contains("all 1 classes failed") && e.contains("energy balance lost"),
         "{e}"
     );
-    assert_eq!(std::fs::read_to_string(&csv).unwrap().lines().count(), 2);
+    // the rows go to the partial file; no CSV (and no plot) is made from a run that failed
+    let partial = dir.join("d.partial.csv");
+    assert_eq!(
+        std::fs::read_to_string(&partial).unwrap().lines().count(),
+        2
+    );
+    assert!(!csv.exists() && !png.exists());
     std::fs::remove_dir_all(&dir).ok();
 }

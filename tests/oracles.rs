@@ -351,11 +351,16 @@ fn switched_off_effects_have_no_state() {
         assert_eq!(fx.plastic_rate.is_some(), on(0), "{case}");
         assert_eq!(fx.temperature.is_some(), on(0) && on(2), "{case}");
         assert_eq!(fx.damage.is_some(), on(3), "{case}");
+        // the damage criteria's kernel-averaged pressure and its input: damage only
+        assert_eq!(fx.damage_pressure.is_some(), on(3), "{case}");
+        assert_eq!(fx.local_pressure.is_some(), on(3), "{case}");
         for v in [
             &fx.plastic_strain,
             &fx.plastic_rate,
             &fx.temperature,
             &fx.damage,
+            &fx.damage_pressure,
+            &fx.local_pressure,
         ]
         .into_iter()
         .flatten()
