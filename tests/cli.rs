@@ -782,6 +782,12 @@ fn refusals_come_before_any_work_and_keep_earlier_outputs() {
     ];
     for (mut args, why) in cases {
         let sub = args.remove(0);
+        // a ladder or a study sets the resolution itself (and refuses a --set of it)
+        let tiny = if sub == "study" || args.contains(&"--resolutions") {
+            &tiny[2..]
+        } else {
+            &tiny[..]
+        };
         let out = coldspray()
             .arg(sub)
             .args(tiny)
