@@ -326,20 +326,22 @@ impl Default for AdhesionSpec {
 #[serde(rename_all = "lowercase")]
 pub enum Accuracy {
     /// Coarse and fast: parameter sweeps that only need the outcome. Default scene: about
-    /// 0.6 s per impact, rebound velocity without adhesion 43 % above resolution 28 and
-    /// 81 % above resolution 40, critical diameter 12.75 µm at 500 m/s.
+    /// 1 s per impact, rebound velocity without adhesion 42 % above resolution 28 and 79 %
+    /// above resolution 40, critical diameter 11.86–12.07 µm at 500 m/s (README, "What
+    /// accuracy costs").
     Draft,
     /// The default trade-off: design studies. Courant number 0.45: in the study's runs at
     /// 0.15, 0.3 and 0.45 (resolutions 12 and 16) the rebound velocity, flattening, plastic
     /// strain and contact time differ by < 0.25 % (the averaged peak contact force by 1–2 %
     /// from 0.3 to 0.45), so the larger step buys nearly the same answer in two thirds of the
-    /// steps. Default scene: 9–13 s per impact, rebound velocity without adhesion within
-    /// 0.5 % of resolution 28 but 26 % above resolution 40 (the rebound drops from 32 on:
-    /// not converged), critical diameter 30.6 µm at 500 m/s (17 % below resolution 24's: not
-    /// converged).
+    /// steps. Default scene: 10–19 s per impact, rebound velocity without adhesion within
+    /// 1.6 % of resolution 28 but 24 % above resolution 40 (the rebound drops from 32 on:
+    /// not converged), critical diameter 29.02–29.47 µm at 500 m/s (17 % below resolution
+    /// 24's: not converged).
     Standard,
-    /// Validation runs. Default scene: about 94 s per impact, rebound velocity within 0.7 %
-    /// of resolution 28 and 26 % above resolution 40, critical diameter 36.97 µm at 500 m/s.
+    /// Validation runs. Default scene: about 130 s per impact, rebound velocity within 1.0 %
+    /// of resolution 28 and 25 % above resolution 40, critical diameter 34.90–35.89 µm at
+    /// 500 m/s (resolution 24 at Courant number 0.45).
     Fine,
 }
 
