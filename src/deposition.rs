@@ -912,37 +912,23 @@ pub fn run_cli(scene: &Scene, args: &DepositionArgs) -> anyhow::Result<()> {
     // the finished classes go to STEM.partial.csv as they come (class order, the others
     // absent), so a run cut short keeps what it ran without replacing an earlier, complete
     // CSV; the complete file goes to the CSV at the end and the partial one is removed
-    let partial = crate::vtk::running_path(&args.output);
-    let finished = std::sync::Mutex::new((
-        Vec::<(usize, ClassResult)>::new(),
-        crate::vtk::Rewrites::default(),
-    ));
-    let warned = std::sync::atomic::AtomicBool::new(false);
+    let running = crate::vtk::RunningCsv::new(&args.output);
+    let partial = running.partial();
     let dep = run(scene, &classes, &conditions, &|k, class| {
-        let mut guard = finished.lock().unwrap_or_else(|e| e.into_inner());
-        let (done, rewrites) = &mut *guard;
-        done.push((k, class.clone()));
-        if rewrites.due() {
-            let r = rewrites.run(|| {
-                done.sort_by_key(|(k, _)| *k);
-                let so_far: Vec<ClassResult> = done.iter().map(|(_, c)| c.clone()).collect();
-                crate::vtk::write_atomic(&partial, to_csv(&so_far).as_bytes())
-            });
-            if let Err(e) = r {
-                if !warned.swap(true, std::sync::atomic::Ordering::Relaxed) {
-                    let out = partial.display();
-                    pb.suspend(|| eprintln!("warning: writing {out} as classes finish: {e}"));
-                }
-            }
+        if let Some(e) = running.add(k, class, to_csv) {
+            let out = partial.display();
+            pb.suspend(|| eprintln!("warning: writing {out} as classes finish: {e}"));
         }
         pb.inc(1);
     })?;
     pb.finish_and_clear();
+    let text = to_csv(&dep.classes);
     let failed = dep.classes.iter().filter(|c| c.result.is_err()).count();
     if failed == dep.classes.len() {
         // every class failed: the efficiency of 0 measures nothing; an error, not a summary,
         // and an earlier CSV stays where it is
-        crate::vtk::write_atomic(&partial, to_csv(&dep.classes).as_bytes())
+        running
+            .keep(&text)
             .with_context(|| format!("writing {}", partial.display()))?;
         let first = dep
             .classes
@@ -956,9 +942,9 @@ pub fn run_cli(scene: &Scene, args: &DepositionArgs) -> anyhow::Result<()> {
             args.output.display()
         );
     }
-    crate::vtk::write_atomic(&args.output, to_csv(&dep.classes).as_bytes())
+    running
+        .complete(&text)
         .with_context(|| format!("writing {}", args.output.display()))?;
-    let _ = std::fs::remove_file(&partial);
     let png = write_png(&args.png, &dep);
     if args.json {
         println!("{}", serde_json::to_string_pretty(&to_json(&dep))?);

@@ -864,33 +864,16 @@ fn run_sweep(
     // the finished points go to STEM.partial.csv as they come (grid order, the others
     // absent), so a sweep cut short keeps what it ran without replacing an earlier, complete
     // CSV; the complete file goes to the CSV at the end and the partial one is removed
-    let partial = coldspray::vtk::running_path(csv);
-    let finished = std::sync::Mutex::new((
-        Vec::<(usize, coldspray::sweep::Point)>::new(),
-        coldspray::vtk::Rewrites::default(),
-    ));
-    let warned = std::sync::atomic::AtomicBool::new(false);
+    let running = coldspray::vtk::RunningCsv::new(csv);
+    let partial = running.partial();
     let points = coldspray::sweep::run(scene, axes, &|k, point| {
-        let mut guard = finished.lock().unwrap_or_else(|e| e.into_inner());
-        let (done, rewrites) = &mut *guard;
-        done.push((k, point.clone()));
-        if rewrites.due() {
-            let r = rewrites.run(|| {
-                done.sort_by_key(|(k, _)| *k);
-                let so_far: Vec<_> = done.iter().map(|(_, p)| p.clone()).collect();
-                let text = coldspray::sweep::to_csv(axes, &so_far);
-                coldspray::vtk::write_atomic(&partial, text.as_bytes())
+        if let Some(e) = running.add(k, point, |so_far| coldspray::sweep::to_csv(axes, so_far)) {
+            pb.suspend(|| {
+                eprintln!(
+                    "warning: writing {} as points finish: {e}",
+                    partial.display()
+                )
             });
-            if let Err(e) = r {
-                if !warned.swap(true, std::sync::atomic::Ordering::Relaxed) {
-                    pb.suspend(|| {
-                        eprintln!(
-                            "warning: writing {} as points finish: {e}",
-                            partial.display()
-                        )
-                    });
-                }
-            }
         }
         pb.inc(1);
     })?;
@@ -900,7 +883,8 @@ fn run_sweep(
     if failed == points.len() {
         // every point failed: no map, no critical diameter; an error, not a summary, and an
         // earlier CSV stays where it is
-        coldspray::vtk::write_atomic(&partial, text.as_bytes())
+        running
+            .keep(&text)
             .with_context(|| format!("writing {}", partial.display()))?;
         let first = points
             .iter()
@@ -913,9 +897,9 @@ fn run_sweep(
             csv.display()
         );
     }
-    coldspray::vtk::write_atomic(csv, text.as_bytes())
+    running
+        .complete(&text)
         .with_context(|| format!("writing {}", csv.display()))?;
-    let _ = std::fs::remove_file(&partial);
     println!(
         "{} impacts in {:.1} s → {}",
         points.len(),

@@ -90,6 +90,75 @@ impl Rewrites {
     }
 }
 
+/// A CSV that a long command (a sweep, a deposition) fills as its parallel items finish:
+/// the finished items go to [`running_path`] beside the output, in item order and at most as
+/// often as [`Rewrites`] allows, so that a run cut short keeps them without replacing an
+/// earlier, complete CSV; at the end the complete text goes to the output
+/// ([`RunningCsv::complete`]) or, for a run that failed as a whole, to the partial file
+/// ([`RunningCsv::keep`]).
+#[derive(Debug)]
+pub struct RunningCsv<T> {
+    out: std::path::PathBuf,
+    partial: std::path::PathBuf,
+    /// The items finished so far (index, item) and the rewrites' throttle.
+    state: std::sync::Mutex<(Vec<(usize, T)>, Rewrites)>,
+    warned: std::sync::atomic::AtomicBool,
+}
+
+impl<T: Clone> RunningCsv<T> {
+    /// The running CSV of the output `out`.
+    pub fn new(out: &Path) -> Self {
+        RunningCsv {
+            out: out.to_path_buf(),
+            partial: running_path(out),
+            state: std::sync::Mutex::new((Vec::new(), Rewrites::default())),
+            warned: std::sync::atomic::AtomicBool::new(false),
+        }
+    }
+
+    /// Where the rows go while the command runs.
+    pub fn partial(&self) -> &Path {
+        &self.partial
+    }
+
+    /// Adds item `k` and, when a rewrite is due, writes the items so far (in index order) as
+    /// `render` gives them to the partial file. Returns the error of the first write that
+    /// fails (later failures say nothing: one warning per run).
+    pub fn add(
+        &self,
+        k: usize,
+        item: &T,
+        render: impl FnOnce(&[T]) -> String,
+    ) -> Option<std::io::Error> {
+        let mut guard = self.state.lock().unwrap_or_else(|e| e.into_inner());
+        let (done, rewrites) = &mut *guard;
+        done.push((k, item.clone()));
+        if !rewrites.due() {
+            return None;
+        }
+        let r = rewrites.run(|| {
+            done.sort_by_key(|(k, _)| *k);
+            let so_far: Vec<T> = done.iter().map(|(_, t)| t.clone()).collect();
+            write_atomic(&self.partial, render(&so_far).as_bytes())
+        });
+        r.err()
+            .filter(|_| !self.warned.swap(true, std::sync::atomic::Ordering::Relaxed))
+    }
+
+    /// The complete `text` to the output; the partial file is removed.
+    pub fn complete(&self, text: &str) -> std::io::Result<()> {
+        write_atomic(&self.out, text.as_bytes())?;
+        let _ = std::fs::remove_file(&self.partial);
+        Ok(())
+    }
+
+    /// The complete `text` of a run that failed as a whole to the partial file: an earlier
+    /// CSV under the output's name stays as it was.
+    pub fn keep(&self, text: &str) -> std::io::Result<()> {
+        write_atomic(&self.partial, text.as_bytes())
+    }
+}
+
 /// `DIR/.NAME.partial-PID-K`: where [`write_atomic_with`] writes before the rename.
 fn partial_path(path: &Path) -> std::path::PathBuf {
     temp_beside(path, "")
@@ -306,6 +375,31 @@ mod tests {
         assert!(check_distinct(&[("--output", &b), ("--png", &dir.join("k.png"))]).is_ok());
         assert_eq!(running_path(&b), dir.join("k.partial.csv"));
         assert_eq!(running_path(Path::new("out")), Path::new("out.partial"));
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    /// A running CSV: the first item finished is written to the partial file at once, the
+    /// items in index order; `keep` leaves the output as it was, `complete` writes it and
+    /// removes the partial file.
+    #[test]
+    fn a_running_csv_keeps_the_earlier_output_until_complete() {
+        let dir = std::env::temp_dir().join(format!("coldspray-running-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let out = dir.join("r.csv");
+        std::fs::write(&out, "earlier\n").unwrap();
+        let running = RunningCsv::new(&out);
+        let render = |v: &[u32]| v.iter().map(|x| format!("{x}\n")).collect::<String>();
+        assert!(running.add(2, &20, render).is_none());
+        assert_eq!(std::fs::read_to_string(running.partial()).unwrap(), "20\n");
+        running.keep(&render(&[10, 20])).unwrap();
+        assert_eq!(std::fs::read_to_string(&out).unwrap(), "earlier\n");
+        assert_eq!(
+            std::fs::read_to_string(running.partial()).unwrap(),
+            "10\n20\n"
+        );
+        running.complete("10\n20\n").unwrap();
+        assert_eq!(std::fs::read_to_string(&out).unwrap(), "10\n20\n");
+        assert!(!running.partial().exists());
         std::fs::remove_dir_all(&dir).ok();
     }
 
