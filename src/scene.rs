@@ -419,8 +419,8 @@ pub struct Numerics {
     /// Upper bound of the simulated time, s (the run stops earlier once the outcome is decided).
     pub end_time: f64,
     /// Hourglass-control coefficient (dimensionless, in [0, 1000]; default 3). 0 removes the
-    /// control's forces, not its per-pair bookkeeping (it is numerics, not an effect: the
-    /// lattice's zero-energy modes are then unresisted, for experiments only).
+    /// control and its cost (no per-pair scalars, no pair work; it is numerics, not an
+    /// effect: the lattice's zero-energy modes are then unresisted, for experiments only).
     pub hourglass: f64,
     /// Hourglass form on plastic pairs: "stiffness" (default) or "viscous".
     pub hourglass_plastic: HourglassForm,

@@ -1842,6 +1842,7 @@ pub fn stepping<R: Send>(f: impl FnOnce() -> R + Send) -> R {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::scene::HourglassForm;
 
     /// The stable step against physics.md §1's Courant rule dt = C_cfl dx / (c + |v|), with
     /// c = √((K + 4G/3)/ρ0), K = ρ0 c0² the Mie-Grüneisen bulk modulus and G = E/(2(1 + ν)):
@@ -1931,6 +1932,48 @@ mod tests {
             affine <= 1e-9 * perturbed,
             "hourglass power {affine:e} W on an affine field ({perturbed:e} W perturbed)"
         );
+    }
+
+    /// Hourglass control at coefficient 0 costs nothing: no per-pair scalars, no viscous-form
+    /// dampers, no hourglass power (with either form); the same odd–even wiggle, moving,
+    /// has hourglass power at the default coefficient 3, where the control acts.
+    #[test]
+    fn hourglass_control_off_has_no_state_and_no_force() {
+        for form in [HourglassForm::Stiffness, HourglassForm::Viscous] {
+            let mut s = Scene::default_scene();
+            s.substrate.kind = SubstrateKind::Rigid;
+            s.numerics.resolution = 6;
+            s.effects.adhesion = false;
+            s.numerics.hourglass_plastic = form;
+            let pass = |coef: f64| {
+                let mut s = s.clone();
+                s.numerics.hourglass = coef;
+                let mut solver = Solver::new(&s).unwrap();
+                let n = solver.particles.len();
+                let dx = solver.particles.spacing;
+                let p = &mut solver.particles;
+                for i in 0..n {
+                    let odd = if i % 2 == 0 { 1.0 } else { -1.0 };
+                    p.x[i] = p.x0[i] + V3::new(0.0, 0.0, odd * 0.01 * dx);
+                    p.v[i] = V3::new(0.0, 0.0, -odd);
+                }
+                solver.compute_forces(1e-12).unwrap();
+                let fs = solver.force_pass();
+                (solver, fs)
+            };
+            let (on, fs_on) = pass(3.0);
+            assert!(!on.hourglass_scalar.is_empty());
+            let viscous = matches!(form, HourglassForm::Viscous);
+            assert_eq!(on.pair_damping.is_empty(), !viscous, "{form:?}");
+            let (off, fs_off) = pass(0.0);
+            assert!(off.hourglass_scalar.is_empty(), "{form:?}");
+            assert!(off.pair_damping.is_empty(), "{form:?}");
+            assert_eq!(fs_off.hourglass_power, 0.0);
+            assert_eq!(fs_off.hourglass_prev_power, (0.0, 0.0));
+            // the wiggle's hourglass force is there at 3 (it works on the velocities)
+            assert!(fs_on.hourglass_power.abs() > 0.0, "{form:?}");
+            assert!(off.f_int.iter().all(|f| f.iter().all(|c| c.is_finite())));
+        }
     }
 
     /// The artificial viscosity's power against physics.md §1's Monaghan form, summed here

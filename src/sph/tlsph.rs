@@ -1223,6 +1223,7 @@ unsafe fn pair_block<T: F4, const PLAST: bool, const DMG: bool>(
     let dmg = p.effects.damage.as_deref();
     let eps_p = p.effects.plastic_strain.as_deref();
     let viscous_form = viscous_form::<PLAST>(p, pp);
+    let hg_on = hourglass_on(pp);
     let q = |l: usize| if l < count { q0 + l } else { q0 };
     // SAFETY (all gathers): q(l) is a pair slot, its index a particle and its kernel entry in
     // the table (the caller's: the checked table).
@@ -1231,20 +1232,13 @@ unsafe fn pair_block<T: F4, const PLAST: bool, const DMG: bool>(
         get_ref(&nb.kernels, get(&nb.pair_kernel, q(l)) as usize).coef
     });
     let xj: [V3; LANES] = std::array::from_fn(|l| unsafe { get(&p.x, jl[l]) });
-    let x0j: [V3; LANES] = std::array::from_fn(|l| unsafe { get(&p.x0, jl[l]) });
     let vj: [V3; LANES] = std::array::from_fn(|l| unsafe { get(&p.v, jl[l]) });
     let w = T::new(|l| coef[l][0] as f64);
     let dw = T::new(|l| coef[l][1] as f64);
     let inv_r0sq = T::new(|l| coef[l][2] as f64);
     let dxc: [T; 3] = std::array::from_fn(|k| T::new(|l| xj[l][k]) - T::splat(o.xi[k]));
-    let dx0: [T; 3] = std::array::from_fn(|k| T::new(|l| x0j[l][k]) - T::splat(o.x0i[k]));
     let dv: [T; 3] = std::array::from_fn(|k| T::new(|l| vj[l][k]) - T::splat(o.vi[k]));
-    // ½(F_i + F_j), column-major: entry (r, c) at r + 3c
-    let fm: [T; 9] = std::array::from_fn(|k| {
-        T::splat(0.5) * (T::splat(o.fi[k]) + T::new(|l| unsafe { get(&p.def_grad, jl[l]) }[k]))
-    });
     let mj = T::new(|l| unsafe { get(&p.mass, jl[l]) });
-    let vol0j = T::new(|l| unsafe { get(&p.vol0, jl[l]) });
     let dj: [f64; LANES] = if DMG {
         std::array::from_fn(|l| dmg.map_or(0.0, |d| unsafe { get(d, jl[l]) }))
     } else {
@@ -1253,12 +1247,7 @@ unsafe fn pair_block<T: F4, const PLAST: bool, const DMG: bool>(
     let dot = |a: &[T; 3], b: &[T; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
     let r_sq = dot(&dxc, &dxc);
     let inv_r = T::splat(1.0) / r_sq.sqrt();
-    // γ = ½(F_i + F_j) dx0 − dx
-    let gamma: [T; 3] =
-        std::array::from_fn(|r| fm[r] * dx0[0] + fm[r + 3] * dx0[1] + fm[r + 6] * dx0[2] - dxc[r]);
     let vr = dot(&dv, &dxc);
-    // γ · dx: the error projected on the pair
-    let delta = dot(&gamma, &dxc);
     // h v_r / (r² + 0.01 h²), shared by the viscous forms (one division; used only on
     // approaching pairs and by the viscous hourglass form)
     let mu = T::splat(o.h) * vr / (r_sq + T::splat(o.h2));
@@ -1280,38 +1269,57 @@ unsafe fn pair_block<T: F4, const PLAST: bool, const DMG: bool>(
             dead,
         )
     };
-    // hourglass, elastic form: the factor of dx in the pair force
-    let sd = T::select_gt(delta, zero, one, scale_dmg);
-    let khg = sd * T::splat(o.hg_i) * vol0j * w * inv_r0sq;
-    let elastic = -(khg * delta * inv_r * inv_r);
-    let s_hg = if viscous_form {
-        let e_max = T::new(|l| o.eps_i.max(eps_p.map_or(0.0, |e| unsafe { get(e, jl[l]) })));
-        let err = (dot(&gamma, &gamma) * inv_r0sq).sqrt().max(T::splat(0.05));
-        let mag = T::splat(pp.hourglass) * err * T::splat(o.c0) * mu * T::splat(o.inv_rho0);
-        let sd = T::select_lt(vr, zero, one, scale_dmg);
-        let viscous = sd * T::splat(o.mi) * mj * mag * (-dw) * inv_r;
-        let viscous = T::select_lt(vr * delta, zero, viscous, zero);
-        // The damper's coefficient for the step limit (`step_chunk` sums it per particle):
-        // η = ∂f/∂v_n along the pair (kg/s, v_n = v_r / r) where it acts in this pass (as the
-        // stretch, the step reads the last pass), undamaged:
-        // m_i m_j α err c0 h (−W') r / (ρ0 (r² + 0.01 h²)).
-        let eta = T::splat(o.mi * pp.hourglass * o.c0 * o.h * o.inv_rho0)
-            * mj
-            * err
-            * (-dw)
-            * (r_sq * inv_r)
-            / (r_sq + T::splat(o.h2));
-        let eta = T::select_lt(vr * delta, zero, eta, zero);
-        let eta = T::select_gt(e_max, T::splat(HG_PLASTIC_STRAIN), eta, zero);
-        let eta = live(eta, zero).to_array();
-        for (l, &e) in eta.iter().enumerate().take(count) {
-            // SAFETY: the owner slot q0 + l is this chunk's (as the pair slot below); the
-            // array has one entry per slot when the form is on (the pass sizes it).
-            unsafe { *damp_s.at(q0 + l) = e as f32 };
+    // hourglass control (none at coefficient 0: no F_j gathered, no error computed and no
+    // scalars kept, `hourglass_on`)
+    let s_hg = if hg_on {
+        let x0j: [V3; LANES] = std::array::from_fn(|l| unsafe { get(&p.x0, jl[l]) });
+        let dx0: [T; 3] = std::array::from_fn(|k| T::new(|l| x0j[l][k]) - T::splat(o.x0i[k]));
+        let vol0j = T::new(|l| unsafe { get(&p.vol0, jl[l]) });
+        // ½(F_i + F_j), column-major: entry (r, c) at r + 3c
+        let fm: [T; 9] = std::array::from_fn(|k| {
+            T::splat(0.5) * (T::splat(o.fi[k]) + T::new(|l| unsafe { get(&p.def_grad, jl[l]) }[k]))
+        });
+        // γ = ½(F_i + F_j) dx0 − dx
+        let gamma: [T; 3] = std::array::from_fn(|r| {
+            fm[r] * dx0[0] + fm[r + 3] * dx0[1] + fm[r + 6] * dx0[2] - dxc[r]
+        });
+        // γ · dx: the error projected on the pair
+        let delta = dot(&gamma, &dxc);
+        // hourglass, elastic form: the factor of dx in the pair force
+        let sd = T::select_gt(delta, zero, one, scale_dmg);
+        let khg = sd * T::splat(o.hg_i) * vol0j * w * inv_r0sq;
+        let elastic = -(khg * delta * inv_r * inv_r);
+        if viscous_form {
+            let e_max = T::new(|l| o.eps_i.max(eps_p.map_or(0.0, |e| unsafe { get(e, jl[l]) })));
+            let err = (dot(&gamma, &gamma) * inv_r0sq).sqrt().max(T::splat(0.05));
+            let mag = T::splat(pp.hourglass) * err * T::splat(o.c0) * mu * T::splat(o.inv_rho0);
+            let sd = T::select_lt(vr, zero, one, scale_dmg);
+            let viscous = sd * T::splat(o.mi) * mj * mag * (-dw) * inv_r;
+            let viscous = T::select_lt(vr * delta, zero, viscous, zero);
+            // The damper's coefficient for the step limit (`step_chunk` sums it per particle):
+            // η = ∂f/∂v_n along the pair (kg/s, v_n = v_r / r) where it acts in this pass (as the
+            // stretch, the step reads the last pass), undamaged:
+            // m_i m_j α err c0 h (−W') r / (ρ0 (r² + 0.01 h²)).
+            let eta = T::splat(o.mi * pp.hourglass * o.c0 * o.h * o.inv_rho0)
+                * mj
+                * err
+                * (-dw)
+                * (r_sq * inv_r)
+                / (r_sq + T::splat(o.h2));
+            let eta = T::select_lt(vr * delta, zero, eta, zero);
+            let eta = T::select_gt(e_max, T::splat(HG_PLASTIC_STRAIN), eta, zero);
+            let eta = live(eta, zero).to_array();
+            for (l, &e) in eta.iter().enumerate().take(count) {
+                // SAFETY: the owner slot q0 + l is this chunk's (as the pair slot below); the
+                // array has one entry per slot when the form is on (the pass sizes it).
+                unsafe { *damp_s.at(q0 + l) = e as f32 };
+            }
+            T::select_gt(e_max, T::splat(HG_PLASTIC_STRAIN), viscous, elastic)
+        } else {
+            elastic
         }
-        T::select_gt(e_max, T::splat(HG_PLASTIC_STRAIN), viscous, elastic)
     } else {
-        elastic
+        zero
     };
     // Monaghan viscosity on approaching pairs: the factor of dx
     let pi = (T::splat(-o.q1c0) * mu + T::splat(pp.q2) * mu * mu) * T::splat(o.inv_rho0);
@@ -1323,7 +1331,11 @@ unsafe fn pair_block<T: F4, const PLAST: bool, const DMG: bool>(
     // the previous pass's hourglass force of the pair, for the trapezoid rule
     // SAFETY: q(l) is a pair slot and the scalars have one entry per slot (the pass checks);
     // the owner slots q0.. are read and written by this chunk only (the caller's).
-    let s_prev = T::new(|l| unsafe { *hg_s.at(q(l)) } as f64);
+    let s_prev = if hg_on {
+        T::new(|l| unsafe { *hg_s.at(q(l)) } as f64)
+    } else {
+        zero
+    };
     let p_prev = (s_prev * vr).to_array();
     let p_prev_dv = (s_prev * dot(&dv, &dv)).to_array();
     let s_next = s_hg.to_array();
@@ -1353,8 +1365,10 @@ unsafe fn pair_block<T: F4, const PLAST: bool, const DMG: bool>(
         out.hourglass_prev_power.0 -= p_prev[l];
         out.hourglass_prev_power.1 -= p_prev_dv[l];
         out.viscous_power -= p_v[l];
-        // SAFETY: as for the pair slot below.
-        unsafe { *hg_s.at(q0 + l) = s_next[l] as f32 };
+        if hg_on {
+            // SAFETY: as for the pair slot below (the scalars exist with the control).
+            unsafe { *hg_s.at(q0 + l) = s_next[l] as f32 };
+        }
         // SAFETY: the owner slot of pair (i, j), i < j, is written by i's chunk only (the
         // caller's).
         unsafe { *pf_s.at(q0 + l) = PairSlot::from_array(slots[l]) };
@@ -1522,7 +1536,13 @@ pub fn with_hourglass_springs(
 /// array and the pair blocks write it under this one condition.
 #[inline(always)]
 fn viscous_form<const PLAST: bool>(p: &Particles, pp: &PassParams) -> bool {
-    PLAST && pp.hourglass_viscous_plastic && p.effects.plastic_strain.is_some()
+    PLAST && hourglass_on(pp) && pp.hourglass_viscous_plastic && p.effects.plastic_strain.is_some()
+}
+
+/// Whether the pass has hourglass control: a coefficient of 0 (`numerics.hourglass = 0`)
+/// costs nothing — no per-pair scalars, no F_j gathered, no error computed.
+fn hourglass_on(pp: &PassParams) -> bool {
+    pp.hourglass > 0.0
 }
 
 /// Plastic strain above which a pair's hourglass control switches from the elastic stiffness
@@ -1589,7 +1609,10 @@ fn force_pass_impl<const PLAST: bool, const DMG: bool>(
         pair.clear();
         pair.resize(m, PairSlot::default());
     }
-    if hg.len() != m {
+    if !hourglass_on(pp) {
+        // no control: no scalars
+        *hg = Vec::new();
+    } else if hg.len() != m {
         // none yet, or of another table (a reference update; a restored state without them):
         // no previous forces
         hg.clear();
