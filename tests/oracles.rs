@@ -393,6 +393,40 @@ fn switched_off_effects_have_no_state() {
     assert!(imp.solver().adhesion_links().is_none());
 }
 
+/// The sticking criterion's similarity (physics.md §4: the adhesion energy G_adh·S grows as
+/// G_adh d², the elastic rebound energy as d³, so d_c ∝ G_adh). Without the strain-rate term
+/// (the one law here with a time scale of its own: ε̇ ∝ v/d) and on the same lattice
+/// (particles per diameter, Courant number, substrate sized in diameters), halving G_adh at
+/// a fixed σ_adh halves u_c = G_adh/σ_adh with d, so the whole impact scales with d and the
+/// critical diameter must halve exactly: 0.5 must lie between the brackets' extreme ratios
+/// (stuck₁₀/rebounded₂₀ to rebounded₁₀/stuck₂₀, each bracket 2 % wide; no tolerance of our
+/// own). Measured: 3.874 / 7.787 µm = 0.4975 (`coldspray critical --set
+/// numerics.accuracy=draft --set effects.strain_rate=false --set adhesion.energy=G`). A length
+/// or time in metres or seconds left in the model (a capture distance, an outcome rule's
+/// hold time), or an adhesion energy not ∝ G_adh·S, breaks it.
+#[test]
+fn critical_diameter_scales_with_the_adhesion_energy() {
+    let mut s = Scene::default_scene();
+    s.set("numerics.accuracy", "draft").unwrap();
+    s.effects.strain_rate = false;
+    let mut at = |g: f64, lo: f64, hi: f64| {
+        s.adhesion.energy = g;
+        coldspray::sweep::critical_diameter(&s, lo, hi, 0.02, 3, &mut |_| {}).unwrap()
+    };
+    let strong = at(20.0, 6.5e-6, 9.5e-6);
+    let weak = at(10.0, 3.25e-6, 4.75e-6);
+    let (lo, hi) = (weak.stuck / strong.rebounded, weak.rebounded / strong.stuck);
+    assert!(
+        lo <= 0.5 && 0.5 <= hi,
+        "d_c(10 J/m²) / d_c(20 J/m²) in {lo:.4}–{hi:.4}, not 0.5: {:.4}–{:.4} µm against \
+         {:.4}–{:.4} µm",
+        weak.stuck * 1e6,
+        weak.rebounded * 1e6,
+        strong.stuck * 1e6,
+        strong.rebounded * 1e6
+    );
+}
+
 /// The size effect (the seed's observation; physics.md §4): at 500 m/s with the default
 /// adhesion parameters a 5 µm copper particle sticks and a 50 µm one rebounds, because the
 /// adhesion energy grows with d² and the elastic rebound energy with d³.
