@@ -401,7 +401,8 @@ fn switched_off_effects_have_no_state() {
 /// critical diameter must halve exactly: 0.5 must lie between the brackets' extreme ratios
 /// (stuck₁₀/rebounded₂₀ to rebounded₁₀/stuck₂₀, each bracket 2 % wide; no tolerance of our
 /// own). Measured: 3.874 / 7.787 µm = 0.4975 (`coldspray critical --set
-/// numerics.accuracy=draft --set effects.strain_rate=false --set adhesion.energy=G`). A length
+/// numerics.accuracy=draft --set effects.strain_rate=false --set adhesion.energy=G`; with the
+/// rate term on, 5.950 / 11.965 µm = 0.497: its C ln ε̇ moves the ratio by little). A length
 /// or time in metres or seconds left in the model (a capture distance, an outcome rule's
 /// hold time), or an adhesion energy not ∝ G_adh·S, breaks it.
 #[test]
