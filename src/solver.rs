@@ -1844,6 +1844,16 @@ mod tests {
     use super::*;
     use crate::scene::HourglassForm;
 
+    /// The default sphere on a rigid wall at resolution `res`, adhesion off: the small scene
+    /// the pass-level tests below take apart.
+    fn small_rigid_scene(res: u32) -> Scene {
+        let mut s = Scene::default_scene();
+        s.substrate.kind = SubstrateKind::Rigid;
+        s.numerics.resolution = res;
+        s.effects.adhesion = false;
+        s
+    }
+
     /// The stable step against physics.md §1's Courant rule dt = C_cfl dx / (c + |v|), with
     /// c = √((K + 4G/3)/ρ0), K = ρ0 c0² the Mie-Grüneisen bulk modulus and G = E/(2(1 + ν)):
     /// on the undeformed lattice in uniform translation (no stretch, J = 1), hourglass
@@ -1852,10 +1862,7 @@ mod tests {
     /// the single-precision pair stretch (1e-6).
     #[test]
     fn stable_step_is_the_courant_rule() {
-        let mut s = Scene::default_scene();
-        s.substrate.kind = SubstrateKind::Rigid;
-        s.numerics.resolution = 6;
-        s.effects.adhesion = false;
+        let mut s = small_rigid_scene(6);
         s.numerics.cfl = 0.4;
         let mut solver = Solver::new(&s).unwrap();
         let u = V3::new(30.0, -40.0, -120.0); // |u| = 130 m/s
@@ -1901,10 +1908,7 @@ mod tests {
     /// of 1 % of the spacing does get one (the comparison: 1e-9 of it).
     #[test]
     fn affine_deformation_has_no_hourglass_force() {
-        let mut s = Scene::default_scene();
-        s.substrate.kind = SubstrateKind::Rigid;
-        s.numerics.resolution = 6;
-        s.effects.adhesion = false;
+        let s = small_rigid_scene(6);
         let mut solver = Solver::new(&s).unwrap();
         let a = M3::new(1.02, 0.01, -0.03, 0.0, 0.97, 0.02, 0.015, 0.0, 1.01);
         let b = V3::new(1e-7, -2e-7, 3e-7);
@@ -1940,10 +1944,7 @@ mod tests {
     #[test]
     fn hourglass_control_off_has_no_state_and_no_force() {
         for form in [HourglassForm::Stiffness, HourglassForm::Viscous] {
-            let mut s = Scene::default_scene();
-            s.substrate.kind = SubstrateKind::Rigid;
-            s.numerics.resolution = 6;
-            s.effects.adhesion = false;
+            let mut s = small_rigid_scene(6);
             s.numerics.hourglass_plastic = form;
             let pass = |coef: f64| {
                 let mut s = s.clone();
@@ -1986,10 +1987,7 @@ mod tests {
     /// the viscosity passed every integration test: this fails it by 100 %.)
     #[test]
     fn viscous_power_is_the_monaghan_form() {
-        let mut s = Scene::default_scene();
-        s.substrate.kind = SubstrateKind::Rigid;
-        s.numerics.resolution = 6;
-        s.effects.adhesion = false;
+        let mut s = small_rigid_scene(6);
         s.numerics.viscosity_linear = 0.3;
         s.numerics.viscosity_quadratic = 0.8;
         let mut solver = Solver::new(&s).unwrap();
@@ -2211,10 +2209,7 @@ mod tests {
 
     /// [`perturbed_sphere`] with damage on or off.
     fn perturbed_sphere_with(seed: u64, speed: f64, damage: bool) -> Solver {
-        let mut s = Scene::default_scene();
-        s.substrate.kind = SubstrateKind::Rigid;
-        s.numerics.resolution = 8;
-        s.effects.adhesion = false;
+        let mut s = small_rigid_scene(8);
         s.effects.damage = damage;
         let mut solver = Solver::new(&s).unwrap();
         let dx = solver.particles.spacing;
