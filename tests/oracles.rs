@@ -39,6 +39,17 @@ fn assert_finite(o: &coldspray::Outputs) {
     }
 }
 
+/// The elastic Hertz sphere of the tests below: `examples/hertz.toml` at resolution 16,
+/// hourglass coefficient 1, 100 m/s, contact `method`.
+fn hertz_scene(method: ContactMethod) -> Scene {
+    let mut s = Scene::from_path(std::path::Path::new("examples/hertz.toml")).unwrap();
+    s.numerics.resolution = 16;
+    s.numerics.hourglass = 1.0;
+    s.contact.method = method;
+    s.particle.velocity = 100.0;
+    s
+}
+
 /// Hertz (physics.md §5): an elastic Cu sphere (d = 20 µm) on a rigid flat at 100 m/s,
 /// δ_max = 0.91 µm = 0.09 R, resolution 16, contact `method`. Hertz: t_c = 67.4 ns · v^(−1/5),
 /// F_max = 2.05 mN · v^(6/5) for the sphere's nominal mass ρ π d³/6; the lattice sphere's mass
@@ -51,12 +62,8 @@ fn assert_finite(o: &coldspray::Outputs) {
 /// got: the 1 % energy bound allows e up to √1.01 ≈ 1.005) and energy error ≤ 1 % (the
 /// issue's).
 fn hertz_on_rigid_wall(method: ContactMethod, tc_tol: f64, force_tol: f64) {
-    let mut s = Scene::from_path(std::path::Path::new("examples/hertz.toml")).unwrap();
-    s.numerics.resolution = 16;
-    s.numerics.hourglass = 1.0;
-    s.contact.method = method;
-    let v = 100.0;
-    s.particle.velocity = v;
+    let s = hertz_scene(method);
+    let v = s.particle.velocity;
     let o = Impact::new(&s).unwrap().run().unwrap();
     let mat = s.particle_material().unwrap();
     let d = s.particle.diameter;
@@ -105,10 +112,60 @@ fn hertz_elastic_sphere_on_rigid_wall() {
 /// Hertz with penalty contact: contact by the pinball penalty force instead of exact
 /// multipliers; tolerance 10 % on both t_c and F_max (the issue's). Holds at resolution 16
 /// (measured against the simulated mass: t_c +3.1 %, F_max −0.8 %; against the nominal mass
-/// +3.5 % and +0.1 %, and at 24 / 32 +0.5 / −1.6 % and +4.7 / +8.4 %).
+/// +3.5 % and +0.1 %, and at 24 / 32 +0.5 / −1.6 % and +4.7 / +8.4 %). It meets Hertz through
+/// its spring's compliance, not because the sphere does: see the next test.
 #[test]
 fn hertz_elastic_sphere_on_rigid_wall_penalty() {
     hertz_on_rigid_wall(ContactMethod::Penalty, 0.10, 0.10);
+}
+
+/// Penalty contact tends to the multipliers' as its spring stiffens: the exact constraint is
+/// the penalty's k → ∞ limit, and the penalty's error is its overlap δ = F/k (physics.md §6,
+/// "too low a stiffness penetrates"). The elastic Hertz sphere above at `contact.penalty_factor`
+/// 1, 4 and 16 (all in the stable range of `contact::penalty`): each 4× stiffer spring must cut
+/// the peak overlap by at least 2.5× (4× at a fixed force; the force grows with k, measured
+/// 3.06× and 3.52×) and bring the contact time and the peak force closer to the multiplier
+/// run's, to within 2 % at factor 16 (measured: t_c 15.2 / 3.3 / 1.0 % longer, F_max 11.0 /
+/// 0.9 / 0.45 % apart). It also says what the penalty test above meets Hertz by: at factor 1
+/// the pinballs overlap by ≈ 0.36 µm at the peak, 39 % of δ_max, a compliance in series with
+/// the sphere's; the discretised sphere itself, which a stiff spring and the multipliers
+/// expose, is ≈ 10 % shorter in contact than Hertz at this resolution.
+#[test]
+fn penalty_contact_tends_to_the_multipliers_as_it_stiffens() {
+    let exact = Impact::new(&hertz_scene(ContactMethod::Lagrange))
+        .unwrap()
+        .run()
+        .unwrap();
+    let mut s = hertz_scene(ContactMethod::Penalty);
+    let mut last: Option<(f64, f64, f64)> = None;
+    for factor in [1.0, 4.0, 16.0] {
+        s.contact.penalty_factor = factor;
+        let o = Impact::new(&s).unwrap().run().unwrap();
+        assert_eq!(o.outcome, Outcome::Rebounded, "factor {factor}");
+        let tc = (o.contact_time / exact.contact_time - 1.0).abs();
+        let f = (o.max_contact_force / exact.max_contact_force - 1.0).abs();
+        let overlap = o.max_penetration;
+        if let Some((tc0, f0, overlap0)) = last {
+            assert!(
+                overlap0 / overlap >= 2.5,
+                "factor {factor}: overlap {overlap:e} m after {overlap0:e} m"
+            );
+            assert!(
+                tc < tc0,
+                "factor {factor}: t_c {tc} from the multipliers' after {tc0}"
+            );
+            assert!(
+                f < f0,
+                "factor {factor}: F_max {f} from the multipliers' after {f0}"
+            );
+        }
+        last = Some((tc, f, overlap));
+    }
+    let (tc, f, _) = last.unwrap();
+    assert!(
+        tc < 0.02 && f < 0.02,
+        "factor 16: t_c {tc}, F_max {f} from the multipliers'"
+    );
 }
 
 /// Hertz's speed scaling (physics.md §5: t_c ∝ v^(−1/5), and F_max ∝ v^(6/5) from δ_max ∝
@@ -120,10 +177,7 @@ fn hertz_elastic_sphere_on_rigid_wall_penalty() {
 #[test]
 fn hertz_contact_time_and_force_scale_with_speed() {
     let run = |v: f64| {
-        let mut s = Scene::from_path(std::path::Path::new("examples/hertz.toml")).unwrap();
-        s.numerics.resolution = 16;
-        s.numerics.hourglass = 1.0;
-        s.contact.method = ContactMethod::Penalty;
+        let mut s = hertz_scene(ContactMethod::Penalty);
         s.particle.velocity = v;
         let o = Impact::new(&s).unwrap().run().unwrap();
         assert_eq!(o.outcome, Outcome::Rebounded);
