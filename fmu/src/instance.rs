@@ -570,6 +570,31 @@ impl Instance {
                 t + h
             ));
         }
+        if report.relatched {
+            self.event(&format!(
+                "impact {} rebuilt at t = {} s before its first step, from the inputs set since \
+                 it was built: velocity {} m/s, diameter {} m, temperature {} K",
+                self.data.stream.as_ref().map_or(0, |s| s.count()),
+                real(t),
+                inputs.velocity,
+                real(inputs.diameter),
+                inputs.temperature
+            ));
+        }
+        if let Some(p) = report.replaced {
+            self.warn(&format!(
+                "{f} at t = {} s: the inputs velocity {} m/s, diameter {} m, temperature {} K, set \
+                 while impact {} ran, were replaced before it ended: that particle is not \
+                 simulated (only the inputs present when an impact ends start the next one; \
+                 hold each particle's inputs until sticking_state or impact_count says its impact \
+                 ended)",
+                real(t),
+                p.velocity,
+                real(p.diameter),
+                p.temperature,
+                self.data.stream.as_ref().map_or(0, |s| s.count())
+            ));
+        }
         if let Some(k) = report.started {
             self.event(&format!(
                 "impact {k} starts at t = {} s: velocity {} m/s, diameter {} m, temperature {} K",

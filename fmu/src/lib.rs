@@ -20,7 +20,9 @@
 //!   reason. `canHandleVariableCommunicationStepSize = true`: h may change from step to step.
 //! - **One impact.** An impact starts from the inputs `particle_velocity` [m/s],
 //!   `particle_diameter` [m], `particle_temperature` [K] latched at
-//!   `fmi2ExitInitializationMode` (which builds it, so scene errors surface there). Its own clock
+//!   `fmi2ExitInitializationMode` (which builds it, so scene errors surface there); inputs set
+//!   after that, before the first `fmi2DoStep`, rebuild it at that step (the inputs of a
+//!   communication step hold from its beginning; logged as an event). Its own clock
 //!   starts at 0 at that communication point. `fmi2DoStep(t, h)` advances it by exactly h:
 //!   the component integrates on its own CFL time-step grid, independent of the communication
 //!   step, performing every internal step that ends at or before its time + h, so the results
@@ -33,7 +35,8 @@
 //!   was latched with by more than 1e-9 relative, the next `fmi2DoStep` first starts a new
 //!   impact from the current inputs at its communication point (`impact_count` increments;
 //!   outputs restart). Inputs changed while an impact is still running do not affect it: the
-//!   values present when it ends are latched for the next one. A master feeds a stream through
+//!   values present when it ends are latched for the next one; values replaced by others
+//!   before then are never simulated, and a warning says so (once per impact). A master feeds a stream through
 //!   a step-wise input table (fmpy: repeat the time of a row to make a jump). The 1e-9
 //!   tolerance absorbs interpolation round-off (fmpy interpolating between two equal rows gives
 //!   499.99999999999994); two consecutive identical particles therefore need input values

@@ -129,6 +129,14 @@ pub struct StepReport {
     pub started: Option<u32>,
     /// The current impact became decided or reached its end time during this step.
     pub finished: bool,
+    /// The current impact had not been advanced yet and the inputs had changed since it was
+    /// built (e.g. set at the start time after fmi2ExitInitializationMode): it was built
+    /// again from them, as the inputs of a communication step hold from its beginning.
+    pub relatched: bool,
+    /// Inputs that differed from the running impact's, waiting for it to end, were replaced
+    /// by other values before it ended: that particle is never simulated (reported once per
+    /// impact).
+    pub replaced: Option<ParticleInputs>,
 }
 
 /// A sequence of impacts on one substrate scene. Impact k starts from the inputs latched when it
@@ -147,6 +155,13 @@ pub struct ImpactStream {
     impact: Impact,
     /// Number of impacts started so far (1 for the first).
     count: u32,
+    /// Inputs seen while the current impact runs that differ from its latched ones: the next
+    /// impact's, unless replaced before it ends.
+    #[serde(default)]
+    pending: Option<ParticleInputs>,
+    /// A replacement of pending inputs was reported during the current impact.
+    #[serde(default)]
+    replaced_reported: bool,
     /// Outputs of the current impact, refreshed after every change (not serialized: recomputed).
     #[serde(skip)]
     outputs: Option<Outputs>,
@@ -162,6 +177,8 @@ impl ImpactStream {
             latched: inputs,
             impact,
             count: 1,
+            pending: None,
+            replaced_reported: false,
             outputs: None,
         };
         s.refresh();
@@ -195,13 +212,33 @@ impl ImpactStream {
     /// next impact starts from them first.
     pub fn step(&mut self, h: f64, inputs: ParticleInputs) -> Result<StepReport, Error> {
         let mut report = StepReport::default();
-        if self.is_finished() && inputs.differs_from(&self.latched) {
+        let changed = inputs.differs_from(&self.latched);
+        if changed && self.impact.time() == 0.0 && !self.impact.is_decided() {
+            // not advanced yet: the inputs of this step are the impact's (FMI 2.0: inputs set
+            // before fmi2DoStep hold from the step's beginning)
+            inputs.validate(&self.scene)?;
+            self.impact = Impact::new(&scene_with_inputs(&self.scene, &inputs))?;
+            self.latched = inputs;
+            self.refresh();
+            report.relatched = true;
+        } else if self.is_finished() && changed {
             inputs.validate(&self.scene)?;
             self.impact = Impact::new(&scene_with_inputs(&self.scene, &inputs))?;
             self.latched = inputs;
             self.count += 1;
+            self.pending = None;
+            self.replaced_reported = false;
             self.refresh();
             report.started = Some(self.count);
+        } else if !self.is_finished() {
+            let now = changed.then_some(inputs);
+            if let Some(p) = self.pending {
+                if !self.replaced_reported && now.is_none_or(|n| n.differs_from(&p)) {
+                    report.replaced = Some(p);
+                    self.replaced_reported = true;
+                }
+            }
+            self.pending = now;
         }
         if !self.is_finished() {
             self.impact.step(h)?;

@@ -360,6 +360,47 @@ def test_input_table_feeds_three_particles(fmu_path, cli, tiny_scene_file):
         assert_matches_cli(out, cli(tiny_scene_file, f"particle.velocity={v}"))
 
 
+def test_inputs_set_at_the_start_time_after_initialization_drive_the_first_impact(slave):
+    """FMI 2.0: the inputs set before fmi2DoStep hold from the beginning of that step. An input
+    set at the start time after fmi2ExitInitializationMode (which built impact 1 from the
+    values then) rebuilds impact 1 before its first step: one impact, equal to the run with
+    that value set in initialization mode (a review found the first value simulated, then a
+    second impact from the new one). (fmpy's simulate_fmu cannot make such a jump: its table
+    holds the first row's value at the start time, so a table jumping at t0 simulates the left
+    value first.)"""
+    s = slave(name="relatch", logging_on=True)
+    s.init(scene=TINY_SCENE, particle_velocity=500.0)
+    s.set(particle_velocity=400.0)
+    s.run_to(TINY_END, H)
+    out = s.outputs()
+    assert out["impact_count"] == 1, out
+    assert out == run_alone(slave, 400.0)
+    assert "rebuilt at t = 0 s before its first step" in s.messages()
+
+
+def test_inputs_replaced_before_the_running_impact_ends_are_warned(slave):
+    """A particle whose inputs are replaced by the next one's before the running impact ends is
+    never simulated: the step that replaces them returns fmi2Warning with a message naming the
+    lost values, once per impact; the values present when the impact ends start the next one."""
+    s = slave(name="stream", logging_on=True)
+    s.init(scene=TINY_SCENE, particle_velocity=400.0)
+    s.step(H)
+    s.set(particle_velocity=500.0)  # waits for impact 1 to end
+    s.step(H)
+    assert "not simulated" not in s.messages()
+    s.set(particle_velocity=600.0)  # replaces 500 before impact 1 ended
+    s.step(H)
+    lost = [m for st, _, m in s.log if "not simulated" in m]
+    assert len(lost) == 1 and "velocity 500 m/s" in lost[0], s.messages()
+    assert all(st == fmi2Warning for st, _, m in s.log if "not simulated" in m)
+    s.set(particle_velocity=700.0)  # replaced again: reported once per impact
+    s.step(H)
+    assert sum("not simulated" in m for _, _, m in s.log) == 1
+    s.run_to(TINY_END + 3 * H, H)
+    assert s.get("impact_count") == 2
+    assert "impact 2 starts" in s.messages() and "velocity 700 m/s" in s.messages()
+
+
 def run_alone(slave, velocity):
     s = slave(name=f"alone-{velocity}")
     s.init(scene=TINY_SCENE, particle_velocity=velocity)
