@@ -71,7 +71,8 @@ pub struct CsImpact {
     /// Set when a step failed: the impact's state is then unusable until a reset.
     failed: Option<Error>,
     /// Set while a step runs: still set afterwards only if the step panicked, leaving the
-    /// impact half-updated; every call but reset and free then answers `CS_ERR_PANIC`.
+    /// impact half-updated; every call but reset and free then answers `CS_ERR_PANIC` (after
+    /// its own arguments' checks: a bad `dt_s` is still `CS_ERR_INVALID_ARGUMENT`).
     poisoned: bool,
 }
 
@@ -423,6 +424,11 @@ fn check_input(value: f64, arg: &str, field: &str, unit: &str) -> Result<(), Err
 /// Returns `CS_OK`, `CS_ERR_NULL` (out is NULL), `CS_ERR_INVALID_ARGUMENT` (not UTF-8),
 /// `CS_ERR_SCENE` or `CS_ERR_TOO_LARGE` (the scene's particle estimate exceeds the limit).
 ///
+/// The library steps on a pool of worker threads, started on first use; they do not survive
+/// `fork()`, so a child forked after the parent stepped an impact must not step one (its first
+/// step would wait for threads that are not there): start workers with spawn (Python
+/// multiprocessing "spawn" or "forkserver"), or fork before the first step.
+///
 /// # Safety
 /// `scene_toml` is NULL or a valid NUL-terminated string; `out` is NULL or valid for a write.
 #[no_mangle]
@@ -468,8 +474,11 @@ pub unsafe extern "C" fn cs_impact_new_from_path(
 }
 
 /// Sets the particle inputs: impact speed `velocity_m_s` (m/s, towards the substrate),
-/// `diameter_m` (m) and `temperature_k` (K). All must be finite and > 0, and the scene with
-/// them must validate; on failure nothing changes and the message names the field.
+/// `diameter_m` (m) and `temperature_k` (K). Each must be finite and > 0 (else the message
+/// names the argument, e.g. `velocity_m_s`) and within the scene's range: velocity
+/// [1e-3, 3000] m/s, diameter [1e-7, 0.1] m, temperature below the particle material's melting
+/// temperature, and the scene with them must validate (else the message names the scene field,
+/// e.g. `particle.velocity`). On failure nothing changes.
 ///
 /// They take effect at the next impact start: immediately if the impact has not been stepped
 /// yet (since creation or the last `cs_impact_reset`), otherwise at the next `cs_impact_reset`.
@@ -517,8 +526,10 @@ pub unsafe extern "C" fn cs_impact_set_inputs(
 /// time `cs_impact_time` + `dt_s` finite: else `CS_ERR_INVALID_ARGUMENT`, the handle unchanged
 /// and still usable). Once the outcome is decided, time still advances and the outputs hold.
 /// Returns `CS_OK`, `CS_ERR_NULL`, `CS_ERR_INVALID_ARGUMENT`, `CS_ERR_SCENE`, `CS_ERR_TOO_LARGE`
-/// (building the impact on the first step) or `CS_ERR_NUMERICAL`. After a failed step every
-/// further step fails with the same status until `cs_impact_reset`; the outputs stay readable.
+/// (building the impact on the first step), `CS_ERR_NUMERICAL` or `CS_ERR_PANIC` (a bug caught
+/// at the boundary; the handle is then poisoned and `cs_impact_reset` rebuilds it). After a
+/// failed step every further step fails with the same status until `cs_impact_reset`; the
+/// outputs stay readable.
 ///
 /// # Safety
 /// `h` is NULL or a live handle from `cs_impact_new*`, not used concurrently.

@@ -244,6 +244,24 @@ fn main() -> ExitCode {
             signal(SIGPIPE, SIG_DFL);
         }
     }
+    // stdout or stderr that cannot be written (`> /dev/full`, a full disk) is an I/O error, not
+    // a bug: println! panics on it, and this says so in one line with exit code 1 instead of a
+    // panic message (the files are written atomically, so none is left half-written).
+    let default_hook = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        let p = info.payload();
+        let msg = p
+            .downcast_ref::<String>()
+            .map(String::as_str)
+            .or_else(|| p.downcast_ref::<&str>().copied())
+            .unwrap_or("");
+        if let Some(what) = msg.strip_prefix("failed printing to ") {
+            use std::io::Write;
+            let _ = writeln!(std::io::stderr(), "error: cannot write to {what}");
+            std::process::exit(1);
+        }
+        default_hook(info);
+    }));
     let cli = Cli::parse();
     let r = match cli.command {
         Command::Impact {

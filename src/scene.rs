@@ -561,10 +561,18 @@ pub const MAX_VISCOSITY_LINEAR: f64 = 1.0;
 /// [`MAX_VISCOSITY_LINEAR`]: at 1000 m/s Q2 = 20 keeps an energy error of 1.8e-3, 50 fails.
 pub const MAX_VISCOSITY_QUADRATIC: f64 = 10.0;
 
+/// Smallest Courant number a scene may set (dimensionless). The step is cfl · dx / c: at
+/// 1e-300 it underflows, and one nanosecond never ends (a review found a hang there).
+pub const MIN_CFL: f64 = 0.01;
+/// Shortest `numerics.end_time` a scene may set, s: below one SPH step of any lattice here
+/// (≈ 1.5 ps at 200 particles across 5 µm), and the CLI's snapshot chunks (end time / frames)
+/// then stay well above zero.
+pub const MIN_END_TIME: f64 = 1e-12;
+
 /// Particles that [`Scene::validate`] allows ([`Scene::check_size`]).
 pub const MAX_PARTICLES: usize = 20_000_000;
 /// Memory assumed per SPH particle for the size estimate, bytes.
-pub const BYTES_PER_PARTICLE: usize = 2000;
+pub const BYTES_PER_PARTICLE: usize = 2500;
 
 /// Memory promised to impacts of this process whose bodies are being built, bytes. Their
 /// allocation is not in `MemAvailable` until it is made, so two impacts checked at once (a
@@ -1060,7 +1068,7 @@ impl Scene {
     }
 
     /// [`Error::TooLarge`] if [`Self::estimate_particles`] exceeds `max_particles`; the message
-    /// gives the estimate and its memory (~2 kB per particle).
+    /// gives the estimate and its memory (~2.5 kB per particle).
     pub fn check_size(&self, max_particles: usize) -> Result<(), Error> {
         let n = self.estimate_particles();
         if n <= max_particles {
@@ -1080,15 +1088,16 @@ impl Scene {
             format!("about {}", crate::error::num(n as f64))
         };
         Err(Error::TooLarge(format!(
-            "{count} SPH particles (~{mem_text} of memory at ~2 kB per particle) exceed \
+            "{count} SPH particles (~{mem_text} of memory at ~2.5 kB per particle) exceed \
              the limit of {max_particles}; lower numerics.resolution (now {}) or the substrate size \
              (substrate.width/depth)",
             self.numerics.resolution
         )))
     }
 
-    /// [`Error::TooLarge`] if the scene's memory estimate (~2 kB per particle, measured: 1.9 kB
-    /// at 148 000 particles) exceeds `available` bytes, the memory this machine has free: an
+    /// [`Error::TooLarge`] if the scene's memory estimate (~2.5 kB per particle, measured: 1.9 kB
+    /// resident at 148 000 particles; 2.35 kB of address space at the peak at 524 000, a rigid
+    /// sphere at resolution 100, when the pair table grows, which `ulimit -v` counts) exceeds `available` bytes, the memory this machine has free: an
     /// allocation that fails aborts the process (a Python master included), an error does not.
     /// `None` (not known) checks nothing. An impact counts the claims of others being built
     /// at the same time too ([`MemoryLedger`]).
@@ -1116,7 +1125,7 @@ impl Scene {
             String::new()
         };
         Err(Error::TooLarge(format!(
-            "about {} SPH particles need ~{:.1} GB of memory (~2 kB per particle), but {:.1} GB \
+            "about {} SPH particles need ~{:.1} GB of memory (~2.5 kB per particle), but {:.1} GB \
              are available{beside}; lower numerics.resolution (now {}) or the substrate size \
              (substrate.width/depth)",
             crate::error::num(self.estimate_particles() as f64),
@@ -1403,15 +1412,15 @@ impl Scene {
             "numerics.cfl",
             n.cfl,
             "",
-            "finite, in (0, 1]",
-            n.cfl > 0.0 && n.cfl <= 1.0,
+            &format!("finite, in [{MIN_CFL}, 1] (a smaller one makes the step vanish)"),
+            (MIN_CFL..=1.0).contains(&n.cfl),
         )?;
         check(
             "numerics.end_time",
             n.end_time,
             "s",
-            "finite, > 0 s",
-            n.end_time > 0.0,
+            &format!("finite, ≥ {MIN_END_TIME:e} s (a run shorter than that is no impact)"),
+            n.end_time >= MIN_END_TIME,
         )?;
         // Dimensionless coefficients of order 1 (defaults 3, 0.2, 0.5). The stable step holds
         // the hourglass springs at any coefficient (beyond 1000 a value is a typo), not the
@@ -1841,7 +1850,11 @@ mod tests {
             ("numerics.resolution", "201", "numerics.resolution"),
             ("numerics.cfl", "0", "numerics.cfl"),
             ("numerics.cfl", "1.5", "numerics.cfl"),
+            // a step that underflows: one nanosecond never ended
+            ("numerics.cfl", "1e-300", "numerics.cfl"),
             ("numerics.end_time", "0", "numerics.end_time"),
+            // the CLI's snapshot chunk end/frames rounded to 0 s
+            ("numerics.end_time", "5e-324", "numerics.end_time"),
             ("numerics.stuck_hold", "0", "numerics.stuck_hold"),
             ("numerics.stuck_hold", "nan", "numerics.stuck_hold"),
             ("numerics.stuck_drift", "-1e-3", "numerics.stuck_drift"),

@@ -1485,3 +1485,37 @@ fn vtk_write_failure_keeps_the_series_of_the_frames_before() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A stdout that cannot be written (`> /dev/full`: "No space left on device") is an I/O error
+/// the CLI reports in one line with exit code 1, not a panic (println! panics on it; a review
+/// found exit 101 and a panic message).
+#[test]
+fn unwritable_stdout_is_an_error_not_a_panic() {
+    let Ok(full) = std::fs::OpenOptions::new().write(true).open("/dev/full") else {
+        panic!("/dev/full is missing (Linux provides it)");
+    };
+    for json in [false, true] {
+        let mut cmd = coldspray();
+        cmd.args([
+            "impact",
+            "--set",
+            "substrate.kind=rigid",
+            "--set",
+            "effects.adhesion=false",
+            "--set",
+            "numerics.resolution=6",
+            "--set",
+            "numerics.end_time=1e-9",
+        ]);
+        if json {
+            cmd.arg("--json");
+        }
+        let out = cmd.stdout(full.try_clone().unwrap()).output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "--json {json}: {err}");
+        assert!(
+            err.contains("error: cannot write to stdout") && !err.contains("panicked"),
+            "--json {json}: {err}"
+        );
+    }
+}
