@@ -833,12 +833,47 @@ fn parse_set_value(value: &str) -> toml::Value {
     toml::Value::String(text.to_string())
 }
 
+/// toml's / serde's message in the scene's terms rather than Rust's: "expected u32" is
+/// "expected a whole number ≥ 0", "expected struct ParticleSpec" "expected a table", and the
+/// two ways an enum's field refuses a non-string say that it takes a name in quotes.
+fn plain_types(msg: &str) -> String {
+    let mut m = msg.to_string();
+    let name = "expected one of its names, in quotes (a string)";
+    m = m.replace("invalid type: unit variant, expected string only", name);
+    m = m.replace("wanted string or table", name);
+    for (rust, plain) in [
+        ("f64", "a number"),
+        ("f32", "a number"),
+        ("u8", "a whole number ≥ 0"),
+        ("u16", "a whole number ≥ 0"),
+        ("u32", "a whole number ≥ 0"),
+        ("u64", "a whole number ≥ 0"),
+        ("usize", "a whole number ≥ 0"),
+        ("i32", "a whole number"),
+        ("i64", "a whole number"),
+    ] {
+        m = m.replace(&format!("expected {rust}"), &format!("expected {plain}"));
+    }
+    while let Some(at) = m.find("expected struct ") {
+        let rest = &m[at + "expected struct ".len()..];
+        let end = rest
+            .find(|c: char| !c.is_alphanumeric() && c != '_')
+            .unwrap_or(rest.len());
+        let tail = rest[end..].to_string();
+        m = format!(
+            "{}expected a table ([section] or {{ key = value }}){tail}",
+            &m[..at]
+        );
+    }
+    m
+}
+
 impl Scene {
     /// Parses a scene from TOML text without validating it. Unknown keys and wrong types are
     /// rejected ([`Error::Parse`], toml's message, which names the key and the line).
     pub fn parse_toml_str(text: &str) -> Result<Scene, Error> {
-        let mut scene: Scene =
-            toml::from_str(text).map_err(|e| Error::Parse(e.to_string().trim_end().to_string()))?;
+        let mut scene: Scene = toml::from_str(text)
+            .map_err(|e| Error::Parse(plain_types(e.to_string().trim_end())))?;
         if scene.numerics.accuracy.is_some() {
             let table: toml::Table = toml::from_str(text)
                 .map_err(|e| Error::Parse(e.to_string().trim_end().to_string()))?;
@@ -961,10 +996,20 @@ impl Scene {
         let scene: Scene = toml::Value::Table(root)
             .try_into()
             .map_err(|e: toml::de::Error| {
-                Error::scene(
-                    dotted_key,
-                    format!("cannot set to `{value}`: {}", e.message().trim_end()),
-                )
+                let mut why = plain_types(e.message().trim_end());
+                // an enum's field given a number or a boolean: its names, as serde lists them
+                // for an unknown name
+                if why.contains("in quotes (a string)") && !value.starts_with('"') {
+                    let mut quoted = self.clone();
+                    if let Err(Error::InvalidScene { reason, .. }) =
+                        quoted.set(dotted_key, &format!("\"{value}\""))
+                    {
+                        if let Some((_, names)) = reason.split_once("`, expected ") {
+                            why = format!("expected {names}, in quotes");
+                        }
+                    }
+                }
+                Error::scene(dotted_key, format!("cannot set to `{value}`: {why}"))
             })?;
         *self = scene;
         if parts == ["numerics", "accuracy"] {
@@ -2168,5 +2213,44 @@ mod tests {
         let mut long = with("particle.shape", "cylinder");
         long.set("particle.length", "1e301").unwrap();
         assert!(matches!(long.validate(), Err(Error::TooLarge(_))));
+    }
+
+    /// A wrong type is told in the scene's terms, not Rust's (a review found "expected u32",
+    /// "expected struct ParticleSpec" and, for a number given to a name-valued key, "invalid
+    /// type: unit variant, expected string only"); `--set` lists the names.
+    #[test]
+    fn type_errors_speak_of_numbers_tables_and_names() {
+        let file = |text: &str| match Scene::parse_toml_str(text) {
+            Err(Error::Parse(m)) => m,
+            other => panic!("{text}: {other:?}"),
+        };
+        let m = file("[numerics]\nresolution = -5\n");
+        assert!(
+            m.contains("expected a whole number ≥ 0") && !m.contains("u32"),
+            "{m}"
+        );
+        let m = file("particle = 5\n");
+        assert!(
+            m.contains("expected a table") && !m.contains("ParticleSpec"),
+            "{m}"
+        );
+        let m = file("[numerics]\ncfl = \"x\"\n");
+        assert!(m.contains("expected a number") && !m.contains("f64"), "{m}");
+        let m = file("[contact]\npinball_radius = 3\n");
+        assert!(m.contains("in quotes"), "{m}");
+        let set = |key: &str, value: &str| match Scene::default_scene().set(key, value) {
+            Err(Error::InvalidScene { reason, .. }) => reason,
+            other => panic!("{key}={value}: {other:?}"),
+        };
+        let m = set("contact.pinball_radius", "3");
+        assert!(
+            m.contains("`area`, `volume`, `ellipsoid`, `auto`, in quotes")
+                && !m.contains("variant"),
+            "{m}"
+        );
+        let m = set("contact.method", "true");
+        assert!(m.contains("`lagrange` or `penalty`, in quotes"), "{m}");
+        let m = set("numerics.resolution", "-5");
+        assert!(m.contains("expected a whole number ≥ 0"), "{m}");
     }
 }

@@ -11,7 +11,7 @@ use crate::variables::{
 use crate::xml::real;
 use coldspray::{Error, Scene};
 use serde::{Deserialize, Serialize};
-use std::cell::Cell;
+use std::cell::{Cell, OnceCell};
 use std::ffi::{c_void, CStr, CString};
 use std::path::PathBuf;
 
@@ -329,6 +329,27 @@ pub struct Instance {
     /// Set by [`Instance::warn`]: the call in progress returns fmi2Warning instead of fmi2OK
     /// (cleared by [`Instance::take_warned`] when the call returns).
     warned: Cell<bool>,
+    /// This instance's worker threads, started by its first impact and ended with it
+    /// (fmi2FreeInstance drops them). rayon's global pool would outlive the instance: a
+    /// master that loads the FMU afresh per run (fmpy's `simulate_fmu` extracts it anew each
+    /// call) kept two more idle threads per run. `None` inside if the pool cannot be built:
+    /// the solver then runs on the global pool.
+    pool: OnceCell<Option<rayon::ThreadPool>>,
+}
+
+/// Runs the solver work `f` on the instance's worker threads (`pool`, built on first use:
+/// RAYON_NUM_THREADS or one per core), the calling thread waiting.
+fn on_pool<R: Send>(pool: &OnceCell<Option<rayon::ThreadPool>>, f: impl FnOnce() -> R + Send) -> R {
+    let pool = pool.get_or_init(|| {
+        rayon::ThreadPoolBuilder::new()
+            .thread_name(|i| format!("coldspray-fmu-{i}"))
+            .build()
+            .ok()
+    });
+    match pool {
+        Some(p) => p.install(f),
+        None => f(),
+    }
 }
 
 /// Relative tolerance of communication-point comparisons, as a fraction of the step (the
@@ -363,6 +384,7 @@ impl Instance {
             default_scene,
             strings: Vec::new(),
             warned: Cell::new(false),
+            pool: OnceCell::new(),
         }
     }
 
@@ -481,8 +503,8 @@ impl Instance {
         }
         self.data.scene = scene.clone();
         let inputs = self.data.inputs;
-        let stream =
-            ImpactStream::start(scene, inputs).map_err(|e| format!("{f}: {}", describe(&e)))?;
+        let stream = on_pool(&self.pool, || ImpactStream::start(scene, inputs))
+            .map_err(|e| format!("{f}: {}", describe(&e)))?;
         self.data.stream = Some(stream);
         self.state = state::STEP_COMPLETE;
         self.event(&format!(
@@ -559,8 +581,7 @@ impl Instance {
             self.data.stream.as_mut().ok_or_else(|| {
                 format!("{f}: no impact (internal: stepComplete without a stream)")
             })?;
-        let report = stream
-            .step(h, inputs)
+        let report = on_pool(&self.pool, || stream.step(h, inputs))
             .map_err(|e| format!("{f} at t = {t} s: {}", describe(&e)))?;
         self.time = t + h;
         if let Some((stop, over)) = past_stop {

@@ -7,9 +7,11 @@ Run: bash tests/setup_venv.sh && .venv/bin/python -m pytest tests/python -q
 
 import json
 import math
+import os
 import subprocess
 import sys
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -399,6 +401,33 @@ def test_inputs_replaced_before_the_running_impact_ends_are_warned(slave):
     s.run_to(TINY_END + 3 * H, H)
     assert s.get("impact_count") == 2
     assert "impact 2 starts" in s.messages() and "velocity 700 m/s" in s.messages()
+
+
+def test_repeated_simulate_fmu_leaves_no_threads_behind(fmu_path):
+    """Each instance steps on its own worker threads, and fmi2FreeInstance ends them: fmpy's
+    simulate_fmu extracts and loads the FMU anew per call, and with rayon's global pool every
+    call left two more idle threads in the process (a review counted 4, 6, 8, 10 over four
+    calls). After four more calls the process has no more threads than after the first."""
+    def threads():
+        return len(os.listdir("/proc/self/task"))
+
+    def run():
+        simulate_fmu(fmu_path, start_values={"scene": TINY_SCENE}, stop_time=20e-9,
+                     output_interval=5e-9)
+
+    def settled(limit):
+        # a freed pool's threads exit on their own, shortly after fmi2FreeInstance
+        deadline = time.time() + 5
+        while threads() > limit and time.time() < deadline:
+            time.sleep(0.05)
+        return threads()
+
+    run()
+    time.sleep(1.0)  # the first run's pool winds down
+    base = threads()
+    for _ in range(4):
+        run()
+    assert settled(base) <= base, (threads(), base)
 
 
 def run_alone(slave, velocity):
