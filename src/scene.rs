@@ -1134,9 +1134,8 @@ impl Scene {
         };
         Err(Error::TooLarge(format!(
             "{count} SPH particles (~{mem_text} of memory at ~2.5 kB per particle) exceed \
-             the limit of {max_particles}; lower numerics.resolution (now {}) or the substrate size \
-             (substrate.width/depth)",
-            self.numerics.resolution
+             the limit of {max_particles}; {}",
+            self.size_advice()
         )))
     }
 
@@ -1171,13 +1170,47 @@ impl Scene {
         };
         Err(Error::TooLarge(format!(
             "about {} SPH particles need ~{:.1} GB of memory (~2.5 kB per particle), but {:.1} GB \
-             are available{beside}; lower numerics.resolution (now {}) or the substrate size \
-             (substrate.width/depth)",
+             are available{beside}; {}",
             crate::error::num(self.estimate_particles() as f64),
             need / 1e9,
             avail as f64 / 1e9,
-            self.numerics.resolution
+            self.size_advice()
         )))
+    }
+
+    /// What sets the particle count, for a too-large scene's message: the resolution, a
+    /// cylinder's length, an SPH substrate's size (a review found a 0.1 m cylinder told to
+    /// shrink the substrate). The larger body is named first after the resolution.
+    fn size_advice(&self) -> String {
+        let res = self.numerics.resolution as f64;
+        let d = self.particle.diameter;
+        let mut knobs = vec![format!(
+            "numerics.resolution (now {})",
+            self.numerics.resolution
+        )];
+        let mut bodies: Vec<(f64, String)> = Vec::new();
+        if let (Shape::Cylinder, Some(l)) = (self.particle.shape, self.particle.length) {
+            bodies.push((
+                std::f64::consts::PI / 4.0 * res.powi(3) * (l / d),
+                format!("particle.length (now {} m)", crate::error::num(l)),
+            ));
+        }
+        if self.substrate.kind == SubstrateKind::Sph {
+            let dx = self.particle_spacing();
+            let (w, depth) = self.substrate_size();
+            bodies.push((
+                (w / dx).powi(2) * (depth / dx),
+                "the substrate size (substrate.width/depth)".to_string(),
+            ));
+        }
+        bodies.sort_by(|a, b| b.0.total_cmp(&a.0));
+        knobs.extend(bodies.into_iter().map(|(_, k)| k));
+        let last = knobs.pop().unwrap_or_default();
+        if knobs.is_empty() {
+            format!("lower {last}")
+        } else {
+            format!("lower {} or {last}", knobs.join(", "))
+        }
     }
 
     /// Memory estimate of the scene's bodies, bytes ([`BYTES_PER_PARTICLE`] per particle).
@@ -2252,5 +2285,37 @@ mod tests {
         assert!(m.contains("`lagrange` or `penalty`, in quotes"), "{m}");
         let m = set("numerics.resolution", "-5");
         assert!(m.contains("expected a whole number ≥ 0"), "{m}");
+    }
+
+    /// A too-large scene names what makes it large: a long cylinder on a rigid wall is told
+    /// of its length, not of a substrate it does not have; a large block of the substrate.
+    #[test]
+    fn too_large_names_the_body_that_makes_it_large() {
+        let too_large = |s: &Scene| match s.check_size(MAX_PARTICLES) {
+            Err(Error::TooLarge(m)) => m,
+            other => panic!("{other:?}"),
+        };
+        let mut bar = Scene::default_scene();
+        for (k, v) in [
+            ("particle.shape", "cylinder"),
+            ("particle.length", "0.1"),
+            ("particle.diameter", "1e-6"),
+            ("substrate.kind", "rigid"),
+            ("effects.adhesion", "false"),
+        ] {
+            bar.set(k, v).unwrap();
+        }
+        let m = too_large(&bar);
+        assert!(
+            m.contains("particle.length (now 0.1 m)") && !m.contains("substrate"),
+            "{m}"
+        );
+        let mut block = Scene::default_scene();
+        block.set("substrate.width", "5e-3").unwrap();
+        let m = too_large(&block);
+        assert!(
+            m.contains("or the substrate size") && !m.contains("particle.length"),
+            "{m}"
+        );
     }
 }
