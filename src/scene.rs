@@ -1240,6 +1240,14 @@ impl Scene {
                 crate::error::num(d)
             ));
         }
+        for name in self.materials.keys() {
+            if crate::material::library_material(name).is_some() {
+                out.push(format!(
+                    "materials.{name}: replaces the library's {name} wherever the scene names it \
+                     (a [materials.NAME] table wins over the library; another name keeps both)"
+                ));
+            }
+        }
         out
     }
 
@@ -2317,5 +2325,22 @@ mod tests {
             m.contains("or the substrate size") && !m.contains("particle.length"),
             "{m}"
         );
+    }
+
+    /// A `[materials.NAME]` table with a library material's name replaces it: a warning says
+    /// so (a review found density 100 for Cu-OFHC taken silently); another name is quiet.
+    #[test]
+    fn a_custom_material_shadowing_the_library_is_warned_of() {
+        let warned = |name: &str| {
+            let s = Scene::from_toml_str(&format!(
+                "[materials.{name}]\nbase = \"Cu-OFHC\"\ndensity = 8000.0\n"
+            ))
+            .unwrap();
+            s.warnings()
+                .iter()
+                .any(|w| w.starts_with(&format!("materials.{name}: replaces the library's")))
+        };
+        assert!(warned("Cu-OFHC"));
+        assert!(!warned("MyCopper"));
     }
 }

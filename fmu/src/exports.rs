@@ -52,7 +52,9 @@ unsafe fn guard(
         // a call that warned returns fmi2Warning (FMI 2.0 §2.1.3), not fmi2OK
         Ok(Ok(FMI2_OK)) if warned => return FMI2_WARNING,
         Ok(Ok(status)) => return status,
-        Ok(Err(msg)) => msg,
+        // every message names the call (a NULL out pointer's said only "value is NULL")
+        Ok(Err(msg)) if msg.starts_with("fmi2") => msg,
+        Ok(Err(msg)) => format!("{func}: {msg}"),
         Err(p) => format!("{func}: internal error (panic): {}", panic_text(&*p)),
     };
     let _ = catch_unwind(AssertUnwindSafe(|| inst.fail(&msg)));

@@ -7,6 +7,7 @@ Run: bash tests/setup_venv.sh && .venv/bin/python -m pytest tests/python -q
 
 import json
 import math
+import pathlib
 import os
 import subprocess
 import sys
@@ -428,6 +429,19 @@ def test_repeated_simulate_fmu_leaves_no_threads_behind(fmu_path):
     for _ in range(4):
         run()
     assert settled(base) <= base, (threads(), base)
+
+
+def test_a_null_out_pointer_is_an_error_naming_the_call(slave, unzipdir):
+    """A NULL out pointer is fmi2Error with a message that names the function (a review found
+    only "value is NULL")."""
+    import ctypes
+
+    s = slave(name="null-out")
+    s.init(scene=TINY_SCENE)
+    lib = ctypes.CDLL(str(pathlib.Path(unzipdir) / "binaries" / "linux64" / "ColdSprayImpact.so"))
+    status = lib.fmi2GetBooleanStatus(ctypes.c_void_p(s.fmu.component), 3, None)
+    assert status == fmi2Error
+    assert "fmi2GetBooleanStatus: value is NULL" in s.messages(), s.messages()
 
 
 def run_alone(slave, velocity):
