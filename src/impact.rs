@@ -285,10 +285,7 @@ impl Impact {
         }
         let t0 = std::time::Instant::now();
         let mut result = Ok(());
-        while self.decision.outcome.is_none()
-            && self.next_step_fits()
-            && self.solver.time + self.solver.dt <= target * (1.0 + 1e-12)
-        {
+        while self.next_step_by(target) {
             // each step on a pool worker, one at a time (`solver::stepping`)
             if let Err(e) = crate::solver::stepping(|| self.advance()) {
                 result = Err(e);
@@ -303,6 +300,21 @@ impl Impact {
         };
         self.wall_time += t0.elapsed().as_secs_f64();
         result
+    }
+
+    /// Whether the next internal step is taken by a [`Impact::step`] to the communication
+    /// time `target` (s): undecided, before `numerics.end_time`, and ending by `target`.
+    fn next_step_by(&self, target: f64) -> bool {
+        self.decision.outcome.is_none()
+            && self.next_step_fits()
+            && self.solver.time + self.solver.dt <= target * (1.0 + 1e-12)
+    }
+
+    /// Whether [`Impact::step`]`(dt)` would take at least one internal step, i.e. do solver
+    /// work (a co-simulation wrapper hands only such steps to its worker threads: a held or
+    /// sub-step interval costs no thread wake-up).
+    pub fn steps_within(&self, dt: f64) -> bool {
+        self.next_step_by(self.comm_time + dt)
     }
 
     /// Runs until the outcome is decided or `numerics.end_time` is reached.

@@ -128,8 +128,8 @@ pub struct Effects {
     /// Johnson-Cook damage).
     pub strain_rate: bool,
     /// Adiabatic heating and thermal softening (temperature state). Off, the temperature stays
-    /// at the bodies' initial ones: the flow stress has no softening term, the damage laws' D5
-    /// term uses the initial temperature.
+    /// at the bodies' initial ones: the flow stress keeps the softening of that temperature
+    /// (a constant factor 1 − T₀*^m, folded into A and B), the damage laws' D5 term uses it.
     pub thermal: bool,
     /// Damage (model in `[damage]`).
     pub damage: bool,

@@ -483,6 +483,12 @@ impl Solver {
             sites.extend(block);
             bodies.push(BodyParams::new(smat, scene.substrate.temperature));
         }
+        if !scene.effects.thermal {
+            // no temperature state: each body flows at its initial temperature's softening
+            for b in &mut bodies {
+                b.soften_at_initial_temperature();
+            }
+        }
         let n = sites.len();
         let vol0 = vec![dx * dx * dx; n];
         let mass: Vec<f64> = (0..n)

@@ -334,6 +334,51 @@ fn copper_sphere_500_on_rigid_wall() {
     );
 }
 
+/// Without the temperature state a preheated particle still flows at its temperature's
+/// Johnson-Cook softening (physics.md §2: σ_y = (A + B ε_p^n)(1 + C ln ε̇*)(1 − T*^m); at a
+/// constant T the last factor is a constant): a copper particle at 800 K with
+/// `effects.thermal = false` gives exactly the outputs of one at 293 K made of copper whose A
+/// and B carry the factor 1 − T*^m of 800 K (0.556; both without heating, so the temperature
+/// enters nowhere else), and not those of copper at 293 K (a review found 800 K and 1300 K
+/// particles flowing like 293 K ones: 23.48 m/s, 3.303 µJ of plastic work alike).
+#[test]
+fn thermal_off_keeps_the_softening_of_the_initial_temperature() {
+    let mut hot = rigid(6);
+    hot.effects.thermal = false;
+    hot.numerics.end_time = 40e-9;
+    hot.particle.temperature = 800.0;
+    let cu = coldspray::material::library_material("Cu-OFHC").unwrap();
+    let theta = cu.jc.softening(800.0);
+    assert!((0.55..0.56).contains(&theta), "1 − T*^m at 800 K = {theta}");
+    let mut scaled = hot.clone();
+    scaled.particle.temperature = 293.0;
+    let text = format!(
+        "[particle]\nmaterial = \"Cu-soft\"\n[materials.Cu-soft]\nbase = \"Cu-OFHC\"\n\
+         jc_a = {:e}\njc_b = {:e}\n",
+        cu.jc.a * theta,
+        cu.jc.b * theta
+    );
+    let custom = Scene::parse_toml_str(&text).unwrap();
+    scaled.particle.material = custom.particle.material.clone();
+    scaled.materials = custom.materials.clone();
+    let run = |s: &Scene| {
+        let mut o = Impact::new(s).unwrap().run().unwrap();
+        (o.wall_time, o.max_temperature) = (0.0, 0.0);
+        o
+    };
+    let (a, b) = (run(&hot), run(&scaled));
+    assert_eq!(a, b);
+    let mut cold = hot.clone();
+    cold.particle.temperature = 293.0;
+    let c = run(&cold);
+    assert!(
+        a.plastic_work < 0.97 * c.plastic_work || a.plastic_work > 1.03 * c.plastic_work,
+        "800 K: W_p {} J against {} J at 293 K",
+        a.plastic_work,
+        c.plastic_work
+    );
+}
+
 /// With `effects.thermal = false` no temperature state exists and `max_temperature` equals the
 /// initial temperature (an effect switched off costs nothing and changes nothing it shouldn't).
 #[test]

@@ -581,8 +581,12 @@ impl Instance {
             self.data.stream.as_mut().ok_or_else(|| {
                 format!("{f}: no impact (internal: stepComplete without a stream)")
             })?;
-        let report = on_pool(&self.pool, || stream.step(h, inputs))
-            .map_err(|e| format!("{f} at t = {t} s: {}", describe(&e)))?;
+        let report = if stream.needs_solver(h, &inputs) {
+            on_pool(&self.pool, || stream.step(h, inputs))
+        } else {
+            stream.step(h, inputs) // bookkeeping only: no thread wake-up
+        }
+        .map_err(|e| format!("{f} at t = {t} s: {}", describe(&e)))?;
         self.time = t + h;
         if let Some((stop, over)) = past_stop {
             self.warn(&format!(

@@ -248,6 +248,17 @@ impl ImpactStream {
         Ok(report)
     }
 
+    /// Whether [`ImpactStream::step`]`(h, inputs)` does solver work: builds an impact (a
+    /// rebuild before the first step, or the next impact) or takes an internal step. The FMU
+    /// runs only such steps on its worker threads: handing a held step to them cost 12–20 µs
+    /// of thread wake-ups against ≈ 1 µs done in place.
+    pub fn needs_solver(&self, h: f64, inputs: &ParticleInputs) -> bool {
+        let changed = inputs.differs_from(&self.latched);
+        let unstarted = self.impact.time() == 0.0 && !self.impact.is_decided();
+        (changed && (unstarted || self.is_finished()))
+            || (!self.is_finished() && self.impact.steps_within(h))
+    }
+
     /// Outputs of the current impact (`None` only before [`ImpactStream::refresh`]).
     pub fn outputs(&self) -> Option<&Outputs> {
         self.outputs.as_ref()

@@ -85,6 +85,12 @@ impl JohnsonCook {
         }
     }
 
+    /// Thermal softening factor 1 − T*^m at `temperature` (K): 1 at and below T_ref, 0 at
+    /// and above melt.
+    pub fn softening(&self, temperature: f64) -> f64 {
+        self.thermal_factor::<true>(temperature)
+    }
+
     /// Thermal softening factor 1 − T*^m (1 when THERMAL is off; 0 at and above melt).
     #[inline]
     fn thermal_factor<const THERMAL: bool>(&self, temperature: f64) -> f64 {

@@ -87,6 +87,17 @@ impl BodyParams {
             initial_temperature,
         }
     }
+
+    /// Without the temperature state (`effects.thermal = false`) the temperature stays the
+    /// initial one, so the Johnson-Cook softening 1 − T₀*^m is a constant of the body: folded
+    /// into A and B once, the return map (compiled without its thermal term) costs nothing
+    /// more, and a preheated body is as soft as its temperature makes it (a review found an
+    /// 800 K and a 1300 K particle flowing like a 293 K one).
+    pub fn soften_at_initial_temperature(&mut self) {
+        let theta = self.material.jc.softening(self.initial_temperature);
+        self.material.jc.a *= theta;
+        self.material.jc.b *= theta;
+    }
 }
 
 /// Numerical parameters of the passes.
