@@ -906,6 +906,15 @@ pub fn run_cli(scene: &Scene, args: &DepositionArgs) -> anyhow::Result<()> {
     crate::vtk::check_writable("--output", &args.output)?;
     crate::vtk::check_writable("--png", &args.png)?;
     crate::vtk::check_distinct(&[("--output", &args.output), ("--png", &args.png)])?;
+    let inputs: Vec<(&str, &std::path::Path)> = [
+        ("SCENE", &args.scene),
+        ("--psd", &args.psd),
+        ("--table", &args.table),
+    ]
+    .into_iter()
+    .filter_map(|(w, p)| p.as_deref().map(|p| (w, p)))
+    .collect();
+    crate::vtk::check_not_inputs(&[("--output", &args.output), ("--png", &args.png)], &inputs)?;
     let pb = indicatif::ProgressBar::new(classes.len() as u64);
     pb.set_draw_target(indicatif::ProgressDrawTarget::stderr());
     let t0 = std::time::Instant::now();

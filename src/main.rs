@@ -321,7 +321,14 @@ fn main() -> ExitCode {
             },
             Err(u) => return usage(u),
         },
-        Command::CompareContact { scene } => match load_scene(&scene) {
+        Command::CompareContact { scene } => match coldspray::scene::refuse_override(
+            &scene.set,
+            "contact.method",
+            "its two runs (lagrange, then penalty)",
+        )
+        .map_err(|e| Usage(e.to_string()))
+        .and_then(|()| load_scene(&scene))
+        {
             Ok(s) => compare_contact(&s),
             Err(u) => return usage(u),
         },
@@ -365,7 +372,10 @@ fn main() -> ExitCode {
                 ));
             }
             (Err(u), _) => return usage(u),
-            (Ok(_), Some(_)) if !writable(&[("--output", &output), ("--png", &png)]) => {
+            (Ok(_), Some(_))
+                if !writable(&[("--output", &output), ("--png", &png)])
+                    || !not_inputs(&[("--output", &output), ("--png", &png)], &scene.scene) =>
+            {
                 return ExitCode::from(2);
             }
             (Ok(s), Some(ladder)) => match coldspray::study::parse_resolutions(&ladder) {
@@ -445,6 +455,15 @@ fn main() -> ExitCode {
                     );
                 }
                 let png = png.unwrap_or_else(|| PathBuf::from("sweep.png"));
+                if !not_inputs(
+                    &[
+                        ("--output", &Some(output.clone())),
+                        ("--png", &Some(png.clone())),
+                    ],
+                    &scene.scene,
+                ) {
+                    return ExitCode::from(2);
+                }
                 run_sweep(&s, &axes, &output, &png)
             }
             (Err(u), _) | (_, Err(u)) => return usage(u),
@@ -540,6 +559,25 @@ fn writable(paths: &[(&str, &Option<PathBuf>)]) -> bool {
         return false;
     }
     true
+}
+
+/// False (with the error printed) if an output of `paths` is the scene file `scene`: writing
+/// it would replace the command's own input.
+fn not_inputs(paths: &[(&str, &Option<PathBuf>)], scene: &Option<PathBuf>) -> bool {
+    let Some(scene) = scene else {
+        return true;
+    };
+    let given: Vec<(&str, &std::path::Path)> = paths
+        .iter()
+        .filter_map(|(w, p)| p.as_deref().map(|p| (*w, p)))
+        .collect();
+    match coldspray::vtk::check_not_inputs(&given, &[("SCENE", scene)]) {
+        Ok(()) => true,
+        Err(e) => {
+            eprintln!("error: {e}");
+            false
+        }
+    }
 }
 
 /// A ratio as "2.4×", or in exponent form when it would print as 0.0× or as a long number.

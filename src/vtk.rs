@@ -215,18 +215,7 @@ pub fn check_writable(what: &str, path: &Path) -> Result<(), crate::Error> {
 /// Checks that no two of a command's output files are the same path (`(flag, path)` pairs):
 /// the second write would replace the first (`--output X --png X` left only the plot).
 pub fn check_distinct(outputs: &[(&str, &Path)]) -> Result<(), crate::Error> {
-    // the directory resolved (`sub/../k.csv` is `k.csv`, a symlinked directory its target),
-    // the file name as given
-    let abs = |p: &Path| {
-        let dir = match p.parent() {
-            Some(d) if !d.as_os_str().is_empty() => d,
-            _ => Path::new("."),
-        };
-        match (std::fs::canonicalize(dir), p.file_name()) {
-            (Ok(d), Some(name)) => d.join(name),
-            _ => std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf()),
-        }
-    };
+    let abs = resolved;
     for (i, (a, pa)) in outputs.iter().enumerate() {
         if let Some((b, _)) = outputs[..i].iter().find(|(_, pb)| abs(pb) == abs(pa)) {
             return Err(crate::Error::InvalidArgument {
@@ -239,6 +228,40 @@ pub fn check_distinct(outputs: &[(&str, &Path)]) -> Result<(), crate::Error> {
         }
     }
     Ok(())
+}
+
+/// Checks that no output file of a command is one of its input files (`(flag, path)` pairs
+/// each): writing it would replace the input (a review found `sweep scene.toml --output
+/// scene.toml` turning the scene into a CSV, exit 0).
+pub fn check_not_inputs(
+    outputs: &[(&str, &Path)],
+    inputs: &[(&str, &Path)],
+) -> Result<(), crate::Error> {
+    for (o, po) in outputs {
+        if let Some((i, _)) = inputs.iter().find(|(_, pi)| resolved(pi) == resolved(po)) {
+            return Err(crate::Error::InvalidArgument {
+                name: o.to_string(),
+                reason: format!(
+                    "{} is also the {i} input: writing it would replace the input",
+                    po.display()
+                ),
+            });
+        }
+    }
+    Ok(())
+}
+
+/// A path with its directory resolved (`sub/../k.csv` is `k.csv`, a symlinked directory its
+/// target) and the file name as given: two spellings of one file compare equal.
+fn resolved(p: &Path) -> std::path::PathBuf {
+    let dir = match p.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    match (std::fs::canonicalize(dir), p.file_name()) {
+        (Ok(d), Some(name)) => d.join(name),
+        _ => std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf()),
+    }
 }
 
 /// Name of snapshot `k` of an `impact --vtk` run: `particles_NNNN.vtk`.

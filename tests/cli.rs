@@ -1181,6 +1181,21 @@ fn sweep_refuses_a_set_of_a_swept_key() {
     );
 }
 
+/// compare-contact runs both contact methods: a `--set contact.method` would be replaced
+/// without a word (a review found it accepted), so it is refused (exit 2), as the other
+/// commands refuse a `--set` of a key they set.
+#[test]
+fn compare_contact_refuses_a_set_of_the_contact_method() {
+    let (_, e) = refused(
+        coldspray().args(["compare-contact", "--set", "contact.method=penalty"]),
+        "compare-contact",
+    );
+    assert!(
+        e.contains("--set contact.method") && e.contains("would be replaced"),
+        "{e}"
+    );
+}
+
 /// Numeric flags take values with a negative exponent or sign (clap's negative-number test
 /// took `-1e-6` for short flags, "unexpected argument '-1'"), so they reach the range checks
 /// that name the flag: `critical --lo -1e-6`, and `deposition --sigma-g -1E-1` beside
@@ -1518,4 +1533,68 @@ fn unwritable_stdout_is_an_error_not_a_panic() {
             "--json {json}: {err}"
         );
     }
+}
+
+/// An output file that is one of the command's inputs is refused before anything runs (exit
+/// 2, naming both), and the input is left as it was: a review found `sweep scene.toml --output
+/// scene.toml` (and deposition's --psd, critical's ladder CSV) replacing the input, exit 0.
+#[test]
+fn an_output_that_is_an_input_is_refused() {
+    let dir = std::env::temp_dir().join(format!("coldspray_in_out_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let scene = dir.join("scene.toml");
+    let text = std::fs::read_to_string("examples/rigid_wall.toml").unwrap();
+    std::fs::write(&scene, &text).unwrap();
+    let psd = dir.join("psd.csv");
+    let psd_text = "diameter_m,mass_fraction\n5e-6,1\n10e-6,1\n";
+    std::fs::write(&psd, psd_text).unwrap();
+    let s = scene.to_str().unwrap();
+    let p = psd.to_str().unwrap();
+    let cases: [(&str, Vec<&str>); 5] = [
+        (
+            "sweep",
+            vec!["sweep", s, "--diameter", "5e-6", "--output", s],
+        ),
+        (
+            "deposition --png",
+            vec![
+                "deposition",
+                s,
+                "--d50",
+                "7e-6",
+                "--sigma-g",
+                "1.3",
+                "--v-ref",
+                "500",
+                "--png",
+                s,
+            ],
+        ),
+        (
+            "deposition --psd",
+            vec!["deposition", "--psd", p, "--v-ref", "500", "--output", p],
+        ),
+        (
+            "critical",
+            vec!["critical", s, "--resolutions", "5,6", "--output", s],
+        ),
+        (
+            "cosim",
+            vec![
+                "cosim",
+                "target/fmu/ColdSprayImpact.fmu",
+                "--input",
+                p,
+                "--output",
+                p,
+            ],
+        ),
+    ];
+    for (what, args) in cases {
+        let (_, err) = refused(coldspray().args(&args), what);
+        assert!(err.contains("is also the"), "{what}: {err}");
+        assert_eq!(std::fs::read_to_string(&scene).unwrap(), text, "{what}");
+        assert_eq!(std::fs::read_to_string(&psd).unwrap(), psd_text, "{what}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -62,6 +62,13 @@ fn parse_start(s: &str) -> std::result::Result<(String, f64), String> {
 
 /// Runs the co-simulation and prints a short summary (final outputs, steps, warnings).
 pub fn run(args: &CosimArgs) -> Result<()> {
+    if let Some(out) = &args.output {
+        let mut inputs = vec![("FMU", args.fmu.as_path())];
+        if let Some(i) = &args.input {
+            inputs.push(("--input", i.as_path()));
+        }
+        crate::vtk::check_not_inputs(&[("--output", out.as_path())], &inputs)?;
+    }
     let opts = CosimOptions {
         step: args.step,
         stop_time: args.stop_time,

@@ -167,6 +167,17 @@ pub fn rows_never_applied(times: &[f64], t0: f64, step: f64, stop_time: f64) -> 
         .collect()
 }
 
+/// Row times of an input table at or after the stop time (within 1e-6 of a step): no
+/// communication step starts there, so they are never applied.
+pub fn rows_after_the_last_step(times: &[f64], step: f64, stop_time: f64) -> Vec<f64> {
+    let eps = 1e-6 * step;
+    times
+        .iter()
+        .copied()
+        .filter(|&t| t >= stop_time - eps)
+        .collect()
+}
+
 fn arg_err(flag: &str, reason: impl Into<String>) -> anyhow::Error {
     crate::Error::InvalidArgument {
         name: flag.into(),
@@ -469,6 +480,15 @@ pub fn run_cosim(
                 skipped.len()
             );
         }
+        let late: Vec<f64> = rows_after_the_last_step(&times, step, stop_time);
+        if let Some(first) = late.first() {
+            eprintln!(
+                "warning: --input: {} row(s) at or after the stop time {stop_time:e} s are \
+                 never applied (the first at t = {first:e} s): the last communication step \
+                 starts before it; a later --stop-time applies them",
+                late.len()
+            );
+        }
     }
     let apply_inputs = |inst: &Instance<'_>, t: f64| -> Result<()> {
         if let Some(row) = inputs.as_ref().and_then(|tab| tab.row_at(t, 1e-6 * step)) {
@@ -745,5 +765,17 @@ mod tests {
         let grid: Vec<f64> = (0..30).map(|k| k as f64 * 0.1).collect();
         assert!(rows_never_applied(&grid, 0.0, 0.1, 3.0).is_empty());
         assert!(rows_never_applied(&[-1.0, -0.5, 0.0], 0.0, 0.1, 0.3).is_empty());
+    }
+
+    /// Rows at or after the stop time are never applied either (no step starts there): with
+    /// 0.1 s steps to 0.3 s, the rows at 0.3 (to rounding) and 0.5 s; the one at 0.2 s is.
+    #[test]
+    fn rows_after_the_stop_time_are_found() {
+        let times = [0.0, 0.2, 0.3 - 1e-12, 0.5];
+        assert_eq!(
+            rows_after_the_last_step(&times, 0.1, 0.3),
+            vec![0.3 - 1e-12, 0.5]
+        );
+        assert!(rows_after_the_last_step(&[0.0, 0.2], 0.1, 0.3).is_empty());
     }
 }
