@@ -255,6 +255,52 @@ struct Api {
     set_debug_logging: Option<SetDebugLoggingFn>,
 }
 
+/// Refuses a 64-bit little-endian ELF file whose program headers or loadable segments
+/// reach past its end: `dlopen` maps such a segment and the process dies of SIGBUS on the
+/// first page beyond the end of the file (a review's truncated FMU binary: exit 135, no
+/// message), instead of failing. Other files are left to `dlopen`, which reports them.
+pub fn check_elf_segments(path: &Path) -> Result<()> {
+    let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+    // e_ident: magic, class 2 (64-bit), data 1 (little-endian)
+    if bytes.len() < 64 || &bytes[..4] != b"\x7fELF" || bytes[4] != 2 || bytes[5] != 1 {
+        return Ok(());
+    }
+    let u16_at = |o: usize| u16::from_le_bytes([bytes[o], bytes[o + 1]]) as u64;
+    let u64_at = |o: usize| -> Option<u64> {
+        Some(u64::from_le_bytes(bytes.get(o..o + 8)?.try_into().ok()?))
+    };
+    let len = bytes.len() as u64;
+    let short = |what: String| {
+        anyhow::anyhow!(
+            "FMU binary {} is truncated or corrupt: {what} lies beyond its {len} bytes",
+            path.display()
+        )
+    };
+    let (phoff, phentsize, phnum) = (u64_at(0x20).unwrap_or(u64::MAX), u16_at(0x36), u16_at(0x38));
+    let table_end = phoff.saturating_add(phentsize.saturating_mul(phnum));
+    if table_end > len || phentsize < 56 {
+        return Err(short(format!(
+            "the program header table (to byte {table_end})"
+        )));
+    }
+    for k in 0..phnum {
+        let h = (phoff + k * phentsize) as usize;
+        let p_type = u32::from_le_bytes([bytes[h], bytes[h + 1], bytes[h + 2], bytes[h + 3]]);
+        if p_type != 1 {
+            continue; // only PT_LOAD segments are mapped from the file
+        }
+        let (off, filesz) = (
+            u64_at(h + 8).unwrap_or(u64::MAX),
+            u64_at(h + 32).unwrap_or(u64::MAX),
+        );
+        let end = off.saturating_add(filesz);
+        if end > len {
+            return Err(short(format!("loadable segment {k} (to byte {end})")));
+        }
+    }
+    Ok(())
+}
+
 /// A loaded FMU library. Instances borrow it, so it is unloaded only after they are freed.
 pub struct Fmi2Library {
     api: Api,
@@ -266,6 +312,7 @@ pub struct Fmi2Library {
 impl Fmi2Library {
     /// Loads `path` and resolves the functions the master uses; checks `fmi2GetVersion`.
     pub fn load(path: &Path) -> Result<Fmi2Library> {
+        check_elf_segments(path)?;
         // SAFETY: loading an FMU runs its initialisers; that is what running an FMU means.
         let lib = unsafe { libloading::Library::new(path) }
             .with_context(|| format!("loading FMU binary {}", path.display()))?;
@@ -699,3 +746,31 @@ impl Instance<'_> {
 
 /// How long [`Instance::do_step`] waits for an asynchronous (fmi2Pending) step.
 pub const PENDING_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(600);
+
+#[cfg(test)]
+mod elf_tests {
+    use super::check_elf_segments;
+
+    /// This test binary passes whole, and a copy cut short of its loadable segments is
+    /// refused with an error naming the segment (dlopen would map it and die of SIGBUS).
+    #[test]
+    fn a_truncated_elf_binary_is_refused_before_dlopen() {
+        let exe = std::fs::read("/proc/self/exe").unwrap();
+        let dir = std::env::temp_dir().join(format!("cs_elf_{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let whole = dir.join("whole.so");
+        std::fs::write(&whole, &exe).unwrap();
+        assert!(check_elf_segments(&whole).is_ok());
+        let cut = dir.join("cut.so");
+        std::fs::write(&cut, &exe[..4096.min(exe.len() / 2)]).unwrap();
+        let e = check_elf_segments(&cut).unwrap_err().to_string();
+        assert!(e.contains("truncated"), "{e}");
+        let text = dir.join("text.so");
+        std::fs::write(&text, "not an ELF file").unwrap();
+        assert!(
+            check_elf_segments(&text).is_ok(),
+            "left to dlopen's own error"
+        );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
