@@ -929,6 +929,7 @@ pub fn run_cli(scene: &Scene, args: &DepositionArgs) -> anyhow::Result<()> {
             pb.suspend(|| eprintln!("warning: writing {out} as classes finish: {e}"));
         }
         pb.inc(1);
+        crate::vtk::progress_line(&pb, "classes", t0);
     })?;
     pb.finish_and_clear();
     let text = to_csv(&dep.classes);

@@ -932,6 +932,7 @@ fn run_sweep(
             });
         }
         pb.inc(1);
+        coldspray::vtk::progress_line(&pb, "points", t0);
     })?;
     pb.finish_and_clear();
     let text = coldspray::sweep::to_csv(axes, &points);

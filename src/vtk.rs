@@ -251,6 +251,20 @@ pub fn check_not_inputs(
     Ok(())
 }
 
+/// Progress without a terminal: indicatif draws its bar only on one, so a sweep or a
+/// deposition run logged to a file (or read by a pipe) said nothing until the end. With the bar
+/// hidden, one line per finished item on stderr: "  3/9 points done, 12 s".
+pub fn progress_line(pb: &indicatif::ProgressBar, what: &str, t0: std::time::Instant) {
+    if pb.is_hidden() {
+        eprintln!(
+            "  {}/{} {what} done, {:.0} s",
+            pb.position(),
+            pb.length().unwrap_or(0),
+            t0.elapsed().as_secs_f64()
+        );
+    }
+}
+
 /// A path with its directory resolved (`sub/../k.csv` is `k.csv`, a symlinked directory its
 /// target) and the file name as given: two spellings of one file compare equal.
 fn resolved(p: &Path) -> std::path::PathBuf {

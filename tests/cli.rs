@@ -1598,3 +1598,30 @@ fn an_output_that_is_an_input_is_refused() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Without a terminal (stderr captured here) the progress bar is hidden, so a sweep says one
+/// line per finished point instead (it said nothing until the end: a review's finding).
+#[test]
+fn sweep_progress_without_a_terminal_is_one_line_per_point() {
+    let dir = std::env::temp_dir().join(format!("coldspray_progress_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let csv = dir.join("s.csv");
+    let out = coldspray()
+        .args(["sweep", "examples/rigid_wall.toml"])
+        .args([
+            "--set",
+            "numerics.resolution=6",
+            "--set",
+            "numerics.end_time=3e-8",
+        ])
+        .args(["--velocity", "400,500", "--output", csv.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert_success(&out);
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        e.contains("1/2 points done") && e.contains("2/2 points done"),
+        "{e}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
