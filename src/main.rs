@@ -550,15 +550,19 @@ fn writable(paths: &[(&str, &Option<PathBuf>)]) -> bool {
             }
         }
     }
-    let given: Vec<(&str, &std::path::Path)> = paths
-        .iter()
-        .filter_map(|(w, p)| p.as_deref().map(|p| (*w, p)))
-        .collect();
-    if let Err(e) = coldspray::vtk::check_distinct(&given) {
+    if let Err(e) = coldspray::vtk::check_distinct(&given(paths)) {
         eprintln!("error: {e}");
         return false;
     }
     true
+}
+
+/// The `(flag, path)` pairs of the flags given.
+fn given<'a>(paths: &[(&'a str, &'a Option<PathBuf>)]) -> Vec<(&'a str, &'a std::path::Path)> {
+    paths
+        .iter()
+        .filter_map(|(w, p)| p.as_deref().map(|p| (*w, p)))
+        .collect()
 }
 
 /// False (with the error printed) if an output of `paths` is the scene file `scene`: writing
@@ -567,11 +571,7 @@ fn not_inputs(paths: &[(&str, &Option<PathBuf>)], scene: &Option<PathBuf>) -> bo
     let Some(scene) = scene else {
         return true;
     };
-    let given: Vec<(&str, &std::path::Path)> = paths
-        .iter()
-        .filter_map(|(w, p)| p.as_deref().map(|p| (*w, p)))
-        .collect();
-    match coldspray::vtk::check_not_inputs(&given, &[("SCENE", scene)]) {
+    match coldspray::vtk::check_not_inputs(&given(paths), &[("SCENE", scene)]) {
         Ok(()) => true,
         Err(e) => {
             eprintln!("error: {e}");

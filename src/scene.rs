@@ -1084,6 +1084,21 @@ impl Scene {
     /// Estimated number of SPH particles: projectile (sphere ≈ π/6·res³, cylinder ≈
     /// π/4·res²·(L/d)·res) plus, for an SPH substrate, (width/dx)²·(depth/dx).
     pub fn estimate_particles(&self) -> usize {
+        let (projectile, substrate) = self.estimate_bodies();
+        let n = (projectile + substrate).round();
+        if n.is_nan() || n == f64::INFINITY {
+            // an overflowing size (e.g. a 1e148 m wide block) is too large, not empty
+            usize::MAX
+        } else if n > 0.0 {
+            n as usize // saturating
+        } else {
+            0
+        }
+    }
+
+    /// The particle estimates of the projectile and the substrate (0 for a rigid wall), not
+    /// rounded ([`Self::estimate_particles`] is their sum).
+    fn estimate_bodies(&self) -> (f64, f64) {
         let res = self.numerics.resolution as f64;
         let d = self.particle.diameter;
         let projectile = match self.particle.shape {
@@ -1101,15 +1116,7 @@ impl Scene {
                 (w / dx).powi(2) * (depth / dx)
             }
         };
-        let n = (projectile + substrate).round();
-        if n.is_nan() || n == f64::INFINITY {
-            // an overflowing size (e.g. a 1e148 m wide block) is too large, not empty
-            usize::MAX
-        } else if n > 0.0 {
-            n as usize // saturating
-        } else {
-            0
-        }
+        (projectile, substrate)
     }
 
     /// [`Error::TooLarge`] if [`Self::estimate_particles`] exceeds `max_particles`; the message
@@ -1133,15 +1140,17 @@ impl Scene {
             format!("about {}", crate::error::num(n as f64))
         };
         Err(Error::TooLarge(format!(
-            "{count} SPH particles (~{mem_text} of memory at ~2.5 kB per particle) exceed \
+            "{count} SPH particles (~{mem_text} of memory at ~{} kB per particle) exceed \
              the limit of {max_particles}; {}",
+            BYTES_PER_PARTICLE as f64 / 1e3,
             self.size_advice()
         )))
     }
 
-    /// [`Error::TooLarge`] if the scene's memory estimate (~2.5 kB per particle, measured: 1.9 kB
-    /// resident at 148 000 particles; 2.35 kB of address space at the peak at 524 000, a rigid
-    /// sphere at resolution 100, when the pair table grows, which `ulimit -v` counts) exceeds `available` bytes, the memory this machine has free: an
+    /// [`Error::TooLarge`] if the scene's memory estimate ([`BYTES_PER_PARTICLE`], 2.5 kB per
+    /// particle; measured: 1.9 kB resident at 148 000 particles, 2.35 kB of address space at
+    /// the peak at 524 000, a rigid sphere at resolution 100, when the pair table grows, which
+    /// `ulimit -v` counts) exceeds `available` bytes, the memory this machine has free: an
     /// allocation that fails aborts the process (a Python master included), an error does not.
     /// `None` (not known) checks nothing. An impact counts the claims of others being built
     /// at the same time too ([`MemoryLedger`]).
@@ -1169,10 +1178,11 @@ impl Scene {
             String::new()
         };
         Err(Error::TooLarge(format!(
-            "about {} SPH particles need ~{:.1} GB of memory (~2.5 kB per particle), but {:.1} GB \
+            "about {} SPH particles need ~{:.1} GB of memory (~{} kB per particle), but {:.1} GB \
              are available{beside}; {}",
             crate::error::num(self.estimate_particles() as f64),
             need / 1e9,
+            BYTES_PER_PARTICLE as f64 / 1e3,
             avail as f64 / 1e9,
             self.size_advice()
         )))
@@ -1182,24 +1192,21 @@ impl Scene {
     /// cylinder's length, an SPH substrate's size (a review found a 0.1 m cylinder told to
     /// shrink the substrate). The larger body is named first after the resolution.
     fn size_advice(&self) -> String {
-        let res = self.numerics.resolution as f64;
-        let d = self.particle.diameter;
         let mut knobs = vec![format!(
             "numerics.resolution (now {})",
             self.numerics.resolution
         )];
+        let (projectile, substrate) = self.estimate_bodies();
         let mut bodies: Vec<(f64, String)> = Vec::new();
         if let (Shape::Cylinder, Some(l)) = (self.particle.shape, self.particle.length) {
             bodies.push((
-                std::f64::consts::PI / 4.0 * res.powi(3) * (l / d),
+                projectile,
                 format!("particle.length (now {} m)", crate::error::num(l)),
             ));
         }
         if self.substrate.kind == SubstrateKind::Sph {
-            let dx = self.particle_spacing();
-            let (w, depth) = self.substrate_size();
             bodies.push((
-                (w / dx).powi(2) * (depth / dx),
+                substrate,
                 "the substrate size (substrate.width/depth)".to_string(),
             ));
         }

@@ -213,7 +213,7 @@ impl ImpactStream {
     pub fn step(&mut self, h: f64, inputs: ParticleInputs) -> Result<StepReport, Error> {
         let mut report = StepReport::default();
         let changed = inputs.differs_from(&self.latched);
-        if changed && self.impact.time() == 0.0 && !self.impact.is_decided() {
+        if changed && self.unstarted() {
             // not advanced yet: the inputs of this step are the impact's (FMI 2.0: inputs set
             // before fmi2DoStep hold from the step's beginning)
             inputs.validate(&self.scene)?;
@@ -248,14 +248,18 @@ impl ImpactStream {
         Ok(report)
     }
 
+    /// The current impact has not been advanced yet: changed inputs rebuild it.
+    fn unstarted(&self) -> bool {
+        self.impact.time() == 0.0 && !self.impact.is_decided()
+    }
+
     /// Whether [`ImpactStream::step`]`(h, inputs)` does solver work: builds an impact (a
     /// rebuild before the first step, or the next impact) or takes an internal step. The FMU
     /// runs only such steps on its worker threads: handing a held step to them cost 12–20 µs
     /// of thread wake-ups against ≈ 1 µs done in place.
     pub fn needs_solver(&self, h: f64, inputs: &ParticleInputs) -> bool {
         let changed = inputs.differs_from(&self.latched);
-        let unstarted = self.impact.time() == 0.0 && !self.impact.is_decided();
-        (changed && (unstarted || self.is_finished()))
+        (changed && (self.unstarted() || self.is_finished()))
             || (!self.is_finished() && self.impact.steps_within(h))
     }
 
